@@ -1,0 +1,179 @@
+"""Predator–prey, the competitive scenario of the paper (Sec. 4.2; rules fixed in DESIGN.md §4).
+
+Predators chase faster prey in an ``area_size``² square for ``episode_length`` timeslots. Each timeslot:
+
+1. Both groups move with the 5 accelerations of UAV recon, ``acc = max_speed / 2`` of their group,
+   speeds scaled back to their ``max_speed``, positions clamped to the area (velocity across the wall set
+   to 0, no penalty). An eliminated prey's actions are ignored: its position is frozen, its velocity 0.
+2. A live prey within ``attack_range`` (strict ``<``) of a predator is eliminated: +10 to each predator
+   within range of it, −10 to the prey. It is then out of every mask (row and column).
+3. When the last prey falls at timeslot t, the episode terminates, the score is ``S = (T − t) / T``
+   (eq. 8) and each predator gets ``10·S`` more. If some prey survives to T, the episode is truncated and
+   ``S = 0``. ``("metrics","score")`` is 0 until the episode terminates.
+
+Masks: a predator observes live prey at distance ``< obs_range`` and itself; it hears predators at
+distance ``< comm_range``. A live prey observes predators at distance ``< obs_range`` and itself; it hears
+live prey at distance ``< comm_range``.
+"""
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict
+from torchrl.data import Binary, Composite
+from torchrl.envs import EnvBase
+
+from . import _common as C
+
+ELIMINATION_REWARD = 10.0
+METRICS = ("score",)
+
+
+class PredatorPreyEnv(EnvBase):
+    """Vectorised predator–prey over ``num_envs`` worlds (``batch_size=[num_envs]``).
+
+    Keys (B worlds, P predators, Q prey): ``("predator","state")`` ``[B,P,4]``, ``("prey","state")``
+    ``[B,Q,4]`` (x, y, vx, vy), ``("prey","alive")`` ``[B,Q]``, ``(a,"obs_mask",g)`` and
+    ``(a,"comm_mask",a)`` for a, g in {predator, prey}, ``("metrics","score")`` ``[B,1]``; actions
+    ``(a,"action")`` int64 ``[B,n_a]``; rewards ``(a,"reward")`` ``[B,n_a,1]``; root done flags ``[B,1]``.
+
+    ``env.reset(td)`` starts the worlds named by ``td["_reset"]`` (all without it) from the states
+    ``("predator","state")``, ``("prey","state")`` and ``("prey","alive")`` found in ``td``.
+    """
+
+    _supports_set_state = False  # states given to reset are honoured whenever present (see class doc)
+
+    def __init__(self, num_envs: int = 1, n_predators: int = 5, n_prey: int = 5, area_size: float = 100.0,
+                 attack_range: float = 8.0, obs_range: float = 30.0, comm_range: float = 100.0,
+                 predator_max_speed: float = 10.0, prey_max_speed: float = 12.0, episode_length: int = 100,
+                 seed: int | None = None, device="cpu"):
+        self.num_envs = C.check_int("num_envs", num_envs, 1)
+        self.n_predators = C.check_int("n_predators", n_predators, 1)
+        self.n_prey = C.check_int("n_prey", n_prey, 1)
+        self.episode_length = C.check_int("episode_length", episode_length, 1)
+        for name in ("area_size", "attack_range", "obs_range", "comm_range", "predator_max_speed",
+                     "prey_max_speed"):
+            setattr(self, name, C.check_positive(name, locals()[name]))
+        super().__init__(batch_size=torch.Size([self.num_envs]), device=device)
+        self._directions = torch.tensor(C.ACTION_DIRECTIONS, device=self.device)
+        self._make_specs()
+        self._generator = C.make_generator(self.device, seed)
+        B, P, Q = self.num_envs, self.n_predators, self.n_prey
+        self._predator = torch.zeros(B, P, 4, device=self.device)
+        self._prey = torch.zeros(B, Q, 4, device=self.device)
+        self._alive = torch.ones(B, Q, dtype=torch.bool, device=self.device)
+        self._t = torch.zeros(B, dtype=torch.long, device=self.device)
+
+    @property
+    def group_map(self) -> dict[str, list[str]]:
+        """TorchRL's group map: agent groups ``predator`` and ``prey`` and their agents' names."""
+        return {"predator": [f"predator_{i}" for i in range(self.n_predators)],
+                "prey": [f"prey_{i}" for i in range(self.n_prey)]}
+
+    def _make_specs(self) -> None:
+        B, P, Q, dev = self.num_envs, self.n_predators, self.n_prey, self.device
+        sizes = {"predator": P, "prey": Q}
+        groups = {}
+        for a, n in sizes.items():
+            entries = dict(state=C.state_spec(B, n, 4, dev),
+                           obs_mask=C.group_spec(B, n, dev, **{g: C.mask_spec(B, n, m, dev) for g, m in sizes.items()}),
+                           comm_mask=C.group_spec(B, n, dev, **{a: C.mask_spec(B, n, n, dev)}))
+            if a == "prey":
+                entries["alive"] = Binary(shape=(B, Q), dtype=torch.bool, device=dev)
+            groups[a] = C.group_spec(B, n, dev, **entries)
+        self.observation_spec = Composite(**groups, metrics=C.metrics_spec(B, METRICS, dev), shape=(B,), device=dev)
+        self.action_spec = Composite({a: C.group_spec(B, n, dev, action=C.action_spec(B, n, dev))
+                                      for a, n in sizes.items()}, shape=(B,), device=dev)
+        self.reward_spec = Composite({a: C.group_spec(B, n, dev, reward=C.reward_spec(B, n, dev))
+                                      for a, n in sizes.items()}, shape=(B,), device=dev)
+        self.done_spec = C.done_spec(B, dev)
+
+    def _set_seed(self, seed: int | None) -> None:
+        self._generator = C.make_generator(self.device, seed)
+
+    def _random_states(self, k: int, n: int) -> torch.Tensor:
+        pos = torch.rand(k, n, 2, generator=self._generator, device=self.device) * self.area_size
+        return torch.cat([pos, torch.zeros_like(pos)], dim=-1)
+
+    def _reset(self, tensordict=None, **kwargs) -> TensorDict:
+        B, P, Q, L = self.num_envs, self.n_predators, self.n_prey, self.area_size
+        mask = C.reset_mask(tensordict, self.batch_size, self.device)
+        idx = mask.nonzero().squeeze(-1)
+        k = idx.numel()
+        predator = C.given_state(tensordict, ("predator", "state"), (B, P, 4), L)
+        prey = C.given_state(tensordict, ("prey", "state"), (B, Q, 4), L)
+        self._predator[idx] = predator[idx].to(self._predator) if predator is not None else self._random_states(k, P)
+        self._prey[idx] = prey[idx].to(self._prey) if prey is not None else self._random_states(k, Q)
+        alive = None
+        if tensordict is not None and ("prey", "alive") in tensordict.keys(True, True):
+            alive = tensordict.get(("prey", "alive"))
+            if tuple(alive.shape) != (B, Q) or alive.dtype != torch.bool:
+                raise ValueError(f"reset state ('prey', 'alive') must be bool of shape {(B, Q)}, "
+                                 f"got {alive.dtype} {tuple(alive.shape)}")
+        self._alive[idx] = alive[idx] if alive is not None else True
+        self._prey[idx, :, 2:] *= self._alive[idx].unsqueeze(-1)
+        self._t[idx] = 0
+        out = self._observation(torch.zeros(B, device=self.device))
+        flag = torch.zeros(B, 1, dtype=torch.bool, device=self.device)
+        out.update({"done": flag, "terminated": flag.clone(), "truncated": flag.clone()})
+        return out
+
+    def _step(self, tensordict) -> TensorDict:
+        pred_action = C.check_actions(("predator", "action"), tensordict.get(("predator", "action")))
+        prey_action = C.check_actions(("prey", "action"), tensordict.get(("prey", "action")))
+        self._predator, _ = C.move(self._predator, pred_action, self.predator_max_speed / 2,
+                                   self.predator_max_speed, self.area_size, self._directions)
+        moved, _ = C.move(self._prey, prey_action, self.prey_max_speed / 2, self.prey_max_speed,
+                          self.area_size, self._directions)
+        self._prey = torch.where(self._alive.unsqueeze(-1), moved, self._prey)
+
+        in_range = C.within(self._predator[..., :2], self._prey[..., :2], self.attack_range) & self._alive.unsqueeze(1)
+        eliminated = in_range.any(1)  # [B, Q]
+        self._alive = self._alive & ~eliminated
+        self._prey[..., 2:] *= self._alive.unsqueeze(-1)
+        self._t += 1
+        terminated = ~self._alive.any(-1)  # [B]: the last prey fell this timeslot
+        score = torch.where(terminated, (self.episode_length - self._t).clamp_min(0).float() / self.episode_length,
+                            torch.zeros_like(self._t, dtype=torch.float32))
+        pred_reward = ELIMINATION_REWARD * (in_range.sum(-1).float() + score.unsqueeze(-1))
+        prey_reward = -ELIMINATION_REWARD * eliminated.float()
+        truncated = (self._t >= self.episode_length) & ~terminated
+
+        out = self._observation(score)
+        out.update({("predator", "reward"): pred_reward.unsqueeze(-1), ("prey", "reward"): prey_reward.unsqueeze(-1),
+                    "done": (terminated | truncated).unsqueeze(-1), "terminated": terminated.unsqueeze(-1),
+                    "truncated": truncated.unsqueeze(-1)})
+        return out
+
+    def _observation(self, score: torch.Tensor) -> TensorDict:
+        """States, masks and the score ``[B]`` of every world, from the current positions."""
+        B, P, Q = self.num_envs, self.n_predators, self.n_prey
+        alive = self._alive
+        pred_pos, prey_pos = self._predator[..., :2], self._prey[..., :2]
+        pred_prey = C.squared_distance(pred_pos, prey_pos)
+        sees_prey = (pred_prey < self.obs_range ** 2) & alive.unsqueeze(1)
+        sees_predator = (pred_prey < self.obs_range ** 2).transpose(1, 2) & alive.unsqueeze(-1)
+        prey_self = torch.diag_embed(alive)
+        prey_comm = C.within(prey_pos, prey_pos, self.comm_range) & alive.unsqueeze(1) & alive.unsqueeze(-1)
+        pred_self = torch.eye(P, dtype=torch.bool, device=self.device).expand(B, P, P).clone()
+        return TensorDict({
+            "predator": TensorDict({
+                "state": self._predator.clone(),
+                "obs_mask": TensorDict({"predator": pred_self, "prey": sees_prey}, batch_size=(B, P)),
+                "comm_mask": TensorDict({"predator": C.within(pred_pos, pred_pos, self.comm_range)}, batch_size=(B, P)),
+            }, batch_size=(B, P)),
+            "prey": TensorDict({
+                "state": self._prey.clone(),
+                "alive": alive.clone(),
+                "obs_mask": TensorDict({"predator": sees_predator, "prey": prey_self}, batch_size=(B, Q)),
+                "comm_mask": TensorDict({"prey": prey_comm}, batch_size=(B, Q)),
+            }, batch_size=(B, Q)),
+            "metrics": TensorDict({"score": score.unsqueeze(-1)}, batch_size=(B,)),
+        }, batch_size=(B,), device=self.device)
+
+    def render(self, world: int = 0):
+        """RGB array ``[H, W, 3]`` uint8 of one world (world 0 by default)."""
+        from .render import render_predator_prey
+
+        return render_predator_prey(self._predator[world, :, :2].cpu().numpy(), self._prey[world, :, :2].cpu().numpy(),
+                                    self._alive[world].cpu().numpy(), self.area_size, self.attack_range,
+                                    title=f"t = {int(self._t[world])}")
