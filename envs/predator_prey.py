@@ -36,11 +36,12 @@ class PredatorPreyEnv(EnvBase):
     ``(a,"comm_mask",a)`` for a, g in {predator, prey}, ``("metrics","score")`` ``[B,1]``; actions
     ``(a,"action")`` int64 ``[B,n_a]``; rewards ``(a,"reward")`` ``[B,n_a,1]``; root done flags ``[B,1]``.
 
-    ``env.reset(td)`` starts the worlds named by ``td["_reset"]`` (all without it) from the states
-    ``("predator","state")``, ``("prey","state")`` and ``("prey","alive")`` found in ``td``.
+    ``env.reset(td)`` draws new worlds for those named by ``td["_reset"]`` (all without it) and keeps the
+    others; ``env.reset(td, set_state=True)`` starts them from the states ``("predator","state")``,
+    ``("prey","state")`` and ``("prey","alive")`` in ``td`` (a group not given is drawn at random).
     """
 
-    _supports_set_state = False  # states given to reset are honoured whenever present (see class doc)
+    _supports_set_state = True  # reset(td, set_state=True) starts from the states in td
 
     def __init__(self, num_envs: int = 1, n_predators: int = 5, n_prey: int = 5, area_size: float = 100.0,
                  attack_range: float = 8.0, obs_range: float = 30.0, comm_range: float = 100.0,
@@ -94,17 +95,17 @@ class PredatorPreyEnv(EnvBase):
         pos = torch.rand(k, n, 2, generator=self._generator, device=self.device) * self.area_size
         return torch.cat([pos, torch.zeros_like(pos)], dim=-1)
 
-    def _reset(self, tensordict=None, **kwargs) -> TensorDict:
+    def _reset(self, tensordict=None, set_state: bool = False, **kwargs) -> TensorDict:
         B, P, Q, L = self.num_envs, self.n_predators, self.n_prey, self.area_size
         mask = C.reset_mask(tensordict, self.batch_size, self.device)
         idx = mask.nonzero().squeeze(-1)
         k = idx.numel()
-        predator = C.given_state(tensordict, ("predator", "state"), (B, P, 4), L)
-        prey = C.given_state(tensordict, ("prey", "state"), (B, Q, 4), L)
+        predator = C.given_state(tensordict if set_state else None, ("predator", "state"), (B, P, 4), L)
+        prey = C.given_state(tensordict if set_state else None, ("prey", "state"), (B, Q, 4), L)
         self._predator[idx] = predator[idx].to(self._predator) if predator is not None else self._random_states(k, P)
         self._prey[idx] = prey[idx].to(self._prey) if prey is not None else self._random_states(k, Q)
         alive = None
-        if tensordict is not None and ("prey", "alive") in tensordict.keys(True, True):
+        if set_state and tensordict is not None and ("prey", "alive") in tensordict.keys(True, True):
             alive = tensordict.get(("prey", "alive"))
             if tuple(alive.shape) != (B, Q) or alive.dtype != torch.bool:
                 raise ValueError(f"reset state ('prey', 'alive') must be bool of shape {(B, Q)}, "

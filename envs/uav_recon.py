@@ -37,11 +37,12 @@ class UAVReconEnv(EnvBase):
     ``("uav","comm_mask","uav")`` ``[B,N,N]``, ``("metrics", m)`` ``[B,1]``; action ``("uav","action")``
     int64 ``[B,N]``; reward ``("uav","reward")`` ``[B,N,1]``; root ``done/terminated/truncated`` ``[B,1]``.
 
-    ``env.reset(td)`` starts the worlds named by ``td["_reset"]`` (all without it) from the entity states
-    ``("uav","state")`` / ``("poi","state")`` found in ``td``; states not given are drawn at random.
+    ``env.reset(td)`` draws new worlds for those named by ``td["_reset"]`` (all without it) and keeps the
+    others. ``env.reset(td, set_state=True)`` (TorchRL's deterministic reset) starts them instead from the
+    entity states ``("uav","state")`` / ``("poi","state")`` in ``td``; a group not given is drawn at random.
     """
 
-    _supports_set_state = False  # states given to reset are honoured whenever present (see class doc)
+    _supports_set_state = True  # reset(td, set_state=True) starts from the states in td
 
     def __init__(self, num_envs: int = 1, n_uavs: int = 20, n_pois: int = 120, area_size: float = 200.0,
                  recon_range: float = 10.0, obs_range: float = 15.0, comm_range: float = 30.0,
@@ -120,13 +121,13 @@ class UAVReconEnv(EnvBase):
         pois = centres[:, cluster] + 0.1 * L * torch.randn(k, n, 2, generator=g, device=self.device)
         return pois.clamp(0.0, L)
 
-    def _reset(self, tensordict=None, **kwargs) -> TensorDict:
+    def _reset(self, tensordict=None, set_state: bool = False, **kwargs) -> TensorDict:
         B, N, n, L = self.num_envs, self.n_uavs, self.n_pois, self.area_size
         mask = C.reset_mask(tensordict, self.batch_size, self.device)
         idx = mask.nonzero().squeeze(-1)
         k = idx.numel()
-        uav_given = C.given_state(tensordict, ("uav", "state"), (B, N, 4), L)
-        poi_given = C.given_state(tensordict, ("poi", "state"), (B, n, 2), L)
+        uav_given = C.given_state(tensordict if set_state else None, ("uav", "state"), (B, N, 4), L)
+        poi_given = C.given_state(tensordict if set_state else None, ("poi", "state"), (B, n, 2), L)
         if uav_given is not None:
             self._uav[idx] = uav_given[idx].to(self._uav)
         else:

@@ -1,0 +1,185 @@
+"""Predator–prey: elimination, rewards, the 10·S bonus, termination, score and masks (DESIGN.md §4)."""
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import check_env_specs
+
+from torchrl_hgat.envs import PredatorPreyEnv
+
+STAY, EAST, WEST, NORTH, SOUTH = 4, 0, 1, 2, 3
+
+
+def world(predators, prey, alive=None, episode_length=10, **kwargs):
+    """One world with predators and prey ``[(x, y, vx, vy), ...]`` placed by hand."""
+    env = PredatorPreyEnv(num_envs=1, n_predators=len(predators), n_prey=len(prey), episode_length=episode_length,
+                          seed=0, **kwargs)
+    p, q = torch.tensor([predators], dtype=torch.float32), torch.tensor([prey], dtype=torch.float32)
+    prey_td = TensorDict({"state": q}, batch_size=q.shape[:2])
+    if alive is not None:
+        prey_td["alive"] = torch.tensor([alive])
+    td = TensorDict({"predator": TensorDict({"state": p}, batch_size=p.shape[:2]), "prey": prey_td}, batch_size=[1])
+    return env, env.reset(td, set_state=True)
+
+
+def step(env, td, predator_actions, prey_actions):
+    td[("predator", "action")] = torch.tensor([predator_actions])
+    td[("prey", "action")] = torch.tensor([prey_actions])
+    return env.step(td)["next"]
+
+
+def reward(td, group):
+    return td[(group, "reward")][0, :, 0].tolist()
+
+
+def test_prey_in_attack_range_is_eliminated_with_plus_minus_ten():
+    env, td = world([(50, 50, 0, 0), (90, 90, 0, 0)], [(55, 50, 0, 0), (10, 10, 0, 0)])
+    nxt = step(env, td, [STAY, STAY], [STAY, STAY])
+    assert reward(nxt, "predator") == [10.0, 0.0]
+    assert reward(nxt, "prey") == [-10.0, 0.0]
+    assert nxt[("prey", "alive")][0].tolist() == [False, True]
+    assert not nxt["done"].item() and nxt["metrics", "score"].item() == 0
+
+
+def test_every_predator_in_range_is_paid_and_one_can_take_two():
+    env, td = world([(50, 50, 0, 0), (57, 50, 0, 0), (20, 20, 0, 0)],
+                    [(53, 50, 0, 0), (20, 26, 0, 0), (22, 20, 0, 0), (90, 10, 0, 0)])
+    nxt = step(env, td, [STAY] * 3, [STAY] * 4)
+    assert reward(nxt, "predator") == [10.0, 10.0, 20.0]
+    assert reward(nxt, "prey") == [-10.0, -10.0, -10.0, 0.0]
+
+
+def test_attack_range_is_strict():
+    env, td = world([(50, 50, 0, 0)], [(58, 50, 0, 0), (90, 90, 0, 0)])
+    nxt = step(env, td, [STAY], [STAY, STAY])
+    assert nxt[("prey", "alive")][0].tolist() == [True, True]
+
+
+def test_last_prey_falling_terminates_with_score_and_bonus():
+    env, td = world([(50, 50, 0, 0), (90, 90, 0, 0)], [(55, 50, 0, 0)], episode_length=10)
+    nxt = step(env, td, [STAY, STAY], [STAY])  # falls at t = 1: S = 0.9
+    assert nxt["terminated"].item() and nxt["done"].item() and not nxt["truncated"].item()
+    assert nxt["metrics", "score"].item() == pytest.approx(0.9)
+    assert reward(nxt, "predator") == pytest.approx([10 + 9, 9])
+
+
+def test_last_prey_falling_at_T_scores_zero_and_terminates():
+    env, td = world([(50, 50, 0, 0)], [(70, 50, 0, 0)], episode_length=3)
+    td = step(env, td, [STAY], [STAY])
+    td = step(env, td, [STAY], [STAY])
+    assert not td["done"].item()
+    td = step(env, td, [EAST], [STAY])  # x = 55: 15 away, not yet
+    assert td["truncated"].item() and not td["terminated"].item() and td["metrics", "score"].item() == 0
+
+    env, td = world([(50, 50, 0, 0)], [(68, 50, 0, 0)], episode_length=3)
+    td = step(env, td, [STAY], [STAY])
+    td = step(env, td, [EAST], [STAY])  # x = 55
+    assert td[("prey", "alive")].all()
+    td = step(env, td, [EAST], [STAY])  # v = 10: x = 65, prey 3 away at t = T
+    assert td["terminated"].item() and not td["truncated"].item()
+    assert td["metrics", "score"].item() == 0
+    assert reward(td, "predator") == [10.0]
+
+
+def test_dead_prey_is_frozen_and_out_of_every_mask():
+    env, td = world([(50, 50, 0, 0), (10, 90, 0, 0)], [(52, 50, 3, 0), (40, 50, 0, 0)], episode_length=10)
+    nxt = step(env, td, [STAY, STAY], [STAY, STAY])  # prey 0 moves to 55: eliminated, velocity 0
+    frozen = nxt[("prey", "state")][0, 0].tolist()
+    assert frozen == pytest.approx([55, 50, 0, 0])
+    assert nxt[("prey", "reward")][0, 0].item() == -10
+    nxt = step(env, nxt, [STAY, STAY], [EAST, STAY])
+    assert nxt[("prey", "state")][0, 0].tolist() == pytest.approx(frozen)
+    assert nxt[("prey", "reward")][0, 0].item() == 0 and nxt[("predator", "reward")][0, 0].item() == 0
+    prey = nxt["prey"]
+    assert not prey["obs_mask", "predator"][0, 0].any() and not prey["obs_mask", "prey"][0, 0].any()
+    assert not prey["comm_mask", "prey"][0, 0].any() and not prey["comm_mask", "prey"][0, :, 0].any()
+    assert not nxt[("predator", "obs_mask", "prey")][0, :, 0].any()
+    assert prey["obs_mask", "prey"][0, 1, 1]  # the live prey still sees itself
+
+
+def test_masks_from_known_positions():
+    env, td = world([(10, 10, 0, 0), (10, 40, 0, 0)], [(10, 39, 0, 0), (60, 10, 0, 0), (10, 70, 0, 0)],
+                    comm_range=30.0)
+    pred, prey = td["predator"], td["prey"]
+    assert pred["obs_mask", "predator"][0].tolist() == [[True, False], [False, True]]
+    assert pred["obs_mask", "prey"][0].tolist() == [[True, False, False], [True, False, False]]
+    assert pred["comm_mask", "predator"][0].tolist() == [[True, False], [False, True]]  # exactly 30 apart
+    assert prey["obs_mask", "predator"][0].tolist() == [[True, True], [False, False], [False, False]]
+    assert prey["obs_mask", "prey"][0].tolist() == [[True, False, False], [False, True, False], [False, False, True]]
+    assert prey["comm_mask", "prey"][0].tolist() == [[True, False, False], [False, True, False], [False, False, True]]
+
+
+def test_speeds_and_accelerations_per_group():
+    env, td = world([(50, 50, 0, 0)], [(10, 10, 0, 0)])
+    nxt = step(env, td, [NORTH], [EAST])
+    assert nxt[("predator", "state")][0, 0].tolist() == pytest.approx([50, 55, 0, 5])
+    assert nxt[("prey", "state")][0, 0].tolist() == pytest.approx([16, 10, 6, 0])
+    for _ in range(3):
+        nxt = step(env, nxt, [NORTH], [EAST])
+    assert nxt[("predator", "state")][0, 0, 3].item() == pytest.approx(10)
+    assert nxt[("prey", "state")][0, 0, 2].item() == pytest.approx(12)
+
+
+def test_walls_clamp_positions_without_penalty():
+    env, td = world([(99, 50, 5, 0)], [(1, 1, -6, -6)])
+    nxt = step(env, td, [EAST], [SOUTH])
+    assert nxt[("predator", "state")][0, 0].tolist() == pytest.approx([100, 50, 0, 0])
+    assert nxt[("prey", "state")][0, 0].tolist() == pytest.approx([0, 0, 0, 0])
+    assert reward(nxt, "predator") == [0.0] and reward(nxt, "prey") == [0.0]
+
+
+def test_survivors_truncate_with_zero_score():
+    env, td = world([(10, 10, 0, 0)], [(90, 90, 0, 0), (50, 50, 0, 0)], episode_length=4)
+    for t in range(4):
+        td = step(env, td, [STAY], [STAY, STAY])
+        assert td["truncated"].item() is (t == 3) and td["done"].item() is (t == 3)
+        assert not td["terminated"].item() and td["metrics", "score"].item() == 0
+
+
+def test_given_dead_prey_at_reset_is_out_of_masks():
+    env, td = world([(50, 50, 0, 0)], [(52, 50, 0, 0), (10, 10, 0, 0)], alive=[False, True])
+    assert not td[("predator", "obs_mask", "prey")][0, 0, 0]
+    nxt = step(env, td, [STAY], [STAY, STAY])
+    assert reward(nxt, "predator") == [0.0]
+
+
+def test_partial_reset_and_seeding():
+    env = PredatorPreyEnv(num_envs=3, episode_length=50, seed=2)
+    td = env.rollout(4, break_when_any_done=False)[..., -1]["next"]
+    before = td.clone()
+    td["_reset"] = torch.tensor([[True], [False], [False]])
+    out = env.reset(td)
+    assert (out[1:].exclude("_reset") == before[1:]).all()
+    assert not torch.equal(out[("predator", "state")][0], before[("predator", "state")][0])
+    assert out[("prey", "alive")][0].all()
+
+    def run(seed):
+        e = PredatorPreyEnv(num_envs=2, seed=seed)
+        torch.manual_seed(0)
+        return e.rollout(6, break_when_any_done=False)
+
+    assert (run(4) == run(4)).all()
+    assert not torch.equal(run(4)[("prey", "state")], run(5)[("prey", "state")])
+
+
+def test_specs_and_group_map():
+    for p, q, b in [(1, 1, 1), (5, 5, 3), (3, 8, 2)]:
+        env = PredatorPreyEnv(num_envs=b, n_predators=p, n_prey=q, episode_length=5, seed=0)
+        check_env_specs(env)
+    assert set(env.group_map) == {"predator", "prey"} and len(env.group_map["prey"]) == 8
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    (dict(num_envs=0), "num_envs"), (dict(n_predators=0), "n_predators"), (dict(n_prey=0), "n_prey"),
+    (dict(attack_range=0), "attack_range"), (dict(obs_range=-2), "obs_range"), (dict(comm_range=0), "comm_range"),
+    (dict(area_size=-1), "area_size"), (dict(predator_max_speed=0), "predator_max_speed"),
+    (dict(prey_max_speed=0), "prey_max_speed"), (dict(episode_length=0), "episode_length"),
+])
+def test_bad_arguments_raise_value_error_naming_them(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        PredatorPreyEnv(**kwargs)
+
+
+def test_action_outside_range_raises():
+    env, td = world([(50, 50, 0, 0)], [(10, 10, 0, 0)])
+    with pytest.raises(ValueError, match="prey"):
+        step(env, td, [STAY], [7])
