@@ -1,0 +1,252 @@
+"""Hand-written policies to compare learned ones with, as TensorDictModules.
+
+They read only the layout keys of DESIGN.md §2 and write ``(a, "action")`` int64 ``[B, n_a]``,
+vectorised over worlds and agents. Actions are accelerations
+``0:(+acc,0) 1:(-acc,0) 2:(0,+acc) 3:(0,-acc) 4:(0,0)``; each controller forms a desired
+velocity per agent and picks the action whose next velocity (``v + a·dt``, scaled back to
+``max_speed``) lands closest to it, so "brake" and "hover" fall out of the same rule.
+"""
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+
+__all__ = [
+    "RandomPolicy",
+    "GreedyCoveragePolicy",
+    "ChaseNearestPredator",
+    "FleeNearestPrey",
+    "choose_action",
+]
+
+_DIRECTIONS = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0), (0.0, 0.0))
+_EPS = 1e-6
+
+
+def choose_action(vel: torch.Tensor, desired: torch.Tensor, acc: float, max_speed: float, dt: float = 1.0) -> torch.Tensor:
+    """Index of the action whose next velocity is closest to ``desired``.
+
+    vel, desired: ``[..., 2]``; returns int64 ``[...]`` in 0..4 (ties go to the lower index).
+    """
+    table = vel.new_tensor(_DIRECTIONS) * (acc * dt)                      # [5, 2]
+    nxt = vel.unsqueeze(-2) + table                                      # [..., 5, 2]
+    speed = nxt.norm(dim=-1, keepdim=True)
+    nxt = nxt * torch.clamp(max_speed / speed.clamp_min(_EPS), max=1.0)
+    return (nxt - desired.unsqueeze(-2)).square().sum(-1).argmin(-1)
+
+
+def _unit(x: torch.Tensor) -> torch.Tensor:
+    """``x / |x|`` over the last dim, 0 where ``x`` is 0."""
+    n = x.norm(dim=-1, keepdim=True)
+    return torch.where(n > _EPS, x / n.clamp_min(_EPS), torch.zeros_like(x))
+
+
+def _cap(x: torch.Tensor, max_norm: float) -> torch.Tensor:
+    """``x`` scaled back to norm ≤ ``max_norm`` over the last dim."""
+    n = x.norm(dim=-1, keepdim=True)
+    return x * torch.clamp(max_norm / n.clamp_min(_EPS), max=1.0)
+
+
+def _wall_push(pos: torch.Tensor, area_size: float, margin: float) -> torch.Tensor:
+    """``[..., 2]`` push away from walls, growing linearly from 0 at ``margin`` to 1 at the wall."""
+    low = torch.clamp((margin - pos) / margin, min=0.0)
+    high = torch.clamp((pos - (area_size - margin)) / margin, min=0.0)
+    return low - high
+
+
+class RandomPolicy(TensorDictModuleBase):
+    """Uniform actions for agent group ``group``: reads ``(group, "state")`` ``[B, n, d]``,
+    writes ``(group, "action")`` int64 ``[B, n]`` in ``0..n_actions-1``.
+
+    ``generator`` (a ``torch.Generator`` on the state's device) makes the draws reproducible.
+    """
+
+    def __init__(self, group: str, n_actions: int = 5, generator: torch.Generator | None = None):
+        super().__init__()
+        if n_actions < 1:
+            raise ValueError(f"n_actions must be >= 1, got {n_actions}")
+        self.group, self.n_actions, self.generator = group, int(n_actions), generator
+        self.in_keys = [(group, "state")]
+        self.out_keys = [(group, "action")]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        state = tensordict.get((self.group, "state"))
+        action = torch.randint(0, self.n_actions, state.shape[:-1], generator=self.generator,
+                               device=state.device)
+        tensordict.set((self.group, "action"), action)
+        return tensordict
+
+
+class GreedyCoveragePolicy(TensorDictModuleBase):
+    """Greedy coverage controller for UAV recon.
+
+    Reads ``(uav, "state")`` ``[B, N, 4]``, ``(poi, "state")`` ``[B, n, 2]``,
+    ``(uav, "obs_mask", poi)`` ``[B, N, n]`` and ``(uav, "comm_mask", uav)`` ``[B, N, N]``;
+    writes ``(uav, "action")`` ``[B, N]``.
+
+    A PoI is *claimed* by a neighbour (a UAV it hears, not itself) that covers it and is closer
+    to it than the UAV is. Each UAV heads for the centroid of the observed unclaimed PoIs,
+    slowing down as it gets there (desired velocity ``gain·(centroid − x)``), so it stops over
+    them; it is pushed apart from neighbours closer than ``2·recon_range`` and off the walls.
+    With nothing to cover it explores: it keeps its heading at full speed (initially away from
+    its neighbours, else toward the area centre), turning back at the walls.
+    Memory: ``O(B·N²·n)`` for the claims.
+    """
+
+    def __init__(
+        self,
+        recon_range: float = 10.0,
+        area_size: float = 200.0,
+        max_speed: float = 10.0,
+        acc: float = 5.0,
+        gain: float = 1.0,
+        repulsion: float = 0.5,
+        dt: float = 1.0,
+        group: str = "uav",
+        target_group: str = "poi",
+    ):
+        super().__init__()
+        self.recon_range, self.area_size, self.max_speed, self.acc = recon_range, area_size, max_speed, acc
+        self.gain, self.repulsion, self.dt = gain, repulsion, dt
+        self.group, self.target_group = group, target_group
+        self.in_keys = [(group, "state"), (target_group, "state"),
+                        (group, "obs_mask", target_group), (group, "comm_mask", group)]
+        self.out_keys = [(group, "action")]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        g, t = self.group, self.target_group
+        state = tensordict.get((g, "state"))
+        pos, vel = state[..., :2], state[..., 2:4]                          # [B, N, 2]
+        poi = tensordict.get((t, "state"))[..., :2]                         # [B, n, 2]
+        sees = tensordict.get((g, "obs_mask", t))                           # [B, N, n]
+        n_agents = pos.shape[-2]
+        eye = torch.eye(n_agents, dtype=torch.bool, device=pos.device)
+        hears = tensordict.get((g, "comm_mask", g)) & ~eye                  # [B, N, N]
+
+        d = torch.cdist(pos, poi)                                           # [B, N, n]
+        covers = d < self.recon_range
+        # claimed[b,i,k]: some neighbour j of i covers k and is closer to it than i
+        closer = covers.unsqueeze(-3) & (d.unsqueeze(-3) < d.unsqueeze(-2))  # [B, i, j, n]
+        claimed = (closer & hears.unsqueeze(-1)).any(-2)                    # [B, N, n]
+        free = (sees & ~claimed).to(pos.dtype)
+        count = free.sum(-1, keepdim=True)                                  # [B, N, 1]
+        centroid = (free @ poi) / count.clamp_min(1.0)
+        has_target = count > 0
+
+        # spread from neighbours closer than 2R
+        diff = pos.unsqueeze(-2) - pos.unsqueeze(-3)                        # [B, i, j, 2]
+        dist = diff.norm(dim=-1, keepdim=True)
+        crowd = hears.unsqueeze(-1) & (dist < 2 * self.recon_range)
+        weight = torch.clamp(1.0 - dist / (2 * self.recon_range), min=0.0)
+        push = (torch.where(crowd, _unit(diff) * weight, 0.0)).sum(-2)      # [B, N, 2]
+        walls = _wall_push(pos, self.area_size, self.recon_range)
+
+        seek = _cap(self.gain * (centroid - pos), self.max_speed)
+        heading = _unit(vel)
+        still = (heading == 0).all(-1, keepdim=True)
+        away = _unit(torch.where(hears.unsqueeze(-1), diff, 0.0).sum(-2))
+        start = torch.where((away == 0).all(-1, keepdim=True),
+                            _unit(self.area_size / 2 - pos), away)
+        heading = torch.where(still, start, heading)
+        # turn back at the walls: never head into a wall closer than R
+        margin = self.recon_range
+        heading = torch.where((pos < margin) & (heading < 0), -heading, heading)
+        heading = torch.where((pos > self.area_size - margin) & (heading > 0), -heading, heading)
+        explore = self.max_speed * _unit(heading)
+
+        desired = torch.where(has_target, seek, explore)
+        desired = desired + self.max_speed * self.repulsion * (push + walls)
+        action = choose_action(vel, _cap(desired, self.max_speed), self.acc, self.max_speed, self.dt)
+        tensordict.set((g, "action"), action)
+        return tensordict
+
+
+class ChaseNearestPredator(TensorDictModuleBase):
+    """Predators accelerate toward the nearest observed live prey.
+
+    Reads ``(predator, "state")`` ``[B, Np, 4]``, ``(prey, "state")`` ``[B, Nq, 4]`` and
+    ``(predator, "obs_mask", prey)`` ``[B, Np, Nq]`` (which already excludes dead prey); writes
+    ``(predator, "action")`` ``[B, Np]``. The aim leads the prey by ``lead`` timeslots of its
+    velocity. A predator that sees no prey wanders: it keeps its heading at full speed (toward
+    the area centre when still) and turns back at the walls.
+    """
+
+    def __init__(self, max_speed: float = 10.0, acc: float = 5.0, area_size: float = 100.0,
+                 lead: float = 1.0, dt: float = 1.0, group: str = "predator", target_group: str = "prey"):
+        super().__init__()
+        self.max_speed, self.acc, self.area_size, self.lead, self.dt = max_speed, acc, area_size, lead, dt
+        self.group, self.target_group = group, target_group
+        self.in_keys = [(group, "state"), (target_group, "state"), (group, "obs_mask", target_group)]
+        self.out_keys = [(group, "action")]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        g, t = self.group, self.target_group
+        state = tensordict.get((g, "state"))
+        pos, vel = state[..., :2], state[..., 2:4]                          # [B, Np, 2]
+        prey = tensordict.get((t, "state"))
+        aim = prey[..., :2] + self.lead * self.dt * prey[..., 2:4]          # [B, Nq, 2]
+        sees = tensordict.get((g, "obs_mask", t))                           # [B, Np, Nq]
+        d = torch.cdist(pos, prey[..., :2]).masked_fill(~sees, float("inf"))
+        nearest = d.argmin(-1)                                              # [B, Np]
+        target = torch.gather(aim, -2, nearest.unsqueeze(-1).expand(*nearest.shape, 2))
+        chase = self.max_speed * _unit(target - pos)
+
+        heading = _unit(vel)
+        still = (heading == 0).all(-1, keepdim=True)
+        heading = torch.where(still, _unit(self.area_size / 2 - pos), heading)
+        margin = 0.1 * self.area_size
+        heading = torch.where((pos < margin) & (heading < 0), -heading, heading)
+        heading = torch.where((pos > self.area_size - margin) & (heading > 0), -heading, heading)
+        wander = self.max_speed * _unit(heading)
+
+        desired = torch.where(sees.any(-1, keepdim=True), chase, wander)
+        tensordict.set((g, "action"), choose_action(vel, desired, self.acc, self.max_speed, self.dt))
+        return tensordict
+
+
+class FleeNearestPrey(TensorDictModuleBase):
+    """Prey accelerate away from the nearest observed predator, staying off the walls.
+
+    Reads ``(prey, "state")`` ``[B, Nq, 4]``, ``(predator, "state")`` ``[B, Np, 4]`` and
+    ``(prey, "obs_mask", predator)`` ``[B, Nq, Np]``; writes ``(prey, "action")`` ``[B, Nq]``.
+    Desired velocity: full speed away from the nearest seen predator (within
+    ``wall_margin·area_size`` of a wall, the part into the wall is dropped so it slides along;
+    fleeing straight into a wall it turns 90° toward the centre) plus a wall push that grows
+    from 0 at that margin to ``max_speed`` at the wall; a prey that sees no predator only keeps
+    off the walls and otherwise brakes. Dead prey get actions too (ignored
+    by the env).
+    """
+
+    def __init__(self, max_speed: float = 12.0, acc: float = 6.0, area_size: float = 100.0,
+                 wall_margin: float = 0.15, dt: float = 1.0, group: str = "prey", threat_group: str = "predator"):
+        super().__init__()
+        self.max_speed, self.acc, self.area_size, self.dt = max_speed, acc, area_size, dt
+        self.wall_margin = wall_margin
+        self.group, self.threat_group = group, threat_group
+        self.in_keys = [(group, "state"), (threat_group, "state"), (group, "obs_mask", threat_group)]
+        self.out_keys = [(group, "action")]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        g, t = self.group, self.threat_group
+        state = tensordict.get((g, "state"))
+        pos, vel = state[..., :2], state[..., 2:4]                          # [B, Nq, 2]
+        threat = tensordict.get((t, "state"))[..., :2]                      # [B, Np, 2]
+        sees = tensordict.get((g, "obs_mask", t))                           # [B, Nq, Np]
+        d = torch.cdist(pos, threat).masked_fill(~sees, float("inf"))
+        nearest = d.argmin(-1)
+        danger = torch.gather(threat, -2, nearest.unsqueeze(-1).expand(*nearest.shape, 2))
+        away = _unit(pos - danger)
+        # slide along a wall instead of running into it; turn 90° (toward the centre) if blocked
+        margin = self.wall_margin * self.area_size
+        blocked = ((pos < margin) & (away < 0)) | ((pos > self.area_size - margin) & (away > 0))
+        slide = torch.where(blocked, 0.0, away)
+        turn = torch.stack((-away[..., 1], away[..., 0]), -1)
+        turn = torch.where(((self.area_size / 2 - pos) * turn).sum(-1, keepdim=True) < 0, -turn, turn)
+        slide = torch.where((slide == 0).all(-1, keepdim=True), turn, slide)
+        flee = torch.where(sees.any(-1, keepdim=True), self.max_speed * _unit(slide),
+                           torch.zeros_like(pos))
+        walls = self.max_speed * _wall_push(pos, self.area_size, margin)
+        desired = _cap(flee + walls, self.max_speed)
+        tensordict.set((g, "action"), choose_action(vel, desired, self.acc, self.max_speed, self.dt))
+        return tensordict
