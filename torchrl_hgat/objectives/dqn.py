@@ -1,0 +1,124 @@
+"""Recurrent DQN loss of HGAT-VB (paper eq. 12–13), one agent group per loss."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict, TensorDictBase, TensorDictParams
+from tensordict.nn import TensorDictModuleBase
+from tensordict.utils import NestedKey
+from torchrl.objectives import LossModule
+from torchrl.objectives.utils import distance_loss
+
+LOSS_FUNCTIONS = ("l2", "l1", "smooth_l1")
+
+
+class RecurrentDQNLoss(LossModule):
+    """DQN per agent group, trained one step from the GRU state stored with each transition.
+
+    For each agent i of ``group`` in a sampled transition (Q-values ``[*, n_a, n_actions]``):
+
+    ``y_i = r_i + gamma · (1 − d_i) · max_a' Q'(o'_i, m'_i, a', h'_i)``  (eq. 13; with ``double_dqn`` the
+    argmax comes from the online network), and ``loss_qvalue = mean_i (y_i − Q(o_i, m_i, a_i, h_i))²`` (eq. 12).
+
+    The online network reads the transition's root entries (states, masks, ``(a, "hidden")`` = h); the target
+    network reads its ``"next"`` entries (next states and masks, ``("next", a, "hidden")`` = h'). ``d_i`` is
+    the root ``terminated`` flag expanded to the agents; where the group has an ``alive`` entry (prey), an
+    agent dead at t contributes no loss and an agent that dies at t+1 is terminal for itself.
+    The target parameters are updated by TorchRL's ``HardUpdate``/``SoftUpdate`` on this loss.
+
+    Args:
+        value_network: a TensorDictModule writing ``(group, "action_value")`` (e.g. :class:`HGATQNet`).
+        group: the agent group; defaults to ``value_network.group``.
+        gamma: discount factor (paper: 0.95).
+        double_dqn: select the next action with the online network.
+        loss_function: ``"l2"`` (paper), ``"l1"`` or ``"smooth_l1"``.
+
+    Returns a TensorDict with ``loss_qvalue`` and the detached diagnostics ``q_value`` (mean chosen Q)
+    and ``td_error`` (mean |y − Q|).
+    """
+
+    @dataclass
+    class _AcceptedKeys:
+        """Keys of the loss (``set_keys``); the constructor prefixes the group to the first four.
+
+        Attributes:
+            action_value: Q-values written by the value network, ``[*, n_a, n_actions]``.
+            action: the actions taken, int64 ``[*, n_a]``.
+            reward: the rewards, read under ``"next"``, ``[*, n_a, 1]``.
+            alive: which agents are present, bool ``[*, n_a]``; optional.
+            terminated: the root termination flag, read under ``"next"``, ``[*, 1]``.
+        """
+
+        action_value: NestedKey = "action_value"
+        action: NestedKey = "action"
+        reward: NestedKey = "reward"
+        alive: NestedKey = "alive"
+        terminated: NestedKey = "terminated"
+
+    default_keys = _AcceptedKeys
+    tensor_keys: _AcceptedKeys
+    value_network: TensorDictModuleBase
+    value_network_params: TensorDictParams
+    target_value_network_params: TensorDictParams
+    out_keys = ["loss_qvalue", "q_value", "td_error"]
+
+    def __init__(self, value_network: TensorDictModuleBase, group: str | None = None, *, gamma: float = 0.95,
+                 double_dqn: bool = False, loss_function: str = "l2") -> None:
+        if loss_function not in LOSS_FUNCTIONS:
+            raise ValueError(f"loss_function must be one of {LOSS_FUNCTIONS}, got {loss_function!r}")
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma must be in [0, 1], got {gamma!r}")
+        super().__init__()
+        self.group = group if group is not None else value_network.group
+        self.gamma, self.double_dqn, self.loss_function = float(gamma), bool(double_dqn), loss_function
+        self.value_network_in_keys = list(value_network.in_keys)
+        self.convert_to_functional(value_network, "value_network", create_target_params=True)
+        g = self.group
+        self.set_keys(action_value=(g, "action_value"), action=(g, "action"), reward=(g, "reward"), alive=(g, "alive"))
+
+    def _forward_value_estimator_keys(self, **kwargs) -> None:
+        """The TD(0) target is computed in ``forward``; there is no separate value estimator to forward to."""
+
+    @property
+    def in_keys(self) -> list:
+        keys = self.tensor_keys
+        return [*self.value_network_in_keys, keys.action, ("next", keys.reward), ("next", keys.terminated),
+                *[("next", k) for k in self.value_network_in_keys]]
+
+    def _q_values(self, params, tensordict: TensorDictBase) -> torch.Tensor:
+        td = tensordict.select(*self.value_network_in_keys, strict=False)
+        with params.to_module(self.value_network):
+            self.value_network(td)
+        return td.get(self.tensor_keys.action_value)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        keys = self.tensor_keys
+        action = tensordict.get(keys.action)
+        q = self._q_values(self.value_network_params, tensordict)
+        chosen = q.gather(-1, action.unsqueeze(-1)).squeeze(-1)  # [*, n_a]
+
+        next_td = tensordict.get("next")
+        with torch.no_grad():
+            next_q = self._q_values(self.target_value_network_params, next_td)
+            if self.double_dqn:
+                next_action = self._q_values(self.value_network_params.data, next_td).argmax(-1, keepdim=True)
+                next_value = next_q.gather(-1, next_action).squeeze(-1)
+            else:
+                next_value = next_q.max(-1).values
+            reward = next_td.get(keys.reward).squeeze(-1)
+            done = next_td.get(keys.terminated).expand_as(reward).clone()
+            weight = torch.ones_like(reward)
+            alive = tensordict.get(keys.alive, None)
+            if alive is not None:
+                weight = alive.to(reward.dtype)
+                done |= ~next_td.get(keys.alive)
+            target = reward + self.gamma * (~done).to(reward.dtype) * next_value
+
+        loss = distance_loss(chosen, target, self.loss_function)
+        denom = weight.sum().clamp_min(1.0)
+        return TensorDict({
+            "loss_qvalue": (loss * weight).sum() / denom,
+            "q_value": (chosen.detach() * weight).sum() / denom,
+            "td_error": ((target - chosen.detach()).abs() * weight).sum() / denom,
+        }, batch_size=[])
