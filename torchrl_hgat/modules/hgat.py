@@ -1,0 +1,213 @@
+"""Hierarchical graph attention (paper Sec. 5.1, Figures 3-4) on plain tensors.
+
+Shapes use ``B`` for the (flattened) batch, ``n_a`` for the receiving agents, ``n_l`` for the members
+of a sending group ``l``, ``H`` for the hidden size and ``h`` for the number of heads.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+ATTN_IMPLS = ("manual", "sdpa")
+
+
+def masked_attention(
+    q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor, impl: str = "sdpa"
+) -> torch.Tensor:
+    """Scaled dot-product attention with a boolean mask; all-False rows give zeros.
+
+    q ``[B, h, n_a, d]``, k and v ``[B, h, n_l, d]``, mask bool ``[B, n_a, n_l]`` -> ``[B, h, n_a, d]``.
+    ``impl="manual"`` is the hand-written version, ``"sdpa"`` calls
+    ``torch.nn.functional.scaled_dot_product_attention``.
+    """
+    if impl == "sdpa":
+        return F.scaled_dot_product_attention(q, k, v, attn_mask=mask.unsqueeze(-3))
+    return attention_weights(q, k, mask) @ v
+
+
+def attention_weights(q: torch.Tensor, k: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Masked softmax weights ``[B, h, n_a, n_l]``; zero where the mask is False (whole row if all False)."""
+    scores = (q @ k.transpose(-1, -2)) * (1.0 / math.sqrt(q.shape[-1]))
+    m = mask.unsqueeze(-3)
+    scores = scores.masked_fill(~m, torch.finfo(scores.dtype).min)
+    return torch.softmax(scores, dim=-1) * m
+
+
+class HGATLayer(nn.Module):
+    """One HGAT layer for a receiving agent group (Figure 4).
+
+    For each sending group ``l``: multi-head attention, query ``W_q^l x_i`` from the receiver's own
+    embedding, keys ``W_k^l e_j`` and values ``W_v^l e_j`` computed once per sender, masked by
+    ``mask_l [B, n_a, n_l]``; heads concatenated to ``e'^l_i [B, n_a, H]``; groups concatenated and
+    passed through ``f_G`` (Linear + ReLU) -> ``[B, n_a, H]``.
+
+    Args:
+        query_dim: size of the receiver embedding.
+        sender_dims: ``{group: embedding size}`` of the sending groups, in concatenation order.
+        hidden: H, the output size and the size of each group's concatenated heads.
+        heads: number of attention heads (H must be divisible by it).
+        attn_impl: ``"manual"`` or ``"sdpa"`` (see :func:`masked_attention`).
+    """
+
+    def __init__(
+        self,
+        query_dim: int,
+        sender_dims: Mapping[str, int],
+        hidden: int = 256,
+        heads: int = 4,
+        attn_impl: str = "sdpa",
+    ) -> None:
+        super().__init__()
+        if hidden % heads:
+            raise ValueError(f"hidden={hidden} is not divisible by heads={heads}")
+        if attn_impl not in ATTN_IMPLS:
+            raise ValueError(f"attn_impl must be one of {ATTN_IMPLS}, got {attn_impl!r}")
+        if not sender_dims:
+            raise ValueError("HGATLayer needs at least one sending group")
+        self.groups = list(sender_dims)
+        self.hidden, self.heads, self.attn_impl = hidden, heads, attn_impl
+        # all groups' query projections in one matmul; keys and values of a group in one matmul
+        self.query = nn.Linear(query_dim, hidden * len(self.groups), bias=False)
+        self.key_value = nn.ModuleDict(
+            {g: nn.Linear(d, 2 * hidden, bias=False) for g, d in sender_dims.items()}
+        )
+        self.f_g = nn.Sequential(nn.Linear(hidden * len(self.groups), hidden), nn.ReLU())
+
+    def _split_heads(self, x: torch.Tensor) -> torch.Tensor:
+        """``[B, n, h*d]`` -> ``[B, h, n, d]``."""
+        return x.unflatten(-1, (self.heads, -1)).transpose(-2, -3)
+
+    def forward(
+        self,
+        query: torch.Tensor,
+        senders: Mapping[str, torch.Tensor],
+        masks: Mapping[str, torch.Tensor],
+        return_weights: bool = False,
+    ):
+        """query ``[B, n_a, Dq]``, senders ``{l: [B, n_l, D_l]}``, masks ``{l: bool [B, n_a, n_l]}``.
+
+        Returns ``[B, n_a, H]``, and with ``return_weights`` also ``{l: [B, h, n_a, n_l]}``
+        (computed with the hand-written attention).
+        """
+        queries = self.query(query).chunk(len(self.groups), dim=-1)
+        outs, weights = [], {}
+        for g, q in zip(self.groups, queries):
+            k, v = self.key_value[g](senders[g]).chunk(2, dim=-1)
+            q, k, v = self._split_heads(q), self._split_heads(k), self._split_heads(v)
+            if return_weights:
+                w = attention_weights(q, k, masks[g])
+                weights[g] = w
+                o = w @ v
+            else:
+                o = masked_attention(q, k, v, masks[g], self.attn_impl)
+            outs.append(o.transpose(-2, -3).flatten(-2))
+        out = self.f_g(torch.cat(outs, dim=-1))
+        return (out, weights) if return_weights else out
+
+
+class GroupEncoders(nn.Module):
+    """One encoder ``f_e^l`` (Linear + ReLU) per entity group: ``{g: [B, n_g, d_g]} -> {g: [B, n_g, H]}``."""
+
+    def __init__(self, state_dims: Mapping[str, int], hidden: int = 256) -> None:
+        super().__init__()
+        self.encoders = nn.ModuleDict(
+            {g: nn.Sequential(nn.Linear(d, hidden), nn.ReLU()) for g, d in state_dims.items()}
+        )
+
+    def forward(self, states: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        return {g: enc(states[g]) for g, enc in self.encoders.items()}
+
+
+class ObservationHGAT(nn.Module):
+    """First HGAT layer: agent ``i`` of group ``a`` attends over the entities it observes.
+
+    ``forward(emb, masks)``: ``emb {g: [B, n_g, H]}`` (must hold ``a`` and every obs group),
+    ``masks {g: bool [B, n_a, n_g]}`` (``(a, "obs_mask", g)``) -> ``e' [B, n_a, H]``.
+    """
+
+    def __init__(
+        self, group: str, obs_groups: Sequence[str], hidden: int = 256, heads: int = 4, attn_impl: str = "sdpa"
+    ) -> None:
+        super().__init__()
+        self.group = group
+        self.layer = HGATLayer(hidden, {g: hidden for g in obs_groups}, hidden, heads, attn_impl)
+
+    def forward(self, emb, masks, return_weights: bool = False):
+        return self.layer(emb[self.group], emb, masks, return_weights)
+
+
+class CommunicationHGAT(nn.Module):
+    """Second HGAT layer(s): agent ``i`` attends over the messages ``e'_j`` of the agents it hears.
+
+    Communication is within the agent group (DESIGN.md Sec. 2). Hop ``k`` maps ``x^{k-1}`` to
+    ``x^k = HGAT(query x^{k-1}_i, messages x^{k-1}_j, comm_mask)`` with ``x^0 = e'``; ``e'' = x^{n_hops}``.
+    ``forward(e_prime [B, n_a, H], mask bool [B, n_a, n_a]) -> [B, n_a, H]``.
+    """
+
+    def __init__(
+        self, group: str, hidden: int = 256, heads: int = 4, n_hops: int = 1, attn_impl: str = "sdpa"
+    ) -> None:
+        super().__init__()
+        if n_hops < 1:
+            raise ValueError(f"n_hops must be >= 1, got {n_hops}")
+        self.group = group
+        self.hops = nn.ModuleList(
+            HGATLayer(hidden, {group: hidden}, hidden, heads, attn_impl) for _ in range(n_hops)
+        )
+
+    def forward(self, e_prime: torch.Tensor, mask: torch.Tensor, return_weights: bool = False):
+        x, weights = e_prime, []
+        for layer in self.hops:
+            if return_weights:
+                x, w = layer(x, {self.group: x}, {self.group: mask}, True)
+                weights.append(w[self.group])
+            else:
+                x = layer(x, {self.group: x}, {self.group: mask})
+        return (x, weights) if return_weights else x
+
+
+class GRUCell(nn.Module):
+    """GRU cell written with two Linear layers, same maths and parameter layout as ``torch.nn.GRUCell``.
+
+    (``nn.GRUCell`` runs in fp32 under CPU autocast; this one runs its matmuls in bf16.)
+    ``forward(x [M, D], h [M, H]) -> [M, H]``.
+    """
+
+    def __init__(self, input_size: int, hidden_size: int) -> None:
+        super().__init__()
+        self.ih = nn.Linear(input_size, 3 * hidden_size)
+        self.hh = nn.Linear(hidden_size, 3 * hidden_size)
+        bound = 1.0 / math.sqrt(hidden_size)
+        for p in self.parameters():
+            nn.init.uniform_(p, -bound, bound)
+
+    def forward(self, x: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+        xr, xz, xn = self.ih(x).chunk(3, dim=-1)
+        hr, hz, hn = self.hh(h).chunk(3, dim=-1)
+        r = torch.sigmoid(xr + hr)
+        z = torch.sigmoid(xz + hz)
+        n = torch.tanh(xn + r * hn)
+        return (1 - z) * n + z * h.to(n.dtype)
+
+
+class RecurrentUnit(nn.Module):
+    """``f_R``: GRU(H) + FC to ``n_out`` (``gru=False``: Linear + ReLU in place of the GRU, no state).
+
+    ``forward(x [M, D], h [M, H] | None) -> (out [M, n_out], h' [M, H] | None)``.
+    """
+
+    def __init__(self, input_size: int, hidden: int, n_out: int, gru: bool = True) -> None:
+        super().__init__()
+        self.gru = gru
+        self.cell = GRUCell(input_size, hidden) if gru else nn.Sequential(nn.Linear(input_size, hidden), nn.ReLU())
+        self.head = nn.Linear(hidden, n_out)
+
+    def forward(self, x: torch.Tensor, h: torch.Tensor | None = None):
+        if self.gru:
+            h_next = self.cell(x, h)
+            return self.head(h_next), h_next
+        return self.head(self.cell(x)), None

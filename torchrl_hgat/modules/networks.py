@@ -1,0 +1,223 @@
+"""The HGAT networks of the paper (Figure 3) as TensorDict modules: Q-network, actor and critic.
+
+Each network serves one agent group ``a`` (parameters shared by its agents, separate per group). It reads
+the keys of DESIGN.md Sec. 2 for any leading batch shape ``[*]``, any number of agents ``n_a`` and
+entities ``n_g``:
+
+- ``(g, "state")`` float ``[*, n_g, d_g]`` for ``a`` and its observation groups,
+- ``(a, "obs_mask", g)`` bool ``[*, n_a, n_g]``, ``(a, "comm_mask", a)`` bool ``[*, n_a, n_a]``,
+- ``(a, hidden_key)`` float ``[*, n_a, H]`` (zeros when absent) and ``"is_init"`` bool ``[*, 1]``
+  (worlds where it is True start from a zero state; see :mod:`torchrl_hgat.modules.recurrent`),
+
+and writes ``(a, out_key)`` ``[*, n_a, n_actions]`` and ``("next", a, hidden_key)`` ``[*, n_a, H]``.
+"""
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Mapping, Sequence
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torch import nn
+
+from .hgat import ATTN_IMPLS, CommunicationHGAT, GroupEncoders, ObservationHGAT, RecurrentUnit
+
+DTYPES = {"fp32": None, "bf16": torch.bfloat16}
+
+
+class HGATCore(nn.Module):
+    """Encoders -> observation HGAT -> communication HGAT (n_hops) -> concat(e', e'') -> recurrent unit.
+
+    Ablations (paper Table A1): ``obs_hgat=False`` uses the agent's own embedding as e' (no observation
+    layer, no encoders of other groups); ``comm=False`` drops the communication layers and e'';
+    ``gru=False`` puts Linear + ReLU in place of the GRU (no recurrent state).
+
+    ``forward(states {g: [B, n_g, d_g]}, obs_masks {g: [B, n_a, n_g]}, comm_mask [B, n_a, n_a],
+    h [B, n_a, H] | None)`` -> ``(out [B, n_a, n_out], h' [B, n_a, H] | None)``.
+    """
+
+    def __init__(
+        self,
+        group: str,
+        state_dims: Mapping[str, int],
+        obs_groups: Sequence[str],
+        n_out: int = 5,
+        hidden: int = 256,
+        heads: int = 4,
+        n_hops: int = 1,
+        obs_hgat: bool = True,
+        comm: bool = True,
+        gru: bool = True,
+        attn_impl: str = "sdpa",
+    ) -> None:
+        super().__init__()
+        self.group, self.hidden = group, hidden
+        self.obs_groups = list(obs_groups) if obs_hgat else []
+        encoded = [group] + [g for g in self.obs_groups if g != group]
+        missing = [g for g in encoded if g not in state_dims]
+        if missing:
+            raise ValueError(f"state_dims lacks the groups {missing}")
+        self.encoders = GroupEncoders({g: state_dims[g] for g in encoded}, hidden)
+        self.obs = ObservationHGAT(group, self.obs_groups, hidden, heads, attn_impl) if obs_hgat else None
+        self.comm = CommunicationHGAT(group, hidden, heads, n_hops, attn_impl) if comm else None
+        self.recurrent = RecurrentUnit(hidden * (2 if comm else 1), hidden, n_out, gru)
+
+    @property
+    def entity_groups(self) -> list[str]:
+        """The groups whose states the network reads."""
+        return list(self.encoders.encoders)
+
+    def forward(self, states, obs_masks, comm_mask, h=None, return_attention: bool = False):
+        emb = self.encoders(states)
+        attention = {}
+        if self.obs is None:
+            e1 = emb[self.group]
+        elif return_attention:
+            e1, attention["obs"] = self.obs(emb, obs_masks, True)
+        else:
+            e1 = self.obs(emb, obs_masks)
+        x = e1
+        if self.comm is not None:
+            if return_attention:
+                e2, attention["comm"] = self.comm(e1, comm_mask, True)
+            else:
+                e2 = self.comm(e1, comm_mask)
+            x = torch.cat([e1, e2], dim=-1)
+        batch, n_a = x.shape[:-2], x.shape[-2]
+        if self.recurrent.gru and h is None:
+            h = x.new_zeros(*batch, n_a, self.hidden)
+        out, h_next = self.recurrent(x.flatten(0, -2), None if h is None else h.flatten(0, -2))
+        out = out.unflatten(0, (*batch, n_a))
+        h_next = None if h_next is None else h_next.unflatten(0, (*batch, n_a))
+        if return_attention:
+            return out, h_next, attention
+        return out, h_next
+
+
+class _HGATModule(TensorDictModuleBase):
+    """TensorDict wrapper of :class:`HGATCore` for agent group ``group`` (see the module docstring)."""
+
+    out_name = "action_value"
+
+    def __init__(
+        self,
+        group: str,
+        state_dims: Mapping[str, int],
+        obs_groups: Sequence[str],
+        n_actions: int = 5,
+        hidden: int = 256,
+        heads: int = 4,
+        n_hops: int = 1,
+        obs_hgat: bool = True,
+        comm: bool = True,
+        gru: bool = True,
+        hidden_key: str = "hidden",
+        dtype: str = "fp32",
+        attn_impl: str = "sdpa",
+    ) -> None:
+        if dtype not in DTYPES:
+            raise ValueError(f"dtype must be one of {tuple(DTYPES)}, got {dtype!r}")
+        if attn_impl not in ATTN_IMPLS:
+            raise ValueError(f"attn_impl must be one of {ATTN_IMPLS}, got {attn_impl!r}")
+        core = HGATCore(group, state_dims, obs_groups, n_actions, hidden, heads, n_hops, obs_hgat, comm, gru,
+                        attn_impl)
+        in_keys = [(g, "state") for g in core.entity_groups]
+        in_keys += [(group, "obs_mask", g) for g in core.obs_groups]
+        if comm:
+            in_keys.append((group, "comm_mask", group))
+        out_keys = [(group, self.out_name)]
+        if gru:
+            in_keys += [(group, hidden_key), "is_init"]
+            out_keys.append(("next", group, hidden_key))
+        super().__init__()
+        self.in_keys, self.out_keys = in_keys, out_keys
+        self.core = core
+        self.group, self.n_actions, self.hidden, self.hidden_key = group, n_actions, hidden, hidden_key
+        self.dtype = dtype
+
+    @classmethod
+    def from_env(cls, env, group: str, **config):
+        """Build for agent group ``group`` from the env's specs (group names, state sizes, n_actions)."""
+        if group not in env.group_map:
+            raise ValueError(f"{group!r} is not an agent group of the env: {list(env.group_map)}")
+        obs_spec = env.full_observation_spec
+        obs_groups = list(obs_spec[(group, "obs_mask")].keys())
+        comm_groups = list(obs_spec[(group, "comm_mask")].keys())
+        if comm_groups != [group]:
+            raise ValueError(f"only communication inside the group is supported, got comm groups {comm_groups}")
+        state_dims = {g: obs_spec[(g, "state")].shape[-1] for g in [group, *obs_groups]}
+        n_actions = env.full_action_spec[(group, "action")].space.n
+        return cls(group, state_dims, obs_groups, n_actions=n_actions, **config)
+
+    @property
+    def gru(self) -> bool:
+        return self.core.recurrent.gru
+
+    def _autocast(self):
+        if DTYPES[self.dtype] is None:
+            return contextlib.nullcontext()
+        device = next(self.parameters()).device
+        return torch.autocast(device_type=device.type, dtype=DTYPES[self.dtype])
+
+    def _inputs(self, td: TensorDictBase):
+        a = self.group
+        states = {g: td.get((g, "state")) for g in self.core.entity_groups}
+        obs_masks = {g: td.get((a, "obs_mask", g)) for g in self.core.obs_groups}
+        comm_mask = td.get((a, "comm_mask", a)) if self.core.comm is not None else None
+        h = None
+        if self.gru:
+            h = td.get((a, self.hidden_key), None)
+            is_init = td.get("is_init", None)
+            if h is not None and is_init is not None:
+                h = h.masked_fill(is_init.unsqueeze(-1), 0.0)
+        return states, obs_masks, comm_mask, h
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        with self._autocast():
+            out, h_next = self.core(*self._inputs(tensordict))
+        state = tensordict.get((self.group, "state"))
+        batch, n_a = state.shape[:-2], state.shape[-2]
+        prefixes = [(self.group,)] + ([("next", self.group)] if self.gru else [])
+        for prefix in prefixes:
+            if tensordict.get(prefix, None) is None:
+                tensordict.set(prefix, TensorDict(batch_size=(*batch, n_a), device=tensordict.device))
+        tensordict.set((self.group, self.out_name), out.float())
+        if self.gru:
+            tensordict.set(("next", self.group, self.hidden_key), h_next.float())
+        return tensordict
+
+    def attention(self, tensordict: TensorDictBase) -> dict:
+        """Attention weights: ``{"obs": {g: [*, heads, n_a, n_g]}, "comm": [[*, heads, n_a, n_a] per hop]}``."""
+        with torch.no_grad(), self._autocast():
+            _, _, attention = self.core(*self._inputs(tensordict), return_attention=True)
+        obs = {g: w.float() for g, w in attention.get("obs", {}).items()}
+        return {"obs": obs, "comm": [w.float() for w in attention.get("comm", [])]}
+
+
+class HGATQNet(_HGATModule):
+    """HGAT-VB Q-network of one agent group: writes ``(a, "action_value")`` ``[*, n_a, n_actions]``.
+
+    Args: ``group``; ``state_dims {g: d_g}``; ``obs_groups`` (the keys of ``(a, "obs_mask")``);
+    ``n_actions=5``; ``hidden=256``; ``heads=4``; ``n_hops=1``; ablations ``obs_hgat``, ``comm``, ``gru``;
+    ``hidden_key="hidden"``; ``dtype="fp32"|"bf16"`` (CPU/GPU autocast, fp32 weights);
+    ``attn_impl="sdpa"|"manual"``. ``from_env(env, group=..., **config)`` reads the first four from specs.
+    """
+
+
+class HGATCritic(_HGATModule):
+    """HGAT-AC critic of one agent group: Q-values ``(a, "action_value")`` ``[*, n_a, n_actions]``.
+
+    Same arguments as :class:`HGATQNet`; give it its own ``hidden_key`` (e.g. ``"critic_hidden"``)
+    when it runs beside an actor.
+    """
+
+
+class HGATActor(_HGATModule):
+    """HGAT-AC actor of one agent group: writes ``(a, "logits")`` ``[*, n_a, n_actions]`` of pi.
+
+    Same arguments as :class:`HGATQNet`; give it its own ``hidden_key`` (e.g. ``"actor_hidden"``)
+    when it runs beside a critic.
+    """
+
+    out_name = "logits"
