@@ -1,0 +1,138 @@
+"""Configuration: one dataclass per component, combined into :class:`Config` and overridden by ``key=value``.
+
+Components (one file each): ``env`` (:mod:`.env`), ``algo`` (:mod:`.algo`), ``model`` (:mod:`.model`),
+``training`` (:mod:`.training`). ``env=NAME`` and ``algo=NAME`` pick the variant; every other override is
+``component.field=value`` (e.g. ``env.n_uavs=30 training.total_frames=200000 model.dtype=bf16``).
+Each field's help text is in its ``metadata["help"]``; ``torchrl-hgat train --help`` prints them all.
+"""
+from __future__ import annotations
+
+import copy
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, get_type_hints
+
+from .algo import ALGOS, HGATVBConfig
+from .env import ENVS, UAVReconConfig
+from .model import ModelConfig
+from .training import TrainingConfig
+
+__all__ = ["Config", "ConfigError", "parse_overrides", "describe", "to_dict", "from_dict"]
+
+
+class ConfigError(ValueError):
+    """A bad configuration key or value; the message names it and what is allowed."""
+
+
+@dataclass
+class Config:
+    """A whole run: the env, the algorithm, the network and the training schedule."""
+
+    env: Any = field(default_factory=UAVReconConfig)
+    algo: Any = field(default_factory=HGATVBConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    training: TrainingConfig = field(default_factory=TrainingConfig)
+
+
+def _coerce(text: str, typ, key: str):
+    """Parse ``text`` as type ``typ`` (bool, int, float, str or an optional of them) for ``key``."""
+    optional = getattr(typ, "__args__", None) and type(None) in typ.__args__
+    if optional:
+        if text.lower() in ("none", "null"):
+            return None
+        typ = next(t for t in typ.__args__ if t is not type(None))
+    if typ is bool:
+        if text.lower() in ("true", "1", "yes"):
+            return True
+        if text.lower() in ("false", "0", "no"):
+            return False
+        raise ConfigError(f"{key} must be true or false, got {text!r}")
+    try:
+        if typ is int:
+            return int(float(text)) if float(text).is_integer() else int(text)
+        if typ is float:
+            return float(text)
+    except ValueError:
+        raise ConfigError(f"{key} must be a {typ.__name__}, got {text!r}") from None
+    return text
+
+
+def _check_choices(cfg: Config) -> None:
+    for name in ("env", "algo", "model", "training"):
+        component = getattr(cfg, name)
+        for f in dataclasses.fields(component):
+            choices = f.metadata.get("choices")
+            value = getattr(component, f.name)
+            if choices and value not in choices:
+                raise ConfigError(f"{name}.{f.name} must be one of {tuple(choices)}, got {value!r}")
+
+
+def parse_overrides(overrides: list[str], base: Config | None = None) -> Config:
+    """A :class:`Config` from ``base`` (defaults when None) and ``["env=predator_prey", "model.hidden=64", ...]``.
+
+    Raises :class:`ConfigError` naming any unknown key, malformed item or bad value.
+    """
+    cfg = copy.deepcopy(base) if base is not None else Config()
+    pairs = []
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"override {item!r} is not of the form key=value")
+        key, value = item.split("=", 1)
+        pairs.append((key.strip(), value.strip()))
+    for key, value in pairs:  # variant switches first, so that their fields can be set after them
+        if key == "env":
+            if value not in ENVS:
+                raise ConfigError(f"env must be one of {tuple(ENVS)}, got {value!r}")
+            if type(cfg.env) is not ENVS[value]:
+                cfg.env = ENVS[value]()
+        elif key == "algo":
+            if value not in ALGOS:
+                raise ConfigError(f"algo must be one of {tuple(ALGOS)}, got {value!r}")
+            if type(cfg.algo) is not ALGOS[value]:
+                cfg.algo = ALGOS[value]()
+    for key, value in pairs:
+        if key in ("env", "algo"):
+            continue
+        if key.count(".") != 1:
+            raise ConfigError(f"unknown config key {key!r}: use component.field with component in "
+                              f"('env', 'algo', 'model', 'training')")
+        section, name = key.split(".")
+        if section not in ("env", "algo", "model", "training"):
+            raise ConfigError(f"unknown config section {section!r} in {key!r}: allowed 'env', 'algo', 'model', 'training'")
+        component = getattr(cfg, section)
+        if name == "name" and section in ("env", "algo"):
+            raise ConfigError(f"{key} cannot be set: choose the variant with {section}=NAME")
+        hints = get_type_hints(type(component))
+        if name not in hints:
+            allowed = ", ".join(f.name for f in dataclasses.fields(component))
+            raise ConfigError(f"unknown config key {key!r} for {type(component).__name__}; allowed: {allowed}")
+        setattr(component, name, _coerce(value, hints[name], key))
+    _check_choices(cfg)
+    return cfg
+
+
+def to_dict(cfg: Config) -> dict:
+    """Plain dict of the config, with the variant names under ``env.name`` / ``algo.name``."""
+    return {name: dataclasses.asdict(getattr(cfg, name)) for name in ("env", "algo", "model", "training")}
+
+
+def from_dict(data: dict) -> Config:
+    """Inverse of :func:`to_dict`."""
+    env = ENVS[data["env"]["name"]](**data["env"])
+    algo = ALGOS[data["algo"]["name"]](**data["algo"])
+    return Config(env=env, algo=algo, model=ModelConfig(**data["model"]), training=TrainingConfig(**data["training"]))
+
+
+def describe() -> str:
+    """Every component's fields with type, default and help, for ``--help``."""
+    lines = ["Variants: env=" + "|".join(ENVS) + "   algo=" + "|".join(ALGOS)]
+    sections = [("env", cls) for cls in ENVS.values()] + [("algo", cls) for cls in ALGOS.values()]
+    sections += [("model", ModelConfig), ("training", TrainingConfig)]
+    for section, cls in sections:
+        lines.append(f"\n[{section}] {cls.__name__}: {cls.__doc__.strip().splitlines()[0]}")
+        for f in dataclasses.fields(cls):
+            if f.name == "name":
+                continue
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            lines.append(f"  {section}.{f.name} = {default!r}  — {f.metadata.get('help', '')}")
+    return "\n".join(lines)

@@ -1,0 +1,26 @@
+"""Model component: the HGAT network of DESIGN.md §5 (defaults = paper Sec. 6.1)."""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+
+def _f(default, help: str, **meta):
+    return field(default=default, metadata={"help": help, **meta})
+
+
+@dataclass
+class ModelConfig:
+    """HGAT encoder, observation and communication attention, GRU core."""
+
+    hidden: int = _f(256, "width of the encoders, attention, GRU and FC layers")
+    heads: int = _f(4, "attention heads per HGAT layer")
+    n_hops: int = _f(1, "stacked communication layers (message hops)")
+    obs_hgat: bool = _f(True, "ablation: False replaces the observation HGAT with the agent's own embedding")
+    comm: bool = _f(True, "ablation: False removes communication")
+    gru: bool = _f(True, "ablation: False replaces the GRU with an FC layer")
+    dtype: str = _f("fp32", "compute dtype: bf16 runs under CPU autocast with fp32 weights", choices=("fp32", "bf16"))
+    attn_impl: str = _f("sdpa", "masked attention kernel", choices=("sdpa", "manual"))
+
+    def kwargs(self) -> dict:
+        """Keyword arguments of :class:`~torchrl_hgat.modules.HGATQNet` and friends."""
+        return asdict(self)

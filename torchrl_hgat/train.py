@@ -1,0 +1,271 @@
+"""HGAT-VB training, top to bottom: env -> networks -> policy -> collector -> replay -> losses -> updates.
+
+One learner per agent group (UAV recon: ``uav``; predator–prey: ``predator`` and ``prey``), each with its
+own network, loss, target updater and optimiser; all share one collector and one replay buffer of whole
+world transitions, from which each group samples its own minibatches. The GRU state before and after each
+step is stored with the transition and the loss trains one step from it (the authors' recipe).
+
+Schedule, in frames (a frame = one world-step, every agent of that world): collect
+``training.frames_per_batch`` frames, then ``training.updates_per_batch`` updates per group on minibatches of
+``training.batch_size`` transitions, after ``training.warmup_frames``. Epsilon stays at ``algo.eps_init`` for
+``algo.eps_hold_frames``, then falls linearly to ``algo.eps_end`` over ``algo.eps_decay_frames``.
+"""
+from __future__ import annotations
+
+import json
+import platform
+import random
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torchrl
+from tensordict.nn import TensorDictSequential
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import Compose, RewardSum, TransformedEnv
+from torchrl.objectives import HardUpdate
+from torchrl.record.loggers import get_logger
+
+from .checkpoint import load_checkpoint, save_checkpoint
+from .config import Config, from_dict, to_dict
+from .modules import HGATQNet, egreedy_policy, make_recurrent_transform
+from .objectives import RecurrentDQNLoss
+
+
+def versions() -> dict:
+    """Versions and machine, recorded with every result."""
+    import tensordict
+
+    return {"torch": torch.__version__, "torchrl": torchrl.__version__, "tensordict": tensordict.__version__,
+            "python": platform.python_version(), "machine": platform.machine(),
+            "cores": torch.get_num_threads()}
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+# ------------------------------------------------------------------------------------------ building blocks
+def build_networks(cfg: Config, env, groups=None) -> dict[str, HGATQNet]:
+    """One Q-network per agent group (``groups`` or all of ``env.group_map``), shapes read from the env."""
+    groups = list(env.group_map) if groups is None else list(groups)
+    return {g: HGATQNet.from_env(env, group=g, **cfg.model.kwargs()).to(cfg.training.device) for g in groups}
+
+
+def make_env(cfg: Config, nets: dict, num_envs: int | None = None, seed: int | None = None):
+    """The configured env with episode-return bookkeeping and the networks' recurrent state."""
+    base = cfg.env.make(num_envs=num_envs, seed=seed, device=cfg.training.device)
+    groups = list(base.group_map)
+    transforms = [RewardSum(in_keys=[(g, "reward") for g in groups], out_keys=[(g, "episode_reward") for g in groups])]
+    recurrent = [n for n in nets.values() if n.gru]
+    if recurrent:
+        transforms.append(make_recurrent_transform(base, *recurrent))
+    return TransformedEnv(base, Compose(*transforms))
+
+
+def make_policy(nets: dict, eps: float) -> TensorDictSequential:
+    """Epsilon-greedy over every group's Q-values; ``set_epsilon(policy, e)`` changes epsilon."""
+    return TensorDictSequential(*[egreedy_policy(net, eps_init=eps) for net in nets.values()])
+
+
+def set_epsilon(policy: TensorDictSequential, eps: float) -> None:
+    for group_policy in policy:
+        group_policy[-1].eps.fill_(eps)
+
+
+def epsilon_at(cfg: Config, frames: int) -> float:
+    a = cfg.algo
+    progress = min(max(frames - a.eps_hold_frames, 0) / max(a.eps_decay_frames, 1), 1.0)
+    return a.eps_init + (a.eps_end - a.eps_init) * progress
+
+
+@dataclass
+class Learner:
+    """What trains one agent group."""
+
+    net: HGATQNet
+    loss: RecurrentDQNLoss
+    updater: HardUpdate
+    optimizer: torch.optim.Optimizer
+
+
+def build_learners(cfg: Config, nets: dict) -> dict[str, Learner]:
+    learners = {}
+    for g, net in nets.items():
+        loss = RecurrentDQNLoss(net, gamma=cfg.algo.gamma, double_dqn=cfg.algo.double_dqn,
+                                loss_function=cfg.algo.loss_function)
+        updater = HardUpdate(loss, value_network_update_interval=cfg.algo.target_update_interval)
+        optimizer = torch.optim.Adam(loss.value_network_params.values(True, True), lr=cfg.training.lr)
+        learners[g] = Learner(net, loss, updater, optimizer)
+    return learners
+
+
+def check_schedule(cfg: Config) -> None:
+    t = cfg.training
+    if t.frames_per_batch % cfg.env.num_envs:
+        raise ValueError(f"training.frames_per_batch ({t.frames_per_batch}) must be a multiple of env.num_envs "
+                         f"({cfg.env.num_envs})")
+    for key in ("total_frames", "frames_per_batch", "batch_size", "buffer_size"):
+        if getattr(t, key) < 1:
+            raise ValueError(f"training.{key} must be >= 1, got {getattr(t, key)}")
+    if not 0 <= cfg.algo.eps_end <= 1 or not 0 <= cfg.algo.eps_init <= 1:
+        raise ValueError("algo.eps_init and algo.eps_end must lie in [0, 1]")
+
+
+# --------------------------------------------------------------------------------------------- the run
+def update(learners: dict, buffer, cfg: Config) -> dict:
+    """One gradient step per group on its own minibatch; returns the mean loss terms per group."""
+    logs = {}
+    for g, ln in learners.items():
+        batch = buffer.sample()
+        if cfg.training.reward_scale != 1.0:
+            batch.set(("next", g, "reward"), batch.get(("next", g, "reward")) * cfg.training.reward_scale)
+        out = ln.loss(batch)
+        ln.optimizer.zero_grad(set_to_none=True)
+        out["loss_qvalue"].backward()
+        if cfg.training.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(ln.loss.value_network_params.values(True, True), cfg.training.grad_clip)
+        ln.optimizer.step()
+        ln.updater.step()
+        logs[g] = {k: v.item() for k, v in out.items()}
+    return logs
+
+
+def episode_stats(data, groups) -> dict:
+    """Means over the episodes that ended in a collector batch: metrics and each group's mean return."""
+    done = data.get(("next", "done")).squeeze(-1)
+    if not bool(done.any()):
+        return {}
+    stats = {f"episode/{k}": v[done].mean().item() for k, v in data.get(("next", "metrics")).items()}
+    for g in groups:
+        stats[f"episode/{g}_return"] = data.get(("next", g, "episode_reward"))[done].mean().item()
+    stats["episode/count"] = int(done.sum())
+    return stats
+
+
+def train(cfg: Config) -> dict:
+    """Run the configured training; returns a summary (paths, counters, final evaluation)."""
+    check_schedule(cfg)
+    state = None
+    if cfg.training.resume:
+        state = load_checkpoint(cfg.training.resume)
+        resumed = from_dict(state["config"])
+        resumed.training.total_frames = cfg.training.total_frames
+        resumed.training.resume = cfg.training.resume
+        cfg = resumed
+    t = cfg.training
+    if t.threads:
+        torch.set_num_threads(t.threads)
+    seed_everything(t.seed)
+    out_dir = Path(t.out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    probe = cfg.env.make(num_envs=1, seed=t.seed)
+    nets = build_networks(cfg, probe)
+    learners = build_learners(cfg, nets)
+    counters = {"frames": 0, "updates": 0, "iterations": 0, "episodes": 0, "train_seconds": 0.0}
+    if state is not None:
+        for g, ln in learners.items():
+            ln.loss.load_state_dict(state["losses"][g])
+            ln.optimizer.load_state_dict(state["optimizers"][g])
+        counters.update(state["counters"])
+        torch.set_rng_state(state["rng"]["torch"])
+        np.random.set_state(state["rng"]["numpy"])
+        random.setstate(state["rng"]["python"])
+
+    env = make_env(cfg, nets, seed=t.seed + counters["iterations"])
+    policy = make_policy(nets, epsilon_at(cfg, counters["frames"]))
+    remaining = t.total_frames - counters["frames"]
+    if remaining <= 0:
+        raise ValueError(f"training.total_frames ({t.total_frames}) is already reached by the checkpoint "
+                         f"({counters['frames']} frames): raise it to continue")
+    collector = Collector(env, policy, frames_per_batch=t.frames_per_batch, total_frames=remaining)
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(t.buffer_size, device=t.device), batch_size=t.batch_size)
+    groups = list(nets)
+    drop = [(g, k) for g in groups for k in ("action_value", "chosen_action_value", "episode_reward")]
+    drop += [("next", g, "episode_reward") for g in groups] + [("next", "metrics"), "metrics", "collector"]
+
+    logger = None
+    if t.logger != "none":
+        exp_name = out_dir.name
+        logger = get_logger(t.logger, logger_name=str(out_dir / "logs"), experiment_name=exp_name,
+                            state_dict=state.get("logger") if state else None,
+                            wandb_kwargs={"mode": "offline", "project": "torchrl_hgat", "dir": str(out_dir)})
+        if state is None:
+            logger.log_hparams(to_dict(cfg))
+
+    def checkpoint(name: str = "checkpoint.pt") -> Path:
+        return save_checkpoint(out_dir / name, {
+            "config": to_dict(cfg), "counters": dict(counters), "epsilon": epsilon_at(cfg, counters["frames"]),
+            "networks": {g: ln.net.state_dict() for g, ln in learners.items()},
+            "losses": {g: ln.loss.state_dict() for g, ln in learners.items()},
+            "optimizers": {g: ln.optimizer.state_dict() for g, ln in learners.items()},
+            "rng": {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()},
+            "logger": logger.state_dict() if logger is not None and hasattr(logger, "state_dict") else None,
+            "versions": versions()})
+
+    history = []
+    bar = None
+    if t.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=t.total_frames, initial=counters["frames"], unit="frame", dynamic_ncols=True,
+                   file=sys.stdout)
+    previous_handler = signal.getsignal(signal.SIGTERM)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)  # a kill writes a checkpoint too
+    start = time.time() - counters["train_seconds"]
+    try:
+        for data in collector:
+            counters["frames"] += data.numel()
+            counters["iterations"] += 1
+            stats = episode_stats(data, groups)
+            counters["episodes"] += stats.get("episode/count", 0)
+            buffer.extend(data.exclude(*drop).reshape(-1))
+            losses = {}
+            if counters["frames"] >= t.warmup_frames:
+                for _ in range(t.updates_per_batch):
+                    losses = update(learners, buffer, cfg)
+                    counters["updates"] += 1
+            eps = epsilon_at(cfg, counters["frames"])
+            set_epsilon(policy, eps)
+            counters["train_seconds"] = time.time() - start
+
+            row = {"frames": counters["frames"], "updates": counters["updates"], "seconds": counters["train_seconds"],
+                   "epsilon": eps, "frames_per_second": counters["frames"] / max(counters["train_seconds"], 1e-9),
+                   **stats, **{f"train/{g}_{k}": v for g, d in losses.items() for k, v in d.items()}}
+            history.append(row)
+            if logger is not None and counters["iterations"] % t.log_every == 0:
+                for key, value in row.items():
+                    logger.log_scalar(key, value, step=counters["frames"])
+            if bar is not None:
+                bar.update(data.numel())
+                shown = {k.split("/")[-1]: f"{v:.3g}" for k, v in row.items()
+                         if k.startswith("episode/") and k != "episode/count"}
+                bar.set_postfix(shown | {"eps": f"{eps:.2f}"}, refresh=False)
+            if t.checkpoint_every and counters["iterations"] % t.checkpoint_every == 0:
+                checkpoint()
+    except KeyboardInterrupt:
+        path = checkpoint()
+        print(f"\ninterrupted: checkpoint written to {path}", file=sys.stderr)
+        raise
+    finally:
+        signal.signal(signal.SIGTERM, previous_handler)
+        collector.shutdown()
+        if bar is not None:
+            bar.close()
+    final = checkpoint()
+    history_path = out_dir / "history.jsonl"
+    with open(history_path, "a" if state is not None else "w") as f:
+        for row in history:
+            f.write(json.dumps(row) + "\n")
+    summary = {"checkpoint": str(final), "history": str(history_path), "counters": counters, "versions": versions(),
+               "config": to_dict(cfg)}
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
