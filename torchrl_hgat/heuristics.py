@@ -48,6 +48,13 @@ def _cap(x: torch.Tensor, max_norm: float) -> torch.Tensor:
     return x * torch.clamp(max_norm / n.clamp_min(_EPS), max=1.0)
 
 
+def _sq_dist(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """``[..., n, m]`` squared distances of positions a ``[..., n, 2]``, b ``[..., m, 2]`` (exact, as the envs)."""
+    dx = a[..., 0].unsqueeze(-1) - b[..., 0].unsqueeze(-2)
+    dy = a[..., 1].unsqueeze(-1) - b[..., 1].unsqueeze(-2)
+    return dx * dx + dy * dy
+
+
 def _wall_push(pos: torch.Tensor, area_size: float, margin: float) -> torch.Tensor:
     """``[..., 2]`` push away from walls, growing linearly from 0 at ``margin`` to 1 at the wall."""
     low = torch.clamp((margin - pos) / margin, min=0.0)
@@ -124,8 +131,8 @@ class GreedyCoveragePolicy(TensorDictModuleBase):
         eye = torch.eye(n_agents, dtype=torch.bool, device=pos.device)
         hears = tensordict.get((g, "comm_mask", g)) & ~eye                  # [B, N, N]
 
-        d = torch.cdist(pos, poi)                                           # [B, N, n]
-        covers = d < self.recon_range
+        d = _sq_dist(pos, poi)                                              # [B, N, n]
+        covers = d < self.recon_range ** 2
         # claimed[b,i,k]: some neighbour j of i covers k and is closer to it than i
         closer = covers.unsqueeze(-3) & (d.unsqueeze(-3) < d.unsqueeze(-2))  # [B, i, j, n]
         claimed = (closer & hears.unsqueeze(-1)).any(-2)                    # [B, N, n]
@@ -187,7 +194,7 @@ class ChaseNearestPredator(TensorDictModuleBase):
         prey = tensordict.get((t, "state"))
         aim = prey[..., :2] + self.lead * self.dt * prey[..., 2:4]          # [B, Nq, 2]
         sees = tensordict.get((g, "obs_mask", t))                           # [B, Np, Nq]
-        d = torch.cdist(pos, prey[..., :2]).masked_fill(~sees, float("inf"))
+        d = _sq_dist(pos, prey[..., :2]).masked_fill(~sees, float("inf"))
         nearest = d.argmin(-1)                                              # [B, Np]
         target = torch.gather(aim, -2, nearest.unsqueeze(-1).expand(*nearest.shape, 2))
         chase = self.max_speed * _unit(target - pos)
@@ -233,7 +240,7 @@ class FleeNearestPrey(TensorDictModuleBase):
         pos, vel = state[..., :2], state[..., 2:4]                          # [B, Nq, 2]
         threat = tensordict.get((t, "state"))[..., :2]                      # [B, Np, 2]
         sees = tensordict.get((g, "obs_mask", t))                           # [B, Nq, Np]
-        d = torch.cdist(pos, threat).masked_fill(~sees, float("inf"))
+        d = _sq_dist(pos, threat).masked_fill(~sees, float("inf"))
         nearest = d.argmin(-1)
         danger = torch.gather(threat, -2, nearest.unsqueeze(-1).expand(*nearest.shape, 2))
         away = _unit(pos - danger)
