@@ -211,7 +211,8 @@ def train(cfg: Config) -> dict:
             "logger": logger.state_dict() if logger is not None and hasattr(logger, "state_dict") else None,
             "versions": versions()})
 
-    history = []
+    history_path = out_dir / "history.jsonl"
+    history = open(history_path, "a" if state is not None else "w")
     bar = None
     if t.progress:
         from tqdm import tqdm
@@ -240,7 +241,8 @@ def train(cfg: Config) -> dict:
             row = {"frames": counters["frames"], "updates": counters["updates"], "seconds": counters["train_seconds"],
                    "epsilon": eps, "frames_per_second": counters["frames"] / max(counters["train_seconds"], 1e-9),
                    **stats, **{f"train/{g}_{k}": v for g, d in losses.items() for k, v in d.items()}}
-            history.append(row)
+            history.write(json.dumps(row) + "\n")
+            history.flush()
             if logger is not None and counters["iterations"] % t.log_every == 0:
                 for key, value in row.items():
                     logger.log_scalar(key, value, step=counters["frames"])
@@ -258,13 +260,10 @@ def train(cfg: Config) -> dict:
     finally:
         signal.signal(signal.SIGTERM, previous_handler)
         collector.shutdown()
+        history.close()
         if bar is not None:
             bar.close()
     final = checkpoint()
-    history_path = out_dir / "history.jsonl"
-    with open(history_path, "a" if state is not None else "w") as f:
-        for row in history:
-            f.write(json.dumps(row) + "\n")
     summary = {"checkpoint": str(final), "history": str(history_path), "counters": counters, "versions": versions(),
                "config": to_dict(cfg)}
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
