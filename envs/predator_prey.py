@@ -70,6 +70,12 @@ class PredatorPreyEnv(EnvBase):
         return {"predator": [f"predator_{i}" for i in range(self.n_predators)],
                 "prey": [f"prey_{i}" for i in range(self.n_prey)]}
 
+    def state_scale(self) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """``{group: (loc, scale)}`` that map each group's state to about [-1, 1] (centre, half side, max speed)."""
+        half = self.area_size / 2
+        return {g: (torch.tensor([half, half, 0.0, 0.0]), torch.tensor([half, half, v, v]))
+                for g, v in (("predator", self.predator_max_speed), ("prey", self.prey_max_speed))}
+
     def _make_specs(self) -> None:
         B, P, Q, dev = self.num_envs, self.n_predators, self.n_prey, self.device
         sizes = {"predator": P, "prey": Q}

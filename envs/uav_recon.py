@@ -80,6 +80,12 @@ class UAVReconEnv(EnvBase):
         """TorchRL's group map: the agent group ``uav`` and its agents' names."""
         return {"uav": [f"uav_{i}" for i in range(self.n_uavs)]}
 
+    def state_scale(self) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """``{group: (loc, scale)}`` that map each group's state to about [-1, 1] (centre, half side, max speed)."""
+        half = self.area_size / 2
+        return {"uav": (torch.tensor([half, half, 0.0, 0.0]), torch.tensor([half, half, self.max_speed, self.max_speed])),
+                "poi": (torch.tensor([half, half]), torch.tensor([half, half]))}
+
     def _make_specs(self) -> None:
         B, N, n, dev = self.num_envs, self.n_uavs, self.n_pois, self.device
         self.observation_spec = Composite(
