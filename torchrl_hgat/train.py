@@ -256,6 +256,8 @@ def train(cfg: Config) -> dict:
                 bar.set_postfix(shown | {"eps": f"{eps:.2f}"}, refresh=False)
             if t.checkpoint_every and counters["iterations"] % t.checkpoint_every == 0:
                 checkpoint()
+            if t.time_limit_minutes and counters["train_seconds"] >= 60 * t.time_limit_minutes:
+                break
     except KeyboardInterrupt:
         path = checkpoint()
         print(f"\ninterrupted: checkpoint written to {path}", file=sys.stderr)

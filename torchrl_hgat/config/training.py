@@ -13,6 +13,7 @@ class TrainingConfig:
     """Collection and update schedule (a frame = one world-step, holding every agent of that world)."""
 
     total_frames: int = _f(200_000, "frames to collect in the whole run")
+    time_limit_minutes: float = _f(0.0, "stop (with a final checkpoint) after this much training time; 0: no limit")
     frames_per_batch: int = _f(3200, "frames per collector batch (a multiple of env.num_envs)")
     updates_per_batch: int = _f(32, "gradient updates after each collector batch")
     batch_size: int = _f(128, "transitions per minibatch (paper: 128)")
