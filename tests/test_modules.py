@@ -25,6 +25,7 @@ from torchrl_hgat.modules import (
     make_recurrent_transform,
     masked_attention,
 )
+from torchrl_hgat.modules.hgat import observed_only, resolve_impl
 from torchrl_hgat.modules.plotting import plot_attention
 
 H = 16  # small hidden size keeps the file fast; the maths does not depend on it
@@ -116,7 +117,7 @@ def random_masks(B, n_a, n_l, seed):
     return m
 
 
-@pytest.mark.parametrize("impl", ["manual", "sdpa"])
+@pytest.mark.parametrize("impl", ["manual", "sdpa", "auto"])
 def test_layer_equals_loop_reference(impl):
     torch.manual_seed(1)
     layer = HGATLayer(6, {"uav": 5, "poi": 3}, hidden=H, heads=4, attn_impl=impl).double()
@@ -141,12 +142,29 @@ def test_network_equals_loop_reference():
     states = {g: td[g, "state"] for g in ("uav", "poi")}
     obs_masks = {g: td["uav", "obs_mask", g] for g in ("uav", "poi")}
     obs_masks["poi"][0, 1] = False
+    obs_masks["poi"][0, :, 2] = False  # PoIs nobody observes: the fast path drops them, padded per world
+    obs_masks["poi"][1, :, :4] = False
     comm = td["uav", "comm_mask", "uav"]
     h = torch.randn(2, 4, H, dtype=torch.float64)
     out, h_next = core(states, obs_masks, comm, h)
     ref_out, ref_h = ref_core(core, states, obs_masks, comm, h)
     torch.testing.assert_close(out, ref_out, atol=1e-5, rtol=0)
     torch.testing.assert_close(h_next, ref_h, atol=1e-5, rtol=0)
+    unpruned, _, _ = core(states, obs_masks, comm, h, return_attention=True)
+    torch.testing.assert_close(unpruned, out, atol=1e-10, rtol=0)
+
+
+def test_observed_only_keeps_exactly_the_observed_entities():
+    states = torch.arange(2 * 5 * 2, dtype=torch.float32).view(2, 5, 2)
+    mask = torch.zeros(2, 3, 5, dtype=torch.bool)
+    mask[0, 0, 3] = mask[0, 2, 1] = mask[1, 1, 4] = True
+    kept, kept_mask = observed_only(states, mask)
+    assert kept.shape == (2, 2, 2) and kept_mask.shape == (2, 3, 2)
+    assert torch.equal(kept[0], states[0, [1, 3]]) and torch.equal(kept[1, 0], states[1, 4])
+    assert torch.equal(kept_mask[0], mask[0][:, [1, 3]]) and kept_mask[1].sum() == 1
+    full = torch.ones(2, 3, 5, dtype=torch.bool)
+    assert observed_only(states, full)[0] is states
+    assert observed_only(states, torch.zeros(2, 3, 5, dtype=torch.bool))[0].shape == (2, 1, 2)
 
 
 def test_gru_cell_matches_torch():
@@ -164,7 +182,16 @@ def test_sdpa_equals_manual_attention_with_empty_rows():
     mask[1] = False
     manual, sdpa = masked_attention(q, k, v, mask, "manual"), masked_attention(q, k, v, mask, "sdpa")
     torch.testing.assert_close(sdpa, manual, atol=1e-5, rtol=0)
+    torch.testing.assert_close(masked_attention(q, k, v, mask), manual, atol=1e-5, rtol=0)
     assert (sdpa[1] == 0).all() and (sdpa[0, :, 0] == 0).all()
+
+
+def test_auto_attention_picks_the_hand_written_one_only_for_bf16_training_on_cpu():
+    q = torch.randn(1, 1, 2, 4)
+    assert resolve_impl("auto", q) == "sdpa"
+    assert resolve_impl("auto", q.bfloat16()) == "sdpa"
+    assert resolve_impl("auto", q.bfloat16().requires_grad_()) == "manual"
+    assert resolve_impl("sdpa", q.bfloat16().requires_grad_()) == "sdpa"
 
 
 # ---------------------------------------------------------------------------- behavioural properties
@@ -239,7 +266,7 @@ def test_permuting_agents_permutes_outputs_and_permuting_pois_changes_nothing():
 
 
 @pytest.mark.parametrize("dtype", ["fp32", "bf16"])
-@pytest.mark.parametrize("impl", ["manual", "sdpa"])
+@pytest.mark.parametrize("impl", ["manual", "sdpa", "auto"])
 def test_all_false_rows_give_finite_outputs_and_gradients(dtype, impl):
     net = qnet(dtype=dtype, attn_impl=impl)
     td = uav_td(B=2, N=5, n=7, seed=4, hidden=torch.randn(2, 5, H))

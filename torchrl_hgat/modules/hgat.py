@@ -12,19 +12,31 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-ATTN_IMPLS = ("manual", "sdpa")
+ATTN_IMPLS = ("auto", "manual", "sdpa")
+
+
+def resolve_impl(impl: str, q: torch.Tensor) -> str:
+    """``"auto"``: the hand-written attention for bf16 on the CPU when gradients flow, SDPA otherwise.
+
+    (benchmarks/model_throughput.py: on this CPU SDPA is faster in fp32 and in bf16 inference, but its
+    bf16 backward is several times slower than the hand-written one.)
+    """
+    if impl != "auto":
+        return impl
+    slow_sdpa = q.device.type == "cpu" and q.dtype == torch.bfloat16 and q.requires_grad
+    return "manual" if slow_sdpa else "sdpa"
 
 
 def masked_attention(
-    q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor, impl: str = "sdpa"
+    q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor, impl: str = "auto"
 ) -> torch.Tensor:
     """Scaled dot-product attention with a boolean mask; all-False rows give zeros.
 
     q ``[B, h, n_a, d]``, k and v ``[B, h, n_l, d]``, mask bool ``[B, n_a, n_l]`` -> ``[B, h, n_a, d]``.
     ``impl="manual"`` is the hand-written version, ``"sdpa"`` calls
-    ``torch.nn.functional.scaled_dot_product_attention``.
+    ``torch.nn.functional.scaled_dot_product_attention``, ``"auto"`` picks by :func:`resolve_impl`.
     """
-    if impl == "sdpa":
+    if resolve_impl(impl, q) == "sdpa":
         return F.scaled_dot_product_attention(q, k, v, attn_mask=mask.unsqueeze(-3))
     return attention_weights(q, k, mask) @ v
 
@@ -35,6 +47,23 @@ def attention_weights(q: torch.Tensor, k: torch.Tensor, mask: torch.Tensor) -> t
     m = mask.unsqueeze(-3)
     scores = scores.masked_fill(~m, torch.finfo(scores.dtype).min)
     return torch.softmax(scores, dim=-1) * m
+
+
+def observed_only(senders: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Drop the entities that no receiver of their world observes (they cannot change any output).
+
+    senders ``[*, n_l, D]`` (e.g. states), mask ``[*, n_a, n_l]`` -> ``[*, k, D]``, ``[*, n_a, k]`` with k the
+    largest number of observed entities in a world (>= 1); worlds with fewer are padded with unobserved
+    ones. Returns the inputs unchanged when every entity is needed.
+    """
+    seen = mask.any(-2)
+    k = max(int(seen.sum(-1).max()), 1)
+    if k == senders.shape[-2]:
+        return senders, mask
+    idx = torch.argsort((~seen).to(torch.uint8), dim=-1, stable=True)[..., :k]
+    senders = senders.gather(-2, idx.unsqueeze(-1).expand(*idx.shape, senders.shape[-1]))
+    mask = mask.gather(-1, idx.unsqueeze(-2).expand(*mask.shape[:-1], k))
+    return senders, mask
 
 
 class HGATLayer(nn.Module):
@@ -50,7 +79,7 @@ class HGATLayer(nn.Module):
         sender_dims: ``{group: embedding size}`` of the sending groups, in concatenation order.
         hidden: H, the output size and the size of each group's concatenated heads.
         heads: number of attention heads (H must be divisible by it).
-        attn_impl: ``"manual"`` or ``"sdpa"`` (see :func:`masked_attention`).
+        attn_impl: ``"auto"``, ``"manual"`` or ``"sdpa"`` (see :func:`masked_attention`).
     """
 
     def __init__(
@@ -59,7 +88,7 @@ class HGATLayer(nn.Module):
         sender_dims: Mapping[str, int],
         hidden: int = 256,
         heads: int = 4,
-        attn_impl: str = "sdpa",
+        attn_impl: str = "auto",
     ) -> None:
         super().__init__()
         if hidden % heads:
@@ -96,14 +125,15 @@ class HGATLayer(nn.Module):
         queries = self.query(query).chunk(len(self.groups), dim=-1)
         outs, weights = [], {}
         for g, q in zip(self.groups, queries):
+            mask = masks[g]
             k, v = self.key_value[g](senders[g]).chunk(2, dim=-1)
             q, k, v = self._split_heads(q), self._split_heads(k), self._split_heads(v)
             if return_weights:
-                w = attention_weights(q, k, masks[g])
+                w = attention_weights(q, k, mask)
                 weights[g] = w
                 o = w @ v
             else:
-                o = masked_attention(q, k, v, masks[g], self.attn_impl)
+                o = masked_attention(q, k, v, mask, self.attn_impl)
             outs.append(o.transpose(-2, -3).flatten(-2))
         out = self.f_g(torch.cat(outs, dim=-1))
         return (out, weights) if return_weights else out
@@ -130,7 +160,7 @@ class ObservationHGAT(nn.Module):
     """
 
     def __init__(
-        self, group: str, obs_groups: Sequence[str], hidden: int = 256, heads: int = 4, attn_impl: str = "sdpa"
+        self, group: str, obs_groups: Sequence[str], hidden: int = 256, heads: int = 4, attn_impl: str = "auto"
     ) -> None:
         super().__init__()
         self.group = group
@@ -149,7 +179,7 @@ class CommunicationHGAT(nn.Module):
     """
 
     def __init__(
-        self, group: str, hidden: int = 256, heads: int = 4, n_hops: int = 1, attn_impl: str = "sdpa"
+        self, group: str, hidden: int = 256, heads: int = 4, n_hops: int = 1, attn_impl: str = "auto"
     ) -> None:
         super().__init__()
         if n_hops < 1:

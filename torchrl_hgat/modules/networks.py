@@ -21,7 +21,7 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
-from .hgat import ATTN_IMPLS, CommunicationHGAT, GroupEncoders, ObservationHGAT, RecurrentUnit
+from .hgat import ATTN_IMPLS, CommunicationHGAT, GroupEncoders, ObservationHGAT, RecurrentUnit, observed_only
 
 DTYPES = {"fp32": None, "bf16": torch.bfloat16}
 
@@ -29,6 +29,8 @@ DTYPES = {"fp32": None, "bf16": torch.bfloat16}
 class HGATCore(nn.Module):
     """Encoders -> observation HGAT -> communication HGAT (n_hops) -> concat(e', e'') -> recurrent unit.
 
+    Entities of the other groups that no agent of a world observes are dropped before encoding (the
+    output does not depend on them), so the keys and values are computed once per observed entity.
     Ablations (paper Table A1): ``obs_hgat=False`` uses the agent's own embedding as e' (no observation
     layer, no encoders of other groups); ``comm=False`` drops the communication layers and e'';
     ``gru=False`` puts Linear + ReLU in place of the GRU (no recurrent state).
@@ -49,7 +51,7 @@ class HGATCore(nn.Module):
         obs_hgat: bool = True,
         comm: bool = True,
         gru: bool = True,
-        attn_impl: str = "sdpa",
+        attn_impl: str = "auto",
     ) -> None:
         super().__init__()
         self.group, self.hidden = group, hidden
@@ -69,6 +71,11 @@ class HGATCore(nn.Module):
         return list(self.encoders.encoders)
 
     def forward(self, states, obs_masks, comm_mask, h=None, return_attention: bool = False):
+        if not return_attention:  # skip the entities of other groups that nobody observes
+            states, obs_masks = dict(states), dict(obs_masks)
+            for g in self.obs_groups:
+                if g != self.group:
+                    states[g], obs_masks[g] = observed_only(states[g], obs_masks[g])
         emb = self.encoders(states)
         attention = {}
         if self.obs is None:
@@ -114,7 +121,7 @@ class _HGATModule(TensorDictModuleBase):
         gru: bool = True,
         hidden_key: str = "hidden",
         dtype: str = "fp32",
-        attn_impl: str = "sdpa",
+        attn_impl: str = "auto",
     ) -> None:
         if dtype not in DTYPES:
             raise ValueError(f"dtype must be one of {tuple(DTYPES)}, got {dtype!r}")
@@ -201,7 +208,7 @@ class HGATQNet(_HGATModule):
     Args: ``group``; ``state_dims {g: d_g}``; ``obs_groups`` (the keys of ``(a, "obs_mask")``);
     ``n_actions=5``; ``hidden=256``; ``heads=4``; ``n_hops=1``; ablations ``obs_hgat``, ``comm``, ``gru``;
     ``hidden_key="hidden"``; ``dtype="fp32"|"bf16"`` (CPU/GPU autocast, fp32 weights);
-    ``attn_impl="sdpa"|"manual"``. ``from_env(env, group=..., **config)`` reads the first four from specs.
+    ``attn_impl="auto"|"manual"|"sdpa"`` (auto: hand-written for bf16 training on CPU, SDPA otherwise). ``from_env(env, group=..., **config)`` reads the first four from specs.
     """
 
 
