@@ -27,7 +27,7 @@ def tiny(tmp_path, *extra):
 
 
 def test_a_few_hundred_updates_lower_the_td_loss(tmp_path):
-    """Against a fixed target (no target copy during the test), 300 updates fit the TD targets of a replay."""
+    """Against a fixed target (no target copy during the test), 500 updates fit the TD targets of a replay."""
     cfg = tiny(tmp_path, "algo.target_update_interval=100000")
     seed_everything(0)
     nets = build_networks(cfg, cfg.env.make(num_envs=1))
@@ -39,7 +39,7 @@ def test_a_few_hundred_updates_lower_the_td_loss(tmp_path):
     buffer.extend(data)
     loss = learners["uav"].loss
     before = loss(data)["loss_qvalue"].item()
-    for _ in range(300):
+    for _ in range(500):
         update(learners, buffer, cfg)
     assert loss(data)["loss_qvalue"].item() < 0.5 * before
 

@@ -3,6 +3,7 @@
     torchrl-hgat train [key=value ...]            e.g. env.n_uavs=10 model.dtype=bf16 resume=runs/x/checkpoint.pt
     torchrl-hgat evaluate --checkpoint PATH --episodes K [--epsilon E] --out FILE.json [env.key=value ...]
     torchrl-hgat evaluate --baseline random|greedy --episodes K --out FILE.json [env.key=value ...]
+    torchrl-hgat tournament --predators A.pt random heuristic --prey B.pt heuristic --episodes K --out FILE.json
 
 ``resume=PATH`` and ``logger=NAME`` are short for ``training.resume`` and ``training.logger``.
 """
@@ -90,6 +91,23 @@ def _evaluate(args) -> int:
     return 0
 
 
+def _tournament(args) -> int:
+    from .train import versions
+    from .tournament import markdown, tournament, write
+
+    bad = [o for o in args.overrides if not o.startswith("env.")]
+    if bad:
+        raise ValueError(f"tournament takes env.* overrides only, got {bad}")
+    if args.episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+    result = tournament(args.predators, args.prey, args.episodes, args.epsilon, args.overrides, args.seed)
+    result["command"] = "torchrl-hgat " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    result["versions"] = versions()
+    paths = write(result, args.out)
+    print(markdown(result) + "wrote " + ", ".join(str(p) for p in paths.values()))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .config import describe
 
@@ -111,6 +129,16 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--chunk", type=int, default=64, help="worlds run at once")
     ev.add_argument("overrides", nargs="*", help="env overrides, e.g. env.n_uavs=30 env.poi_distribution=clustered")
     ev.set_defaults(func=_evaluate)
+
+    tour = sub.add_parser("tournament", help="play every predator policy against every prey policy")
+    tour.add_argument("--predators", nargs="+", required=True, help="checkpoints ([LABEL=]PATH) or random|heuristic")
+    tour.add_argument("--prey", nargs="+", required=True, help="checkpoints ([LABEL=]PATH) or random|heuristic")
+    tour.add_argument("--episodes", type=int, required=True, help="episodes per pair")
+    tour.add_argument("--epsilon", type=float, default=0.0, help="exploration epsilon of the learned policies")
+    tour.add_argument("--seed", type=int, default=2000, help="seed of the worlds")
+    tour.add_argument("--out", required=True, help="JSON file; .md and .png are written beside it")
+    tour.add_argument("overrides", nargs="*", help="env overrides, e.g. env.n_prey=3")
+    tour.set_defaults(func=_tournament)
     return parser
 
 

@@ -27,7 +27,7 @@ import torchrl
 from tensordict.nn import TensorDictSequential
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.envs import Compose, ObservationNorm, RewardSum, TransformedEnv
+from torchrl.envs import Compose, RewardSum, TransformedEnv
 from torchrl.objectives import HardUpdate
 from torchrl.record.loggers import get_logger
 
@@ -60,13 +60,10 @@ def build_networks(cfg: Config, env, groups=None) -> dict[str, HGATQNet]:
 
 
 def make_env(cfg: Config, nets: dict, num_envs: int | None = None, seed: int | None = None):
-    """The configured env with episode-return bookkeeping, state scaling and the networks' recurrent state."""
+    """The configured env with episode-return bookkeeping and the networks' recurrent state."""
     base = cfg.env.make(num_envs=num_envs, seed=seed, device=cfg.training.device)
     groups = list(base.group_map)
     transforms = [RewardSum(in_keys=[(g, "reward") for g in groups], out_keys=[(g, "episode_reward") for g in groups])]
-    if cfg.model.normalize_states:
-        transforms += [ObservationNorm(loc=loc.to(base.device), scale=scale.to(base.device), in_keys=[(g, "state")],
-                                       standard_normal=True) for g, (loc, scale) in base.state_scale().items()]
     recurrent = [n for n in nets.values() if n.gru]
     if recurrent:
         transforms.append(make_recurrent_transform(base, *recurrent))

@@ -19,9 +19,9 @@ class ModelConfig:
     comm: bool = _f(True, "ablation: False removes communication")
     gru: bool = _f(True, "ablation: False replaces the GRU with an FC layer")
     dtype: str = _f("fp32", "compute dtype: bf16 runs under CPU autocast with fp32 weights", choices=("fp32", "bf16"))
-    attn_impl: str = _f("sdpa", "masked attention kernel", choices=("sdpa", "manual"))
-    normalize_states: bool = _f(True, "scale entity states to about [-1, 1] (env.state_scale()) before the network")
+    attn_impl: str = _f("auto", "masked attention kernel: auto picks the faster for the dtype", choices=("auto", "manual", "sdpa"))
+    normalize_states: bool = _f(True, "the network scales entity states to about [-1, 1] (env.state_scale())")
 
     def kwargs(self) -> dict:
         """Keyword arguments of :class:`~torchrl_hgat.modules.HGATQNet` and friends."""
-        return {k: v for k, v in asdict(self).items() if k != "normalize_states"}
+        return asdict(self)

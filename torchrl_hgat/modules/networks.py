@@ -122,6 +122,7 @@ class _HGATModule(TensorDictModuleBase):
         hidden_key: str = "hidden",
         dtype: str = "fp32",
         attn_impl: str = "auto",
+        state_scale: Mapping[str, tuple] | None = None,
     ) -> None:
         if dtype not in DTYPES:
             raise ValueError(f"dtype must be one of {tuple(DTYPES)}, got {dtype!r}")
@@ -142,10 +143,19 @@ class _HGATModule(TensorDictModuleBase):
         self.core = core
         self.group, self.n_actions, self.hidden, self.hidden_key = group, n_actions, hidden, hidden_key
         self.dtype = dtype
+        self.scaled_groups = [g for g in (state_scale or {}) if g in core.entity_groups]
+        for g in self.scaled_groups:  # not persistent: derived from the env, so checkpoints stay env-free
+            loc, scale = state_scale[g]
+            self.register_buffer(f"state_loc_{g}", torch.as_tensor(loc, dtype=torch.float32), persistent=False)
+            self.register_buffer(f"state_scale_{g}", torch.as_tensor(scale, dtype=torch.float32), persistent=False)
 
     @classmethod
-    def from_env(cls, env, group: str, **config):
-        """Build for agent group ``group`` from the env's specs (group names, state sizes, n_actions)."""
+    def from_env(cls, env, group: str, normalize_states: bool = False, **config):
+        """Build for agent group ``group`` from the env's specs (group names, state sizes, n_actions).
+
+        ``normalize_states=True`` maps each state to about [-1, 1] with ``env.state_scale()``
+        (``{g: (loc, scale)}``) before the encoders.
+        """
         if group not in env.group_map:
             raise ValueError(f"{group!r} is not an agent group of the env: {list(env.group_map)}")
         obs_spec = env.full_observation_spec
@@ -155,6 +165,8 @@ class _HGATModule(TensorDictModuleBase):
             raise ValueError(f"only communication inside the group is supported, got comm groups {comm_groups}")
         state_dims = {g: obs_spec[(g, "state")].shape[-1] for g in [group, *obs_groups]}
         n_actions = env.full_action_spec[(group, "action")].space.n
+        if normalize_states:
+            config["state_scale"] = env.state_scale()
         return cls(group, state_dims, obs_groups, n_actions=n_actions, **config)
 
     @property
@@ -170,6 +182,8 @@ class _HGATModule(TensorDictModuleBase):
     def _inputs(self, td: TensorDictBase):
         a = self.group
         states = {g: td.get((g, "state")) for g in self.core.entity_groups}
+        for g in self.scaled_groups:
+            states[g] = (states[g] - getattr(self, f"state_loc_{g}")) / getattr(self, f"state_scale_{g}")
         obs_masks = {g: td.get((a, "obs_mask", g)) for g in self.core.obs_groups}
         comm_mask = td.get((a, "comm_mask", a)) if self.core.comm is not None else None
         h = None
