@@ -1,0 +1,122 @@
+"""Cross-play of predator and prey policies on predator–prey (paper Table 3).
+
+Each side is a checkpoint (``PATH`` or ``LABEL=PATH``; its network of that group is loaded) or a built-in
+policy: ``random`` or ``heuristic`` (chase-nearest predators, flee-nearest prey). Every predator policy plays
+every prey policy for ``episodes`` episodes; the table holds the mean ± std of the score S (eq. 8).
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import torch  # noqa: E402
+from tensordict.nn import TensorDictSequential  # noqa: E402
+
+from .checkpoint import checkpoint_config, load_checkpoint, load_networks  # noqa: E402
+from .config import parse_overrides  # noqa: E402
+from .config.env import PredatorPreyConfig  # noqa: E402
+from .evaluation import evaluate  # noqa: E402
+from .heuristics import ChaseNearestPredator, FleeNearestPrey, RandomPolicy  # noqa: E402
+from .train import make_env, make_policy  # noqa: E402
+
+BUILTINS = ("random", "heuristic")
+
+
+def parse_side(spec: str) -> tuple[str, str]:
+    """``(label, source)`` of ``LABEL=PATH``, ``PATH`` (label: the file's stem) or a built-in name."""
+    if spec in BUILTINS:
+        return spec, spec
+    label, sep, path = spec.partition("=")
+    if not sep:
+        label, path = Path(spec).stem, spec
+    if not Path(path).is_file():
+        raise ValueError(f"{path!r} is neither a checkpoint file nor a built-in policy {BUILTINS}")
+    return label, path
+
+
+class Side:
+    """One side's policy for ``group``: a checkpoint's network (epsilon-greedy / epsilon-categorical) or a built-in."""
+
+    def __init__(self, source: str, group: str, env_cfg: PredatorPreyConfig, epsilon: float):
+        self.group, self.nets = group, {}
+        if source == "random":
+            self.make = lambda: RandomPolicy(group, generator=torch.Generator().manual_seed(0))
+        elif source == "heuristic":
+            speed = env_cfg.predator_max_speed if group == "predator" else env_cfg.prey_max_speed
+            cls = ChaseNearestPredator if group == "predator" else FleeNearestPrey
+            self.make = lambda: cls(max_speed=speed, acc=speed / 2, area_size=env_cfg.area_size)
+        else:
+            state = load_checkpoint(source)
+            if checkpoint_config(state).env.name != "predator_prey":
+                raise ValueError(f"checkpoint {source!r} was not trained on predator_prey")
+            self.nets = load_networks(state, env_cfg.make(num_envs=1), groups=[group])
+            self.make = lambda: make_policy(self.nets, epsilon)
+
+
+def play(predator: Side, prey: Side, env_cfg: PredatorPreyConfig, episodes: int, seed: int) -> dict:
+    """Score summary ``{"mean", "std", "n"}`` of ``episodes`` episodes of ``predator`` against ``prey``."""
+    cfg = parse_overrides(["env=predator_prey"])
+    cfg.env = env_cfg
+    nets = {**predator.nets, **prey.nets}
+    summary = evaluate(lambda n, s: make_env(cfg, nets, num_envs=n, seed=seed + s),
+                       lambda env: TensorDictSequential(predator.make(), prey.make()), episodes)
+    return summary["score"]
+
+
+def tournament(predators: list[str], prey: list[str], episodes: int, epsilon: float = 0.0,
+               env_overrides: list[str] = (), seed: int = 2000) -> dict:
+    """``{"scores": {pred_label: {prey_label: {"mean","std","n"}}}, ...}`` for every pair."""
+    env_cfg = parse_overrides(["env=predator_prey", *env_overrides]).env
+    pred_sides = {label: Side(src, "predator", env_cfg, epsilon) for label, src in map(parse_side, predators)}
+    prey_sides = {label: Side(src, "prey", env_cfg, epsilon) for label, src in map(parse_side, prey)}
+    scores = {p: {q: play(ps, qs, env_cfg, episodes, seed) for q, qs in prey_sides.items()}
+              for p, ps in pred_sides.items()}
+    return {"scores": scores, "episodes": episodes, "epsilon": epsilon, "env": vars(env_cfg),
+            "predators": dict(map(parse_side, predators)), "prey": dict(map(parse_side, prey))}
+
+
+def markdown(result: dict) -> str:
+    """The score table in the layout of paper Table 3: predators in rows, prey in columns."""
+    scores = result["scores"]
+    prey = list(next(iter(scores.values())))
+    lines = ["| predator \\ prey | " + " | ".join(prey) + " |", "|---" * (len(prey) + 1) + "|"]
+    for p, row in scores.items():
+        lines.append(f"| {p} | " + " | ".join(f"{row[q]['mean']:.3f} ± {row[q]['std']:.3f}" for q in prey) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def heatmap(result: dict, path) -> Path:
+    scores = result["scores"]
+    preds, prey = list(scores), list(next(iter(scores.values())))
+    values = [[scores[p][q]["mean"] for q in prey] for p in preds]
+    fig, ax = plt.subplots(figsize=(1.8 + 1.3 * len(prey), 1.2 + 0.8 * len(preds)))
+    im = ax.imshow(values, cmap="viridis", vmin=0, vmax=max(1e-6, max(max(r) for r in values)))
+    ax.set_xticks(range(len(prey)), prey, rotation=30, ha="right")
+    ax.set_yticks(range(len(preds)), preds)
+    ax.set_xlabel("prey")
+    ax.set_ylabel("predator")
+    for i, row in enumerate(values):
+        for j, v in enumerate(row):
+            ax.text(j, i, f"{v:.3f}", ha="center", va="center", color="w" if v < 0.6 * im.norm.vmax else "k")
+    fig.colorbar(im, ax=ax, label="score S")
+    ax.set_title(f"predator–prey score ({result['episodes']} episodes each)")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write(result: dict, out) -> dict[str, Path]:
+    """``out`` as JSON, plus ``.md`` (table) and ``.png`` (heatmap) beside it."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2))
+    md = out.with_suffix(".md")
+    md.write_text(markdown(result))
+    return {"json": out, "markdown": md, "heatmap": heatmap(result, out.with_suffix(".png"))}
