@@ -1,0 +1,160 @@
+"""Recurrent actor–critic loss of HGAT-AC (paper Sec. 5.3, eq. 14–17), one agent group per loss."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict, TensorDictBase, TensorDictParams
+from tensordict.nn import TensorDictModuleBase
+from tensordict.utils import NestedKey
+from torchrl.objectives import LossModule
+from torchrl.objectives.utils import distance_loss
+
+from .dqn import LOSS_FUNCTIONS
+
+
+class HGATActorCriticLoss(LossModule):
+    """Actor–critic per agent group, trained one step from the GRU states stored with each transition.
+
+    The actor pi writes logits ``(group, "logits")`` and the critic Q writes ``(group, "action_value")``,
+    both ``[*, n_a, n_actions]``; each keeps its own recurrent state (``(group, actor.hidden_key)`` = h^pi
+    and ``(group, critic.hidden_key)`` = h^Q at the root of a transition, h'^pi and h'^Q under ``"next"``).
+    For each agent i of ``group`` in a sampled transition:
+
+    - critic target (eq. 15), with the *target* actor pi' and the *target* critic Q' on the next state:
+      ``y_i = r_i + gamma · (1 − d_i) · Σ_a' pi'(a' | o'_i, m'_i, h'^pi_i) · Q'(o'_i, m'_i, a', h'^Q_i)``;
+    - ``loss_critic = mean_i distance(Q(o_i, m_i, a_i, h^Q_i), y_i)`` (eq. 13 with this target);
+    - baseline (eq. 17): ``b_i = Σ_a pi(a | o_i, m_i, h^pi_i) · Q(o_i, m_i, a, h^Q_i)``;
+    - ``loss_actor = − mean_i log pi(a_i | o_i, m_i, h^pi_i) · (Q(o_i, m_i, a_i, h^Q_i) − b_i)``, whose gradient
+      is the negative of eq. 16. ``Q`` and ``b`` are detached: the actor loss sends no gradient into the critic
+      and the critic loss none into the actor.
+
+    The online networks read the transition's root entries, the target networks its ``"next"`` entries.
+    ``d_i`` is the root ``terminated`` flag expanded to the agents; where the group has an ``alive`` entry
+    (prey), an agent dead at t contributes no loss and an agent that dies at t+1 is terminal for itself.
+    Both target networks are updated by TorchRL's ``SoftUpdate(loss, tau=0.01)`` (or ``HardUpdate``); their
+    parameters are ``target_actor_network_params`` and ``target_critic_network_params``.
+
+    Args:
+        actor: a TensorDictModule writing ``(group, "logits")`` (e.g. :class:`HGATActor`).
+        critic: a TensorDictModule writing ``(group, "action_value")`` (e.g. :class:`HGATCritic`).
+        group: the agent group; defaults to ``actor.group``.
+        gamma: discount factor (paper: 0.95).
+        loss_function: distance of the critic loss, ``"l2"`` (paper), ``"l1"`` or ``"smooth_l1"``.
+
+    Returns a TensorDict with ``loss_actor``, ``loss_critic`` and the detached diagnostics ``entropy``
+    (mean entropy of pi), ``q_value`` (mean chosen Q) and ``td_error`` (mean |y − Q|), all means over the
+    live agents.
+    """
+
+    @dataclass
+    class _AcceptedKeys:
+        """Keys of the loss (``set_keys``); the constructor prefixes the group to the first five.
+
+        Attributes:
+            logits: the actor's logits, ``[*, n_a, n_actions]``.
+            action_value: the critic's Q-values, ``[*, n_a, n_actions]``.
+            action: the actions taken, int64 ``[*, n_a]``.
+            reward: the rewards, read under ``"next"``, ``[*, n_a, 1]``.
+            alive: which agents are present, bool ``[*, n_a]``; optional.
+            terminated: the root termination flag, read under ``"next"``, ``[*, 1]``.
+        """
+
+        logits: NestedKey = "logits"
+        action_value: NestedKey = "action_value"
+        action: NestedKey = "action"
+        reward: NestedKey = "reward"
+        alive: NestedKey = "alive"
+        terminated: NestedKey = "terminated"
+
+    default_keys = _AcceptedKeys
+    tensor_keys: _AcceptedKeys
+    actor_network: TensorDictModuleBase
+    actor_network_params: TensorDictParams
+    target_actor_network_params: TensorDictParams
+    critic_network: TensorDictModuleBase
+    critic_network_params: TensorDictParams
+    target_critic_network_params: TensorDictParams
+    out_keys = ["loss_actor", "loss_critic", "entropy", "q_value", "td_error"]
+
+    def __init__(self, actor: TensorDictModuleBase, critic: TensorDictModuleBase, group: str | None = None, *,
+                 gamma: float = 0.95, loss_function: str = "l2") -> None:
+        if loss_function not in LOSS_FUNCTIONS:
+            raise ValueError(f"loss_function must be one of {LOSS_FUNCTIONS}, got {loss_function!r}")
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma must be in [0, 1], got {gamma!r}")
+        if group is None:
+            group = getattr(actor, "group", None)
+            if group is None:
+                raise ValueError("group is needed when the actor has no `group` attribute")
+        for name, net in (("actor", actor), ("critic", critic)):
+            net_group = getattr(net, "group", None)
+            if net_group is not None and net_group != group:
+                raise ValueError(f"the {name} serves group {net_group!r}, the loss group {group!r}")
+        super().__init__()
+        self.group, self.gamma, self.loss_function = group, float(gamma), loss_function
+        self.actor_network_in_keys = list(actor.in_keys)
+        self.critic_network_in_keys = list(critic.in_keys)
+        self.convert_to_functional(actor, "actor_network", create_target_params=True)
+        self.convert_to_functional(critic, "critic_network", create_target_params=True)
+        g = self.group
+        self.set_keys(logits=(g, "logits"), action_value=(g, "action_value"), action=(g, "action"),
+                      reward=(g, "reward"), alive=(g, "alive"))
+
+    def _forward_value_estimator_keys(self, **kwargs) -> None:
+        """The TD(0) target is computed in ``forward``; there is no separate value estimator to forward to."""
+
+    @property
+    def in_keys(self) -> list:
+        keys = self.tensor_keys
+        net_keys = list(dict.fromkeys([*self.actor_network_in_keys, *self.critic_network_in_keys]))
+        return [*net_keys, keys.action, ("next", keys.reward), ("next", keys.terminated),
+                *[("next", k) for k in net_keys]]
+
+    def _run(self, net: str, params, tensordict: TensorDictBase, out_key: NestedKey) -> torch.Tensor:
+        """``net`` (``"actor_network"``/``"critic_network"``) with ``params`` on the entries it reads."""
+        td = tensordict.select(*getattr(self, f"{net}_in_keys"), strict=False)
+        with params.to_module(getattr(self, net)):
+            getattr(self, net)(td)
+        return td.get(out_key)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        keys = self.tensor_keys
+        action = tensordict.get(keys.action).unsqueeze(-1)  # [*, n_a, 1]
+        logits = self._run("actor_network", self.actor_network_params, tensordict, keys.logits)
+        q = self._run("critic_network", self.critic_network_params, tensordict, keys.action_value)
+        chosen = q.gather(-1, action).squeeze(-1)  # [*, n_a]
+
+        next_td = tensordict.get("next")
+        with torch.no_grad():
+            next_logits = self._run("actor_network", self.target_actor_network_params, next_td, keys.logits)
+            next_q = self._run("critic_network", self.target_critic_network_params, next_td, keys.action_value)
+            next_value = (torch.softmax(next_logits, dim=-1) * next_q).sum(-1)  # eq. 15
+            reward = next_td.get(keys.reward).squeeze(-1)
+            done = next_td.get(keys.terminated).expand_as(reward).clone()
+            weight = torch.ones_like(reward)
+            alive = tensordict.get(keys.alive, None)
+            if alive is not None:
+                weight = alive.to(reward.dtype)
+                done |= ~next_td.get(keys.alive)
+            target = reward + self.gamma * (~done).to(reward.dtype) * next_value
+        denom = weight.sum().clamp_min(1.0)
+
+        live = weight > 0
+
+        def mean(x: torch.Tensor) -> torch.Tensor:  # over the live agents; dead ones' values are never read
+            return torch.where(live, x, torch.zeros_like(x)).sum() / denom
+
+        log_pi = torch.log_softmax(logits, dim=-1)
+        pi = log_pi.exp()
+        q_detached = q.detach()
+        baseline = (pi.detach() * q_detached).sum(-1)  # eq. 17
+        advantage = chosen.detach() - baseline
+        log_pi_a = log_pi.gather(-1, action).squeeze(-1)
+        return TensorDict({
+            "loss_actor": -mean(log_pi_a * advantage),  # eq. 16
+            "loss_critic": mean(distance_loss(chosen, target, self.loss_function)),
+            "entropy": mean(-(pi * log_pi).sum(-1)).detach(),
+            "q_value": mean(chosen.detach()),
+            "td_error": mean((target - chosen.detach()).abs()),
+        }, batch_size=[])
