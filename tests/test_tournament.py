@@ -17,25 +17,28 @@ TINY_PP = ["env=predator_prey", "env.num_envs=8", "env.n_predators=2", "env.n_pr
 
 @pytest.fixture(scope="module")
 def checkpoints(tmp_path_factory):
+    """An HGAT-VB and an HGAT-AC run, both sides learning."""
     paths = []
-    for seed in (0, 1):
-        out = tmp_path_factory.mktemp(f"pp{seed}")
-        summary = train(parse_overrides(TINY_PP + [f"training.out_dir={out}", f"training.seed={seed}",
+    for seed, algo in enumerate(("hgat_vb", "hgat_ac")):
+        out = tmp_path_factory.mktemp(algo)
+        summary = train(parse_overrides(TINY_PP + [f"algo={algo}", f"training.out_dir={out}", f"training.seed={seed}",
                                                    "training.total_frames=480"]))
         paths.append(summary)
     return paths
 
 
-def test_both_groups_train_with_finite_changing_losses(checkpoints):
-    rows = [json.loads(line) for line in open(checkpoints[0]["history"])]
+@pytest.mark.parametrize("index, terms", [(0, ["loss_qvalue"]), (1, ["loss_actor", "loss_critic"])])
+def test_both_groups_train_with_finite_changing_losses(checkpoints, index, terms):
+    rows = [json.loads(line) for line in open(checkpoints[index]["history"])]
     for group in ("predator", "prey"):
-        losses = [r[f"train/{group}_loss_qvalue"] for r in rows]
-        assert all(torch.isfinite(torch.tensor(losses))) and len(set(losses)) == len(losses)
-    assert checkpoints[0]["counters"]["updates"] == 3 * 4
+        for term in terms:
+            losses = [r[f"train/{group}_{term}"] for r in rows]
+            assert all(torch.isfinite(torch.tensor(losses))) and len(set(losses)) == len(losses)
+    assert checkpoints[index]["counters"]["updates"] == 3 * 4
 
 
 def test_either_side_loads_alone(checkpoints):
-    state = load_checkpoint(checkpoints[0]["checkpoint"])
+    state = load_checkpoint(checkpoints[1]["checkpoint"])
     assert set(state["networks"]) == {"predator", "prey"}
     env = parse_overrides(["env=predator_prey", "env.n_prey=4"]).env.make(num_envs=1)
     prey = load_networks(state, env, groups=["prey"])

@@ -1,7 +1,11 @@
-"""HGAT-VB training, top to bottom: env -> networks -> policy -> collector -> replay -> losses -> updates.
+"""HGAT training, top to bottom: env -> networks -> policy -> collector -> replay -> losses -> updates.
+
+``algo=hgat_vb``: a Q-network per group, :class:`RecurrentDQNLoss`, ``HardUpdate``, epsilon-greedy.
+``algo=hgat_ac``: an actor and a critic per group (:class:`ActorCritic`), :class:`HGATActorCriticLoss`,
+``SoftUpdate``, epsilon-categorical; the critic runs during collection too so that its GRU state is stored.
 
 One learner per agent group (UAV recon: ``uav``; predator–prey: ``predator`` and ``prey``), each with its
-own network, loss, target updater and optimiser; all share one collector and one replay buffer of whole
+own networks, loss, target updater and optimiser; all share one collector and one replay buffer of whole
 world transitions, from which each group samples its own minibatches. The GRU state before and after each
 step is stored with the transition and the loss trains one step from it (the authors' recipe).
 
@@ -28,13 +32,14 @@ from tensordict.nn import TensorDictSequential
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import Compose, RewardSum, TransformedEnv
-from torchrl.objectives import HardUpdate
+from torch import nn
+from torchrl.objectives import HardUpdate, SoftUpdate
 from torchrl.record.loggers import get_logger
 
 from .checkpoint import load_checkpoint, save_checkpoint
 from .config import Config, from_dict, to_dict
-from .modules import HGATQNet, egreedy_policy, make_recurrent_transform
-from .objectives import RecurrentDQNLoss
+from .modules import HGATActor, HGATCritic, HGATQNet, EpsilonCategorical, egreedy_policy, make_recurrent_transform
+from .objectives import HGATActorCriticLoss, RecurrentDQNLoss
 
 
 def versions() -> dict:
@@ -53,10 +58,33 @@ def seed_everything(seed: int) -> None:
 
 
 # ------------------------------------------------------------------------------------------ building blocks
-def build_networks(cfg: Config, env, groups=None) -> dict[str, HGATQNet]:
-    """One Q-network per agent group (``groups`` or all of ``env.group_map``), shapes read from the env."""
+class ActorCritic(nn.Module):
+    """The actor and the critic of one agent group (HGAT-AC), checkpointed as one module."""
+
+    def __init__(self, actor: HGATActor, critic: HGATCritic) -> None:
+        super().__init__()
+        self.actor, self.critic = actor, critic
+        self.group = actor.group
+
+
+def build_networks(cfg: Config, env, groups=None) -> dict:
+    """Per agent group (``groups`` or all of ``env.group_map``): an :class:`HGATQNet` (HGAT-VB) or an
+    :class:`ActorCritic` (HGAT-AC), shapes read from the env."""
     groups = list(env.group_map) if groups is None else list(groups)
-    return {g: HGATQNet.from_env(env, group=g, **cfg.model.kwargs()).to(cfg.training.device) for g in groups}
+    kwargs = cfg.model.kwargs()
+    nets = {}
+    for g in groups:
+        if cfg.algo.name == "hgat_ac":
+            nets[g] = ActorCritic(HGATActor.from_env(env, group=g, hidden_key="actor_hidden", **kwargs),
+                                  HGATCritic.from_env(env, group=g, hidden_key="critic_hidden", **kwargs))
+        else:
+            nets[g] = HGATQNet.from_env(env, group=g, **kwargs)
+    return {g: net.to(cfg.training.device) for g, net in nets.items()}
+
+
+def _modules(nets: dict) -> list:
+    """The TensorDict modules inside ``nets`` (a Q-network, or an actor and a critic, per group)."""
+    return [m for net in nets.values() for m in ((net.actor, net.critic) if isinstance(net, ActorCritic) else (net,))]
 
 
 def make_env(cfg: Config, nets: dict, num_envs: int | None = None, seed: int | None = None):
@@ -64,15 +92,23 @@ def make_env(cfg: Config, nets: dict, num_envs: int | None = None, seed: int | N
     base = cfg.env.make(num_envs=num_envs, seed=seed, device=cfg.training.device)
     groups = list(base.group_map)
     transforms = [RewardSum(in_keys=[(g, "reward") for g in groups], out_keys=[(g, "episode_reward") for g in groups])]
-    recurrent = [n for n in nets.values() if n.gru]
+    recurrent = [m for m in _modules(nets) if m.gru]
     if recurrent:
         transforms.append(make_recurrent_transform(base, *recurrent))
     return TransformedEnv(base, Compose(*transforms))
 
 
-def make_policy(nets: dict, eps: float) -> TensorDictSequential:
-    """Epsilon-greedy over every group's Q-values; ``set_epsilon(policy, e)`` changes epsilon."""
-    return TensorDictSequential(*[egreedy_policy(net, eps_init=eps) for net in nets.values()])
+def make_policy(nets: dict, eps: float, with_critic: bool = False) -> TensorDictSequential:
+    """Every group's exploring policy: epsilon-greedy over Q-values, or epsilon-categorical over the actor
+    (with the critic run beside it when ``with_critic``, as in training). ``set_epsilon`` changes epsilon."""
+    parts = []
+    for net in nets.values():
+        if isinstance(net, ActorCritic):
+            explore = EpsilonCategorical(net.group, eps_init=eps, logits_key=net.actor.out_name)
+            parts.append(TensorDictSequential(net.actor, *([net.critic] if with_critic else []), explore))
+        else:
+            parts.append(egreedy_policy(net, eps_init=eps))
+    return TensorDictSequential(*parts)
 
 
 def set_epsilon(policy: TensorDictSequential, eps: float) -> None:
@@ -90,20 +126,27 @@ def epsilon_at(cfg: Config, frames: int) -> float:
 class Learner:
     """What trains one agent group."""
 
-    net: HGATQNet
-    loss: RecurrentDQNLoss
-    updater: HardUpdate
+    net: nn.Module
+    loss: RecurrentDQNLoss | HGATActorCriticLoss
+    updater: HardUpdate | SoftUpdate
     optimizer: torch.optim.Optimizer
+
+    def parameters(self) -> list:
+        return [p for p in self.loss.parameters() if p.requires_grad]
 
 
 def build_learners(cfg: Config, nets: dict) -> dict[str, Learner]:
     learners = {}
     for g, net in nets.items():
-        loss = RecurrentDQNLoss(net, gamma=cfg.algo.gamma, double_dqn=cfg.algo.double_dqn,
-                                loss_function=cfg.algo.loss_function)
-        updater = HardUpdate(loss, value_network_update_interval=cfg.algo.target_update_interval)
-        optimizer = torch.optim.Adam(loss.value_network_params.values(True, True), lr=cfg.training.lr)
-        learners[g] = Learner(net, loss, updater, optimizer)
+        if isinstance(net, ActorCritic):
+            loss = HGATActorCriticLoss(net.actor, net.critic, gamma=cfg.algo.gamma, loss_function=cfg.algo.loss_function)
+            updater = SoftUpdate(loss, tau=cfg.algo.tau)
+        else:
+            loss = RecurrentDQNLoss(net, gamma=cfg.algo.gamma, double_dqn=cfg.algo.double_dqn,
+                                    loss_function=cfg.algo.loss_function)
+            updater = HardUpdate(loss, value_network_update_interval=cfg.algo.target_update_interval)
+        params = [p for p in loss.parameters() if p.requires_grad]
+        learners[g] = Learner(net, loss, updater, torch.optim.Adam(params, lr=cfg.training.lr))
     return learners
 
 
@@ -129,9 +172,9 @@ def update(learners: dict, buffer, cfg: Config) -> dict:
             batch.set(("next", g, "reward"), batch.get(("next", g, "reward")) * cfg.training.reward_scale)
         out = ln.loss(batch)
         ln.optimizer.zero_grad(set_to_none=True)
-        out["loss_qvalue"].backward()
+        sum(v for k, v in out.items() if k.startswith("loss_")).backward()
         if cfg.training.grad_clip > 0:
-            torch.nn.utils.clip_grad_norm_(ln.loss.value_network_params.values(True, True), cfg.training.grad_clip)
+            torch.nn.utils.clip_grad_norm_(ln.parameters(), cfg.training.grad_clip)
         ln.optimizer.step()
         ln.updater.step()
         logs[g] = {k: v.item() for k, v in out.items()}
@@ -181,7 +224,7 @@ def train(cfg: Config) -> dict:
         random.setstate(state["rng"]["python"])
 
     env = make_env(cfg, nets, seed=t.seed + counters["iterations"])
-    policy = make_policy(nets, epsilon_at(cfg, counters["frames"]))
+    policy = make_policy(nets, epsilon_at(cfg, counters["frames"]), with_critic=True)
     remaining = t.total_frames - counters["frames"]
     if remaining <= 0:
         raise ValueError(f"training.total_frames ({t.total_frames}) is already reached by the checkpoint "
@@ -189,7 +232,7 @@ def train(cfg: Config) -> dict:
     collector = Collector(env, policy, frames_per_batch=t.frames_per_batch, total_frames=remaining)
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(t.buffer_size, device=t.device), batch_size=t.batch_size)
     groups = list(nets)
-    drop = [(g, k) for g in groups for k in ("action_value", "chosen_action_value", "episode_reward")]
+    drop = [(g, k) for g in groups for k in ("action_value", "chosen_action_value", "logits", "episode_reward")]
     drop += [("next", g, "episode_reward") for g in groups] + [("next", "metrics"), "metrics", "collector"]
 
     logger = None

@@ -1,4 +1,4 @@
-"""Algorithm component: HGAT-VB (value-based, paper Sec. 5.2)."""
+"""Algorithm component: HGAT-VB (value-based, paper Sec. 5.2) or HGAT-AC (actor–critic, Sec. 5.3)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -23,4 +23,18 @@ class HGATVBConfig:
     eps_decay_frames: int = _f(100_000, "frames over which epsilon goes linearly from eps_init to eps_end")
 
 
-ALGOS = {"hgat_vb": HGATVBConfig}
+@dataclass
+class HGATACConfig:
+    """HGAT-AC: actor and critic per agent group (eq. 14–17), soft target updates, epsilon-categorical."""
+
+    name: str = _f("hgat_ac", "algorithm name (set with algo=NAME)")
+    gamma: float = _f(0.95, "discount factor")
+    loss_function: str = _f("l2", "critic TD loss", choices=("l2", "l1", "smooth_l1"))
+    tau: float = _f(0.01, "soft target update rate of the target actor and critic (paper: 0.01)")
+    eps_init: float = _f(0.9, "probability of a uniform action instead of a sample of pi at the start")
+    eps_end: float = _f(0.3, "that probability after annealing (paper: 0.3)")
+    eps_hold_frames: int = _f(0, "frames at eps_init before annealing starts")
+    eps_decay_frames: int = _f(100_000, "frames over which epsilon goes linearly from eps_init to eps_end")
+
+
+ALGOS = {"hgat_vb": HGATVBConfig, "hgat_ac": HGATACConfig}
