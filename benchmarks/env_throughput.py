@@ -9,9 +9,11 @@ Measured in one run, at num_envs ∈ {1, 64, 1024, 4096}:
   * VMAS ``discovery`` (5 agents) and ``simple_tag`` (3 adversaries + 1 agent) with their default
     settings through TorchRL's ``VmasEnv`` (``pip install vmas``), the same stepping loop.
 
-Each figure is the best of ``--reps`` timed runs of at least ``--min-time`` seconds (the machine
-may be shared; the load average is recorded). Writes ``results/env_throughput.json`` and
-``results/env_throughput.png``. Run: ``python benchmarks/env_throughput.py``.
+Each figure is the best of ``--reps`` timed runs (per wall second, or with ``--clock cpu`` per
+CPU second of this process) of at least ``--min-time`` seconds; the entries
+of one num_envs are timed in turn in every round, so that they meet the same machine load (the
+machine may be shared; the load average is recorded). Writes ``results/env_throughput.json`` and
+``results/env_throughput.png`` (``--name`` changes the stem). Run: ``python benchmarks/env_throughput.py``.
 """
 from __future__ import annotations
 
@@ -148,21 +150,31 @@ def check_raw_matches_env(num_envs: int = 16, steps: int = 100) -> dict:
     return err
 
 
-def best_rate(step, min_time: float, reps: int, warmup: int = 3) -> tuple[float, list[dict]]:
-    """Best of ``reps`` runs of ``step()`` calls per second, each run at least ``min_time`` s and 3 calls."""
-    for _ in range(warmup):
+def timed_run(step, min_time: float) -> dict:
+    """Call ``step()`` for at least ``min_time`` wall seconds and 3 calls; calls per wall second and
+    per CPU second of this process (``time.process_time``)."""
+    n, t0, c0 = 0, time.perf_counter(), time.process_time()
+    while True:
         step()
-    runs = []
-    for _ in range(reps):
-        n, t0 = 0, time.perf_counter()
-        while True:
+        n += 1
+        dt = time.perf_counter() - t0
+        if n >= 3 and dt >= min_time:
+            cpu = time.process_time() - c0
+            return {"steps": n, "seconds": dt, "cpu_seconds": cpu,
+                    "steps_per_s": n / dt, "steps_per_cpu_s": n / cpu}
+
+
+def interleaved_best(steppers: dict, min_time: float, reps: int, warmup: int = 3) -> dict:
+    """Best calls/s of each stepper over ``reps`` rounds; every round times each stepper once, in
+    turn, so that they share the machine's load (it may be shared) alike."""
+    for step in steppers.values():
+        for _ in range(warmup):
             step()
-            n += 1
-            dt = time.perf_counter() - t0
-            if n >= 3 and dt >= min_time:
-                break
-        runs.append({"steps": n, "seconds": dt, "steps_per_s": n / dt})
-    return max(r["steps_per_s"] for r in runs), runs
+    runs = {name: [] for name in steppers}
+    for _ in range(reps):
+        for name, step in steppers.items():
+            runs[name].append(timed_run(step, min_time))
+    return runs
 
 
 def torchrl_stepper(env):
@@ -198,7 +210,7 @@ def make(name: str, num_envs: int):
     return torchrl_stepper(env), agents
 
 
-def plot(results: list[dict], path: Path) -> None:
+def plot(results: list[dict], path: Path, clock: str) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -221,7 +233,9 @@ def plot(results: list[dict], path: Path) -> None:
     axes[0].axhline(30_000, color="grey", lw=0.8, ls="--")
     axes[0].text(1.2, 33_000, "target 30k (UAV, 1024)", fontsize=8, color="grey")
     axes[1].legend(fontsize=8)
-    fig.suptitle(f"random actions, CPU, {torch.get_num_threads()} threads (best of runs)", fontsize=10)
+    axes[0].set_ylabel("per wall second" if clock == "wall" else "per CPU second")
+    fig.suptitle(f"random actions, CPU, {torch.get_num_threads()} torch thread(s), {clock} clock, best of runs",
+                 fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
@@ -232,8 +246,15 @@ def main() -> None:
     parser.add_argument("--min-time", type=float, default=1.0, help="seconds per timed run")
     parser.add_argument("--reps", type=int, default=3, help="timed runs per entry (best kept)")
     parser.add_argument("--no-vmas", action="store_true", help="skip the VMAS baselines")
+    parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
+    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                        help="rates per wall second, or per CPU second of this process: with --threads 1 "
+                             "the latter is what one free core gives, unaffected by other processes")
     parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--name", default="env_throughput", help="stem of the .json/.png written")
     args = parser.parse_args()
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
 
     start = time.perf_counter()
     load_start = os.getloadavg()
@@ -242,15 +263,22 @@ def main() -> None:
     names = ["uav_recon", "raw_uav", "predator_prey"] + ([] if args.no_vmas else ["vmas_discovery", "vmas_simple_tag"])
     results = []
     for num_envs in args.sizes:
+        made = {name: make(name, num_envs) for name in names}
+        runs = interleaved_best({name: m[0] for name, m in made.items()}, args.min_time, args.reps)
         for name in names:
-            step, agents = make(name, num_envs)
-            rate, runs = best_rate(step, args.min_time, args.reps)
+            key = "steps_per_s" if args.clock == "wall" else "steps_per_cpu_s"
+            rate = max(r[key] for r in runs[name])
+            agents = made[name][1]
             row = {"env": name, "num_envs": num_envs, "agents_per_world": agents,
                    "env_steps_per_s": rate * num_envs, "agent_steps_per_s": rate * num_envs * agents,
-                   "runs": runs}
+                   "best_wall_env_steps_per_s": max(r["steps_per_s"] for r in runs[name]) * num_envs,
+                   "best_cpu_env_steps_per_s": max(r["steps_per_cpu_s"] for r in runs[name]) * num_envs,
+                   "load_1min": os.getloadavg()[0], "runs": runs[name]}
             results.append(row)
             print(f"{name:16s} num_envs={num_envs:5d}  {row['env_steps_per_s']:12,.0f} env-steps/s  "
                   f"{row['agent_steps_per_s']:14,.0f} agent-steps/s", flush=True)
+        print(f"  (load average {os.getloadavg()[0]:.2f})", flush=True)
+        del made
 
     by = {(r["env"], r["num_envs"]): r for r in results}
     ratios = {}
@@ -279,21 +307,22 @@ def main() -> None:
         versions["vmas"] = vmas.__version__
     report = {
         "command": " ".join([Path(sys.executable).name, *sys.argv]),
-        "cores": os.cpu_count(), "torch_threads": torch.get_num_threads(),
+        "cores": os.cpu_count(), "torch_threads": torch.get_num_threads(), "clock": args.clock,
         "platform": platform.platform(), "processor": platform.processor() or platform.machine(),
         "versions": versions, "device": "cpu",
-        "method": f"random actions; TorchRL envs: rand_action + step_and_maybe_reset; best of {args.reps} "
-                  f"runs of >= {args.min_time} s after 3 warm-up steps",
+        "method": f"random actions; TorchRL envs: rand_action + step_and_maybe_reset; per num_envs, "
+                  f"{args.reps} rounds timing every entry in turn for >= {args.min_time} s each (after 3 "
+                  f"warm-up steps), best run kept",
         "load_average_start": load_start, "load_average_end": os.getloadavg(),
         "raw_vs_env_max_abs_error": check,
         "results": results, "ratios": ratios, "targets": targets,
         "total_seconds": time.perf_counter() - start,
     }
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "env_throughput.json").write_text(json.dumps(report, indent=2))
-    plot(results, args.out / "env_throughput.png")
+    (args.out / f"{args.name}.json").write_text(json.dumps(report, indent=2))
+    plot(results, args.out / f"{args.name}.png", args.clock)
     print(json.dumps({"ratios": ratios, "targets": targets}, indent=2))
-    print(f"wrote {args.out / 'env_throughput.json'} and .png in {report['total_seconds']:.0f} s")
+    print(f"wrote {args.out / args.name}.json and .png in {report['total_seconds']:.0f} s")
 
 
 if __name__ == "__main__":
