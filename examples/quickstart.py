@@ -37,7 +37,7 @@ def main() -> None:
     cfg = parse_overrides([
         "env.num_envs=32", "model.hidden=64", "training.frames_per_batch=3200", "training.updates_per_batch=32",
         f"training.total_frames={frames}", "training.warmup_frames=3200", f"algo.eps_decay_frames={frames // 2}",
-        f"training.out_dir={out / 'run'}", "training.checkpoint_every=0",
+        f"training.out_dir={out / 'run'}", "training.checkpoint_every=0", "training.eval_episodes=0",
     ])
     print(f"training HGAT-VB on UAV recon for {frames} frames ...")
     summary = train(cfg)

@@ -10,6 +10,15 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 
+def save_figure(fig, out) -> Path:
+    """Write ``fig`` to ``out`` (folders made as needed), close it and return the path."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
 def read_history(path) -> list[dict]:
     """Rows of a run's ``history.jsonl``."""
     return [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
@@ -34,11 +43,7 @@ def plot_training(histories: dict[str, list[dict]], out: str | Path, keys=None, 
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=8)
     fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out)
 
 
 def plot_metric_bars(results: dict[str, dict], out: str | Path, title: str = "") -> Path:
@@ -56,8 +61,4 @@ def plot_metric_bars(results: dict[str, dict], out: str | Path, title: str = "")
     ax.set_title(title)
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out)

@@ -21,6 +21,7 @@ from .config import parse_overrides  # noqa: E402
 from .config.env import PredatorPreyConfig  # noqa: E402
 from .evaluation import evaluate  # noqa: E402
 from .heuristics import ChaseNearestPredator, FleeNearestPrey, RandomPolicy  # noqa: E402
+from .plots import save_figure  # noqa: E402
 from .train import make_env, make_policy  # noqa: E402
 
 BUILTINS = ("random", "heuristic")
@@ -105,11 +106,7 @@ def heatmap(result: dict, path) -> Path:
     fig.colorbar(im, ax=ax, label="score S")
     ax.set_title(f"predator–prey score ({result['episodes']} episodes each)")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def write(result: dict, out) -> dict[str, Path]:

@@ -38,6 +38,7 @@ from torchrl.record.loggers import get_logger
 
 from .checkpoint import load_checkpoint, save_checkpoint
 from .config import Config, from_dict, to_dict
+from .evaluation import evaluate
 from .modules import HGATActor, HGATCritic, HGATQNet, EpsilonCategorical, egreedy_policy, make_recurrent_transform
 from .objectives import HGATActorCriticLoss, RecurrentDQNLoss
 
@@ -311,5 +312,13 @@ def train(cfg: Config) -> dict:
     final = checkpoint()
     summary = {"checkpoint": str(final), "history": str(history_path), "counters": counters, "versions": versions(),
                "config": to_dict(cfg)}
+    if t.eval_episodes:
+        for net in nets.values():
+            net.eval()
+        summary["evaluation"] = {"epsilon": t.eval_epsilon, "episodes": t.eval_episodes, "metrics": evaluate(
+            lambda n, s: make_env(cfg, nets, num_envs=n, seed=10_000 + s), lambda env: make_policy(nets, t.eval_epsilon),
+            t.eval_episodes)}
+        print("evaluation (eps={}): ".format(t.eval_epsilon) + "  ".join(
+            f"{k} {v['mean']:.3f} ± {v['std']:.3f}" for k, v in summary["evaluation"]["metrics"].items()))
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     return summary

@@ -1,34 +1,32 @@
 """Env component: which scenario, how many parallel worlds, and its rules (defaults = paper Tables 1–2)."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-
-def _f(default, help: str, **meta):
-    return field(default=default, metadata={"help": help, **meta})
+from ._field import option
 
 
 @dataclass
 class UAVReconConfig:
     """UAV recon (cooperative), paper Table 1."""
 
-    name: str = _f("uav_recon", "scenario name (set with env=NAME)")
-    num_envs: int = _f(32, "parallel worlds collected at once (a frame = one world-step)")
-    n_uavs: int = _f(20, "number of UAVs N")
-    n_pois: int = _f(120, "number of points of interest n")
-    area_size: float = _f(200.0, "side of the square area")
-    recon_range: float = _f(10.0, "a PoI closer than this to a UAV is covered")
-    obs_range: float = _f(15.0, "a UAV observes UAVs and PoIs closer than this")
-    comm_range: float = _f(30.0, "a UAV hears UAVs closer than this")
-    max_speed: float = _f(10.0, "maximum speed per timeslot")
-    acc: float = _f(5.0, "acceleration of each action")
-    hover_energy: float = _f(0.5, "E_h, energy of hovering per timeslot")
-    move_energy: float = _f(0.5, "E_m, energy of moving at max_speed per timeslot")
-    penalty: float = _f(1.0, "p, paid in a timeslot a UAV hits the border")
-    eta1: float = _f(1.0, "weight of the individual reward")
-    eta2: float = _f(0.1, "weight of the shared reward")
-    episode_length: int = _f(100, "T, timeslots per episode")
-    poi_distribution: str = _f("uniform", "PoI layout", choices=("uniform", "clustered"))
+    name: str = option("uav_recon", "scenario name (set with env=NAME)")
+    num_envs: int = option(32, "parallel worlds collected at once (a frame = one world-step)")
+    n_uavs: int = option(20, "number of UAVs N")
+    n_pois: int = option(120, "number of points of interest n")
+    area_size: float = option(200.0, "side of the square area")
+    recon_range: float = option(10.0, "a PoI closer than this to a UAV is covered")
+    obs_range: float = option(15.0, "a UAV observes UAVs and PoIs closer than this")
+    comm_range: float = option(30.0, "a UAV hears UAVs closer than this")
+    max_speed: float = option(10.0, "maximum speed per timeslot")
+    acc: float = option(5.0, "acceleration of each action")
+    hover_energy: float = option(0.5, "E_h, energy of hovering per timeslot")
+    move_energy: float = option(0.5, "E_m, energy of moving at max_speed per timeslot")
+    penalty: float = option(1.0, "p, paid in a timeslot a UAV hits the border")
+    eta1: float = option(1.0, "weight of the individual reward")
+    eta2: float = option(0.1, "weight of the shared reward")
+    episode_length: int = option(100, "T, timeslots per episode")
+    poi_distribution: str = option("uniform", "PoI layout", choices=("uniform", "clustered"))
 
     def make(self, num_envs: int | None = None, seed: int | None = None, device="cpu"):
         """The :class:`~torchrl_hgat.envs.UAVReconEnv` this config describes."""
@@ -42,17 +40,17 @@ class UAVReconConfig:
 class PredatorPreyConfig:
     """Predator–prey (competitive), paper Table 2."""
 
-    name: str = _f("predator_prey", "scenario name (set with env=NAME)")
-    num_envs: int = _f(32, "parallel worlds collected at once (a frame = one world-step)")
-    n_predators: int = _f(5, "number of predators")
-    n_prey: int = _f(5, "number of prey")
-    area_size: float = _f(100.0, "side of the square area")
-    attack_range: float = _f(8.0, "a prey closer than this to a predator is eliminated")
-    obs_range: float = _f(30.0, "agents observe adversaries closer than this")
-    comm_range: float = _f(100.0, "agents hear companions closer than this")
-    predator_max_speed: float = _f(10.0, "maximum predator speed (acceleration = half of it)")
-    prey_max_speed: float = _f(12.0, "maximum prey speed (acceleration = half of it)")
-    episode_length: int = _f(100, "T, timeslots per episode")
+    name: str = option("predator_prey", "scenario name (set with env=NAME)")
+    num_envs: int = option(32, "parallel worlds collected at once (a frame = one world-step)")
+    n_predators: int = option(5, "number of predators")
+    n_prey: int = option(5, "number of prey")
+    area_size: float = option(100.0, "side of the square area")
+    attack_range: float = option(8.0, "a prey closer than this to a predator is eliminated")
+    obs_range: float = option(30.0, "agents observe adversaries closer than this")
+    comm_range: float = option(100.0, "agents hear companions closer than this")
+    predator_max_speed: float = option(10.0, "maximum predator speed (acceleration = half of it)")
+    prey_max_speed: float = option(12.0, "maximum prey speed (acceleration = half of it)")
+    episode_length: int = option(100, "T, timeslots per episode")
 
     def make(self, num_envs: int | None = None, seed: int | None = None, device="cpu"):
         """The :class:`~torchrl_hgat.envs.PredatorPreyEnv` this config describes."""

@@ -1,26 +1,24 @@
 """Model component: the HGAT network of DESIGN.md §5 (defaults = paper Sec. 6.1)."""
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
-
-def _f(default, help: str, **meta):
-    return field(default=default, metadata={"help": help, **meta})
+from ._field import option
 
 
 @dataclass
 class ModelConfig:
     """HGAT encoder, observation and communication attention, GRU core."""
 
-    hidden: int = _f(256, "width of the encoders, attention, GRU and FC layers")
-    heads: int = _f(4, "attention heads per HGAT layer")
-    n_hops: int = _f(1, "stacked communication layers (message hops)")
-    obs_hgat: bool = _f(True, "ablation: False replaces the observation HGAT with the agent's own embedding")
-    comm: bool = _f(True, "ablation: False removes communication")
-    gru: bool = _f(True, "ablation: False replaces the GRU with an FC layer")
-    dtype: str = _f("fp32", "compute dtype: bf16 runs under CPU autocast with fp32 weights", choices=("fp32", "bf16"))
-    attn_impl: str = _f("auto", "masked attention kernel: auto picks the faster for the dtype", choices=("auto", "manual", "sdpa"))
-    normalize_states: bool = _f(True, "the network scales entity states to about [-1, 1] (env.state_scale())")
+    hidden: int = option(256, "width of the encoders, attention, GRU and FC layers")
+    heads: int = option(4, "attention heads per HGAT layer")
+    n_hops: int = option(1, "stacked communication layers (message hops)")
+    obs_hgat: bool = option(True, "ablation: False replaces the observation HGAT with the agent's own embedding")
+    comm: bool = option(True, "ablation: False removes communication")
+    gru: bool = option(True, "ablation: False replaces the GRU with an FC layer")
+    dtype: str = option("fp32", "compute dtype: bf16 runs under CPU autocast with fp32 weights", choices=("fp32", "bf16"))
+    attn_impl: str = option("auto", "masked attention kernel: auto picks the faster for the dtype", choices=("auto", "manual", "sdpa"))
+    normalize_states: bool = option(True, "the network scales entity states to about [-1, 1] (env.state_scale())")
 
     def kwargs(self) -> dict:
         """Keyword arguments of :class:`~torchrl_hgat.modules.HGATQNet` and friends."""

@@ -1,4 +1,13 @@
-"""HGAT networks (paper Sec. 5) as TensorDict modules, their exploration policies and recurrent-state helpers."""
+"""HGAT networks (paper Sec. 5) as TensorDict modules, their exploration policies and recurrent-state helpers.
+
+Typical use (one network per agent group; ``torchrl_hgat.modules.plotting.plot_attention`` draws attention)::
+
+    qnet = HGATQNet.from_env(env, group="uav", hidden=256, dtype="bf16")
+    env = TransformedEnv(env, make_recurrent_transform(env, qnet))  # InitTracker + zero hidden-state primer
+    policy = egreedy_policy(qnet, eps_init=0.3)                      # qnet -> QValueModule -> EGreedyModule
+    actor = HGATActor.from_env(env, group="uav", hidden_key="actor_hidden")
+    actor_policy = eps_categorical_policy(actor, eps_init=0.3)       # actor -> EpsilonCategorical
+"""
 from .exploration import EpsilonCategorical, egreedy_policy, eps_categorical_policy
 from .hgat import (
     CommunicationHGAT,
