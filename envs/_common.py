@@ -77,8 +77,9 @@ def within(a: torch.Tensor, b: torch.Tensor, radius: float) -> torch.Tensor:
 
 def squared_distance(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """``[B, n, m]`` squared Euclidean distances between positions a ``[B, n, 2]`` and b ``[B, m, 2]``."""
-    diff = a.unsqueeze(-2) - b.unsqueeze(-3)
-    return diff.square().sum(-1)
+    dx = a[..., 0].unsqueeze(-1) - b[..., 0].unsqueeze(-2)  # per coordinate: no [B, n, m, 2] temporary
+    dy = a[..., 1].unsqueeze(-1) - b[..., 1].unsqueeze(-2)
+    return dx * dx + dy * dy
 
 
 def reset_mask(tensordict, batch_size: torch.Size, device: torch.device) -> torch.Tensor:

@@ -156,8 +156,8 @@ class UAVReconEnv(EnvBase):
         self._uav, hit_wall = C.move(self._uav, action, self.acc, self.max_speed, self.area_size, self._directions)
         uav_poi = C.squared_distance(self._uav[..., :2], self._poi)  # [B, N, n]
         covers = uav_poi < self.recon_range ** 2
-        k = covers.sum(1, keepdim=True)  # [B, 1, n] UAVs covering each PoI
-        n_indv = (covers & (k == 1)).sum(-1).float()
+        k = covers.sum(1, keepdim=True, dtype=torch.int32)  # [B, 1, n] UAVs covering each PoI
+        n_indv = (covers & (k == 1)).sum(-1, dtype=torch.int32).float()
         r_indv = torch.where(n_indv > 0, n_indv, torch.full_like(n_indv, -1.0))
         r_shared = (covers & (k >= 2)).float().div(k.clamp_min(1)).sum(-1)
         energy = self.hover_energy + self._uav[..., 2:].norm(dim=-1) / self.max_speed * self.move_energy
