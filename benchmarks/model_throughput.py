@@ -42,21 +42,28 @@ MINIBATCH = 128
 GAMMA = 0.95
 
 
-def timed(fn, min_calls: int, min_seconds: float) -> dict:
-    """Median/min seconds per call of ``fn`` after one warm-up call."""
-    fn()
-    times, start = [], time.perf_counter()
-    while len(times) < min_calls or time.perf_counter() - start < min_seconds:
-        t0 = time.perf_counter()
+def timed(fns: dict, min_calls: int, min_seconds: float) -> dict:
+    """Median/min seconds per call of each ``fns[name]``, called in turn (round robin) after a warm-up.
+
+    Interleaving exposes every variant to the same background load, so their ratios stay fair on a
+    shared machine even when the absolute times drift.
+    """
+    for fn in fns.values():
         fn()
-        times.append(time.perf_counter() - t0)
-    return {"median_s": statistics.median(times), "min_s": min(times), "calls": len(times)}
+    times = {name: [] for name in fns}
+    start = time.perf_counter()
+    while min(map(len, times.values())) < min_calls or time.perf_counter() - start < min_seconds * len(fns):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t0)
+    return {name: {"median_s": statistics.median(t), "min_s": min(t), "calls": len(t)} for name, t in times.items()}
 
 
 def matmul_tflops(m: int, k: int, n: int, dtype: torch.dtype, seconds: float) -> float:
     """Measured TFLOP/s of an ``[m, k] @ [k, n]`` matmul (median over calls)."""
     a, b = torch.randn(m, k, dtype=dtype), torch.randn(k, n, dtype=dtype)
-    t = timed(lambda: a @ b, 5, seconds)
+    t = timed({"mm": lambda: a @ b}, 5, seconds)["mm"]
     return 2 * m * k * n / t["median_s"] / 1e12
 
 
@@ -101,20 +108,21 @@ def bench_acting(args) -> list[dict]:
         for hidden in HIDDEN:
             env, td = uav_batch(num_envs, n_uavs, hidden)
             td = td.exclude("next")
+            fns = {}
             for dtype in DTYPES:
                 for impl in IMPLS:
                     policy = egreedy_policy(make_net(env, hidden, dtype, impl), eps_init=0.3)
 
-                    def act():
+                    def act(policy=policy):
                         with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
                             policy(td.copy())
 
-                    t = timed(act, args.calls, args.seconds)
-                    rows.append({"num_envs": num_envs, "n_uavs": n_uavs, "hidden": hidden, "dtype": dtype,
-                                 "attn_impl": impl, **t,
-                                 "decisions_per_s": num_envs * n_uavs / t["median_s"]})
-                    print(f"act {num_envs}x{n_uavs} H={hidden} {dtype} {impl}: "
-                          f"{rows[-1]['decisions_per_s']:.0f} decisions/s", flush=True)
+                    fns[dtype, impl] = act
+            for (dtype, impl), t in timed(fns, args.calls, args.seconds).items():
+                rows.append({"num_envs": num_envs, "n_uavs": n_uavs, "hidden": hidden, "dtype": dtype,
+                             "attn_impl": impl, **t, "decisions_per_s": num_envs * n_uavs / t["median_s"]})
+                print(f"act {num_envs}x{n_uavs} H={hidden} {dtype} {impl}: "
+                      f"{rows[-1]['decisions_per_s']:.0f} decisions/s", flush=True)
     return rows
 
 
@@ -147,19 +155,20 @@ def bench_updates(args) -> tuple[list[dict], list[dict]]:
             matmul.append({"hidden": hidden, "dtype": dtype,
                            "shapes": [{"m": m, "k": k, "n": n, "tflops": f} for (m, k, n), f in zip(shapes, measured)],
                            "best_tflops": peak[dtype]})
+        fns = {}
         for dtype in DTYPES:
             for impl in IMPLS:
                 net = make_net(env, hidden, dtype, impl)
                 target = copy.deepcopy(net).requires_grad_(False)
-                opt = torch.optim.Adam(net.parameters(), 1e-3)
-                t = timed(update_fn(net, target, opt, td), args.calls, args.seconds)
-                achieved = flops / t["median_s"] / 1e12
-                rows.append({"hidden": hidden, "dtype": dtype, "attn_impl": impl, **t,
-                             "updates_per_s": 1.0 / t["median_s"], "flops_per_update": flops,
-                             "achieved_tflops": achieved, "matmul_tflops_measured": peak[dtype],
-                             "fraction_of_matmul_peak": achieved / peak[dtype]})
-                print(f"update H={hidden} {dtype} {impl}: {rows[-1]['updates_per_s']:.2f} updates/s, "
-                      f"{flops / 1e9:.1f} GFLOP, {achieved:.3f} of {peak[dtype]:.3f} TFLOP/s", flush=True)
+                fns[dtype, impl] = update_fn(net, target, torch.optim.Adam(net.parameters(), 1e-3), td)
+        for (dtype, impl), t in timed(fns, args.calls, args.seconds).items():
+            achieved = flops / t["median_s"] / 1e12
+            rows.append({"hidden": hidden, "dtype": dtype, "attn_impl": impl, **t,
+                         "updates_per_s": 1.0 / t["median_s"], "flops_per_update": flops,
+                         "achieved_tflops": achieved, "matmul_tflops_measured": peak[dtype],
+                         "fraction_of_matmul_peak": achieved / peak[dtype]})
+            print(f"update H={hidden} {dtype} {impl}: {rows[-1]['updates_per_s']:.2f} updates/s, "
+                  f"{flops / 1e9:.1f} GFLOP, {achieved:.3f} of {peak[dtype]:.3f} TFLOP/s", flush=True)
     return rows, matmul
 
 
@@ -199,13 +208,17 @@ def fastest(rows: list[dict], key: str) -> dict:
     return out
 
 
-def run(args) -> dict:
-    """All measurements at the current thread count."""
+def run(args, other_load: float) -> dict:
+    """All measurements at the current thread count; ``other_load``: 1-min load average before we started."""
     load_before, started = os.getloadavg(), time.time()
     updates, matmul = bench_updates(args)
     acting = bench_acting(args)
+    threads = torch.get_num_threads()
     return {
-        "threads": torch.get_num_threads(), "load_average_before": load_before,
+        "threads": threads, "load_average_before": load_before,
+        # other processes' load plus our threads vs the cores: oversubscribed runs are several times
+        # slower (threads wait on preempted peers)
+        "oversubscribed": other_load + threads > (os.cpu_count() or 1) + 0.5,
         "load_average_after": os.getloadavg(), "wall_s": time.time() - started,
         "updates": updates, "matmul": matmul, "acting": acting,
         "fastest_attn_impl": {"updates": fastest(updates, "updates_per_s"),
@@ -221,13 +234,15 @@ def main() -> None:
     parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "model_throughput.json"))
     args = parser.parse_args()
     args.calls, args.seconds = (3, 0.5) if args.quick else (7, 2.0)
+    other_load = os.getloadavg()[0]
     runs = []
     for threads in args.threads:
         torch.set_num_threads(threads)
-        runs.append(run(args))
+        runs.append(run(args, other_load))
     result = {
         "machine": {"platform": platform.platform(), "processor": platform.processor(),
-                    "torch": torch.__version__, "cpu_count": os.cpu_count()},
+                    "torch": torch.__version__, "cpu_count": os.cpu_count(),
+                    "load_average_of_others_at_start": other_load},
         "settings": {"n_pois": N_POIS, "minibatch_worlds": MINIBATCH, "update_n_uavs": 20, "gamma": GAMMA,
                      "heads": 4, "n_hops": 1, "quick": args.quick, "timing": "median seconds per call",
                      "attn_impl_auto_rule": "manual for bf16 on CPU when gradients flow, sdpa otherwise"},

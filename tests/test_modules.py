@@ -305,15 +305,33 @@ def q_values_group(net, td, group):
     return net(td.clone())[group, "action_value"]
 
 
+@pytest.fixture(scope="module")
+def shared_net():
+    return qnet()
+
+
 @pytest.mark.parametrize("n_uavs", [1, 7, 20, 40, 1000])
-def test_same_parameters_run_on_any_number_of_uavs(n_uavs):
-    net = qnet()
+def test_same_parameters_run_on_any_number_of_uavs(shared_net, n_uavs):
+    net = shared_net
     B = 1 if n_uavs == 1000 else 2
     td = uav_td(B=B, N=n_uavs, n=120, area=200.0, seed=n_uavs)
     out = net(td)
     assert out["uav", "action_value"].shape == (B, n_uavs, 5)
     assert out["next", "uav", "hidden"].shape == (B, n_uavs, H)
     assert out["uav", "action_value"].isfinite().all()
+
+
+def test_keys_and_values_are_computed_once_per_observed_entity():
+    net = qnet()
+    td = uav_td(B=3, N=6, n=40, area=60.0, seed=11)
+    rows = {}
+    for g in ("uav", "poi"):
+        net.core.obs.layer.key_value[g].register_forward_hook(
+            lambda mod, args, out, g=g: rows.__setitem__(g, tuple(args[0].shape)))
+    net(td)
+    seen = int(td["uav", "obs_mask", "poi"].any(-2).sum(-1).max())
+    assert rows["uav"] == (3, 6, H)  # one key/value per UAV and world, not per (agent, UAV) pair
+    assert rows["poi"] == (3, seen, H) and seen < 40  # only PoIs somebody observes
 
 
 def test_far_away_agents_do_not_change_the_others():
