@@ -130,10 +130,8 @@ class Learner:
     net: nn.Module
     loss: RecurrentDQNLoss | HGATActorCriticLoss
     updater: HardUpdate | SoftUpdate
+    params: list  # the trained (online) parameters; the targets have requires_grad=False
     optimizer: torch.optim.Optimizer
-
-    def parameters(self) -> list:
-        return [p for p in self.loss.parameters() if p.requires_grad]
 
 
 def build_learners(cfg: Config, nets: dict) -> dict[str, Learner]:
@@ -147,7 +145,7 @@ def build_learners(cfg: Config, nets: dict) -> dict[str, Learner]:
                                     loss_function=cfg.algo.loss_function)
             updater = HardUpdate(loss, value_network_update_interval=cfg.algo.target_update_interval)
         params = [p for p in loss.parameters() if p.requires_grad]
-        learners[g] = Learner(net, loss, updater, torch.optim.Adam(params, lr=cfg.training.lr))
+        learners[g] = Learner(net, loss, updater, params, torch.optim.Adam(params, lr=cfg.training.lr))
     return learners
 
 
@@ -175,7 +173,7 @@ def update(learners: dict, buffer, cfg: Config) -> dict:
         ln.optimizer.zero_grad(set_to_none=True)
         sum(v for k, v in out.items() if k.startswith("loss_")).backward()
         if cfg.training.grad_clip > 0:
-            torch.nn.utils.clip_grad_norm_(ln.parameters(), cfg.training.grad_clip)
+            torch.nn.utils.clip_grad_norm_(ln.params, cfg.training.grad_clip)
         ln.optimizer.step()
         ln.updater.step()
         logs[g] = {k: v.item() for k, v in out.items()}
@@ -201,8 +199,8 @@ def train(cfg: Config) -> dict:
     if cfg.training.resume:
         state = load_checkpoint(cfg.training.resume)
         resumed = from_dict(state["config"])
-        resumed.training.total_frames = cfg.training.total_frames
-        resumed.training.resume = cfg.training.resume
+        for key in ("total_frames", "time_limit_minutes", "resume"):  # all else continues as it was
+            setattr(resumed.training, key, getattr(cfg.training, key))
         cfg = resumed
     t = cfg.training
     if t.threads:

@@ -30,4 +30,5 @@ class TrainingConfig:
     eval_episodes: int = option(32, "episodes of the evaluation at the end of training (0 skips it)")
     eval_epsilon: float = option(0.3, "epsilon of that evaluation (paper protocol: 0.3)")
     progress: bool = option(True, "show a progress bar")
-    resume: str = option("", "checkpoint to resume from (counters, networks, optimiser, epsilon, RNG)")
+    resume: str = option("", "checkpoint to resume from (counters, networks, optimiser, epsilon, RNG); the run keeps "
+                             "its own config except total_frames and time_limit_minutes (the replay buffer refills)")
