@@ -144,3 +144,14 @@ def test_interrupt_writes_a_checkpoint(tmp_path):
     assert proc.returncode == 130, err.decode()[-2000:]
     state = load_checkpoint(tmp_path / "checkpoint.pt")
     assert state["counters"]["frames"] >= 320
+
+
+@pytest.mark.parametrize("logger, produced", [("csv", "logs/*/scalars/frames.csv"),
+                                              ("tensorboard", "logs/*/events.out.tfevents.*"),
+                                              ("wandb", "wandb/offline-run-*/run-*.wandb")])
+def test_loggers_write_their_files(tmp_path, monkeypatch, logger, produced):
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    monkeypatch.delenv("WANDB_MODE", raising=False)
+    monkeypatch.delenv("WANDB_API_KEY", raising=False)  # no account: wandb must run offline
+    train(tiny(tmp_path, f"training.logger={logger}", "training.total_frames=320", "training.updates_per_batch=1"))
+    assert list(tmp_path.glob(produced)), sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*"))

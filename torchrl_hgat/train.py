@@ -17,6 +17,7 @@ Schedule, in frames (a frame = one world-step, every agent of that world): colle
 from __future__ import annotations
 
 import json
+import os
 import platform
 import random
 import signal
@@ -237,11 +238,14 @@ def train(cfg: Config) -> dict:
     logger = None
     if t.logger != "none":
         exp_name = out_dir.name
+        # wandb runs offline unless the user set it up (WANDB_MODE, or an API key); no test needs an account
+        wandb_mode = os.environ.get("WANDB_MODE") or ("online" if os.environ.get("WANDB_API_KEY") else "offline")
         logger = get_logger(t.logger, logger_name=str(out_dir / "logs"), experiment_name=exp_name,
                             state_dict=state.get("logger") if state else None,
-                            wandb_kwargs={"mode": "offline", "project": "torchrl_hgat", "dir": str(out_dir)})
+                            wandb_kwargs={"mode": wandb_mode, "project": "torchrl_hgat", "dir": str(out_dir)})
         if state is None:
-            logger.log_hparams(to_dict(cfg))
+            logger.log_hparams({f"{section}.{k}": v for section, fields in to_dict(cfg).items()
+                                for k, v in fields.items()})
 
     def checkpoint(name: str = "checkpoint.pt") -> Path:
         return save_checkpoint(out_dir / name, {
