@@ -22,6 +22,7 @@ import platform
 import random
 import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -163,6 +164,30 @@ def check_schedule(cfg: Config) -> None:
 
 
 # --------------------------------------------------------------------------------------------- the run
+class GracefulStop:
+    """Ctrl-C (SIGINT) or SIGTERM asks the training loop to stop at its next update and write a checkpoint;
+    a second signal aborts at once. Truthy once a stop was asked. Installed only in the main thread."""
+
+    def __init__(self) -> None:
+        self.signum = None
+        self._previous = {}
+        if threading.current_thread() is threading.main_thread():
+            self._previous = {s: signal.signal(s, self._handle) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    def _handle(self, signum, frame) -> None:
+        if self.signum is not None:
+            raise KeyboardInterrupt
+        self.signum = signum
+        print("\nstopping at the next update (signal again to abort)", file=sys.stderr)
+
+    def restore(self) -> None:
+        for s, handler in self._previous.items():
+            signal.signal(s, handler)
+
+    def __bool__(self) -> bool:
+        return self.signum is not None
+
+
 def update(learners: dict, buffer, cfg: Config) -> dict:
     """One gradient step per group on its own minibatch; returns the mean loss terms per group."""
     logs = {}
@@ -265,9 +290,8 @@ def train(cfg: Config) -> dict:
 
         bar = tqdm(total=t.total_frames, initial=counters["frames"], unit="frame", dynamic_ncols=True,
                    file=sys.stdout)
-    previous_handler = signal.getsignal(signal.SIGTERM)
-    signal.signal(signal.SIGTERM, signal.default_int_handler)  # a kill writes a checkpoint too
     start = time.time() - counters["train_seconds"]
+    stop = GracefulStop()
     try:
         for data in collector:
             counters["frames"] += data.numel()
@@ -278,6 +302,8 @@ def train(cfg: Config) -> dict:
             losses = {}
             if counters["frames"] >= t.warmup_frames:
                 for _ in range(t.updates_per_batch):
+                    if stop:
+                        break
                     losses = update(learners, buffer, cfg)
                     counters["updates"] += 1
             eps = epsilon_at(cfg, counters["frames"])
@@ -299,19 +325,18 @@ def train(cfg: Config) -> dict:
                 bar.set_postfix(shown | {"eps": f"{eps:.2f}"}, refresh=False)
             if t.checkpoint_every and counters["iterations"] % t.checkpoint_every == 0:
                 checkpoint()
-            if t.time_limit_minutes and counters["train_seconds"] >= 60 * t.time_limit_minutes:
+            if stop or (t.time_limit_minutes and counters["train_seconds"] >= 60 * t.time_limit_minutes):
                 break
-    except KeyboardInterrupt:
-        path = checkpoint()
-        print(f"\ninterrupted: checkpoint written to {path}", file=sys.stderr)
-        raise
     finally:
-        signal.signal(signal.SIGTERM, previous_handler)
+        stop.restore()
         collector.shutdown()
         history.close()
         if bar is not None:
             bar.close()
     final = checkpoint()
+    if stop:
+        print(f"\ninterrupted: checkpoint written to {final}", file=sys.stderr)
+        raise KeyboardInterrupt
     summary = {"checkpoint": str(final), "history": str(history_path), "counters": counters, "versions": versions(),
                "config": to_dict(cfg)}
     if t.eval_episodes:
