@@ -20,6 +20,9 @@ def save_checkpoint(path: str | os.PathLike, state: dict) -> Path:
     os.close(fd)
     try:
         torch.save({"format_version": FORMAT_VERSION, **state}, tmp)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes the file private; give it the usual permissions
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
