@@ -10,7 +10,8 @@ from torchrl_hgat.config import parse_overrides
 from torchrl_hgat.train import train
 
 TINY_PP = ["env=predator_prey", "env.num_envs=8", "env.n_predators=2", "env.n_prey=2", "env.area_size=40",
-           "env.episode_length=15", "model.hidden=32", "training.frames_per_batch=120", "training.batch_size=32",
+           "env.episode_length=15", "model.hidden=32", "model.dtype=fp32", "training.frames_per_batch=120",
+           "training.batch_size=32",
            "training.warmup_frames=120", "training.updates_per_batch=3", "training.progress=false",
            "training.checkpoint_every=0"]
 

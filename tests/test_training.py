@@ -13,12 +13,13 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl_hgat.checkpoint import load_checkpoint, load_networks
 from torchrl_hgat.cli import main as cli_main
 from torchrl_hgat.config import ConfigError, parse_overrides
+from torchrl_hgat.config.model import resolve_dtype
 from torchrl_hgat.evaluation import evaluate
 from torchrl_hgat.heuristics import RandomPolicy
 from torchrl_hgat.train import build_learners, build_networks, make_env, make_policy, seed_everything, train, update
 
 TINY = ["env.num_envs=8", "env.n_uavs=3", "env.n_pois=10", "env.area_size=60", "env.episode_length=20",
-        "model.hidden=32", "training.frames_per_batch=160", "training.batch_size=64", "training.warmup_frames=160",
+        "model.hidden=32", "model.dtype=fp32", "training.frames_per_batch=160", "training.batch_size=64", "training.warmup_frames=160",
         "training.progress=false", "training.checkpoint_every=2", "training.eval_episodes=0"]
 
 
@@ -87,10 +88,16 @@ def test_resume_continues_the_counters(tmp_path):
         train(parse_overrides([f"training.resume={resumed['checkpoint']}", "training.total_frames=800"]))
 
 
+def test_auto_dtype_is_bf16_only_where_amx_is():
+    has_amx = "amx_bf16" in open("/proc/cpuinfo").read()
+    assert resolve_dtype("auto", "cpu") == ("bf16" if has_amx else "fp32")
+    assert resolve_dtype("fp32", "cpu") == "fp32" and resolve_dtype("bf16", "cpu") == "bf16"
+
+
 def test_bad_config_errors_name_the_key():
     with pytest.raises(ConfigError, match="env.nuavs"):
         parse_overrides(["env.nuavs=3"])
-    with pytest.raises(ConfigError, match=r"model.dtype must be one of \('fp32', 'bf16'\)"):
+    with pytest.raises(ConfigError, match=r"model.dtype must be one of \('auto', 'fp32', 'bf16'\)"):
         parse_overrides(["model.dtype=fp16"])
     with pytest.raises(ConfigError, match="env.n_uavs must be a int"):
         parse_overrides(["env.n_uavs=many"])

@@ -74,7 +74,7 @@ def build_networks(cfg: Config, env, groups=None) -> dict:
     """Per agent group (``groups`` or all of ``env.group_map``): an :class:`HGATQNet` (HGAT-VB) or an
     :class:`ActorCritic` (HGAT-AC), shapes read from the env."""
     groups = list(env.group_map) if groups is None else list(groups)
-    kwargs = cfg.model.kwargs()
+    kwargs = cfg.model.kwargs(cfg.training.device)
     nets = {}
     for g in groups:
         if cfg.algo.name == "hgat_ac":
