@@ -2,7 +2,7 @@
 
     python examples/quickstart.py [--minutes M] [--out outputs/quickstart]
 
-Trains for about ``--minutes`` of wall-clock on the paper's world (20 UAVs, 120 PoIs, T = 100) with a small
+Trains for ``--minutes`` of wall-clock on the paper's world (20 UAVs, 120 PoIs, T = 100) with a small
 network, evaluates the result over 64 episodes under the paper's protocol (epsilon = 0.3) and greedily
 (epsilon = 0), and writes to ``--out``: ``results.json``, ``training.png``, ``evaluation.png`` and
 ``episode.gif`` (one greedy episode of the trained policy). A few minutes of CPU training beat the random
@@ -26,20 +26,21 @@ from torchrl_hgat.train import make_env, make_policy, train, versions
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--minutes", type=float, default=4.0, help="approximate training time")
+    parser.add_argument("--minutes", type=float, default=3.0, help="training time")
     parser.add_argument("--out", default="outputs/quickstart", help="output folder")
     parser.add_argument("--episodes", type=int, default=64, help="evaluation episodes per policy")
     args = parser.parse_args()
     out = Path(args.out)
 
-    # ~600 frames/s of collection plus updates on 2 cores: scale the frame budget to the minutes asked for.
-    frames = max(6400, int(args.minutes * 60 * 400) // 3200 * 3200)
+    # Training stops after --minutes (about 1,000 frames/s here with bf16); epsilon reaches 0.3 at 100K frames.
+    frames = max(6400, int(args.minutes * 60 * 2000) // 3200 * 3200)
     cfg = parse_overrides([
         "env.num_envs=32", "model.hidden=64", "training.frames_per_batch=3200", "training.updates_per_batch=32",
-        f"training.total_frames={frames}", "training.warmup_frames=3200", f"algo.eps_decay_frames={frames // 2}",
+        f"training.total_frames={frames}", f"training.time_limit_minutes={args.minutes}",
+        "training.warmup_frames=3200", "algo.eps_decay_frames=100000",
         f"training.out_dir={out / 'run'}", "training.checkpoint_every=0", "training.eval_episodes=0",
     ])
-    print(f"training HGAT-VB on UAV recon for {frames} frames ...")
+    print(f"training HGAT-VB on UAV recon for {args.minutes} min ...")
     summary = train(cfg)
     plot_training({"HGAT-VB": read_history(summary["history"])}, out / "training.png")
 
