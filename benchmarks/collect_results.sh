@@ -20,7 +20,7 @@ for run in runs/budget/*/; do
   cp "$run"/{history.jsonl,summary.json} "$res/runs/budget10_$name/"
 done
 
-python benchmarks/plot_training.py --runs "HGAT-VB N=20"=runs/hgat_vb_uav_n20 --out "$res/curves_hgat_vb_uav_n20"
+python benchmarks/plot_training.py --runs "HGAT-VB (N 20)"=runs/hgat_vb_uav_n20 --out "$res/curves_hgat_vb_uav_n20"
 python benchmarks/plot_training.py --runs fp32=runs/budget/vb_uav_n20 bf16=runs/budget/vb_uav_n20_bf16 \
   --out "$res/curves_fp32_vs_bf16"
 python benchmarks/plot_training.py --runs HGAT-VB=runs/budget/vb_uav_n20 HGAT-AC=runs/budget/ac_uav_n20 \
