@@ -20,11 +20,14 @@ declare -A runs=(
   [ac_uav_n20]="algo=hgat_ac env.n_uavs=20 model.dtype=fp32"
   [vb_pp]="env=predator_prey model.dtype=bf16"
   [ac_pp]="algo=hgat_ac env=predator_prey model.dtype=bf16"
+  # recipe variants against vb_uav_n20_bf16 (run by name: bash benchmarks/budget_runs.sh 10 runs/budget_extra NAME)
+  [vb_uav_n20_bf16_double]="env.n_uavs=20 model.dtype=bf16 algo.double_dqn=true"
+  [vb_uav_n20_bf16_h256]="env.n_uavs=20 model.dtype=bf16 model.hidden=256"
 )
 order=(vb_uav_n10 vb_uav_n30 vb_uav_n40 vb_uav_n20 vb_uav_n20_bf16 ac_uav_n20 vb_pp ac_pp)
 [ $# -gt 0 ] && order=("$@")
 for name in "${order[@]}"; do
   echo "== $name: ${runs[$name]} (budget $budget min)"
   # shellcheck disable=SC2086
-  OMP_NUM_THREADS=1 torchrl-hgat train ${runs[$name]} "${common[@]}" "training.out_dir=$root/$name"
+  OMP_NUM_THREADS=1 torchrl-hgat train "${common[@]}" ${runs[$name]} "training.out_dir=$root/$name"
 done
