@@ -10,6 +10,7 @@ from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 from torchrl.objectives.utils import distance_loss
 
+from ._agents import td_target
 from .dqn import LOSS_FUNCTIONS
 
 
@@ -130,14 +131,7 @@ class HGATActorCriticLoss(LossModule):
             next_logits = self._run("actor_network", self.target_actor_network_params, next_td, keys.logits)
             next_q = self._run("critic_network", self.target_critic_network_params, next_td, keys.action_value)
             next_value = (torch.softmax(next_logits, dim=-1) * next_q).sum(-1)  # eq. 15
-            reward = next_td.get(keys.reward).squeeze(-1)
-            done = next_td.get(keys.terminated).expand_as(reward).clone()
-            weight = torch.ones_like(reward)
-            alive = tensordict.get(keys.alive, None)
-            if alive is not None:
-                weight = alive.to(reward.dtype)
-                done |= ~next_td.get(keys.alive)
-            target = reward + self.gamma * (~done).to(reward.dtype) * next_value
+            target, weight = td_target(tensordict, keys, self.gamma, next_value)
         denom = weight.sum().clamp_min(1.0)
 
         live = weight > 0

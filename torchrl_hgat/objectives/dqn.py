@@ -10,6 +10,8 @@ from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 from torchrl.objectives.utils import distance_loss
 
+from ._agents import td_target
+
 LOSS_FUNCTIONS = ("l2", "l1", "smooth_l1")
 
 
@@ -106,14 +108,7 @@ class RecurrentDQNLoss(LossModule):
                 next_value = next_q.gather(-1, next_action).squeeze(-1)
             else:
                 next_value = next_q.max(-1).values
-            reward = next_td.get(keys.reward).squeeze(-1)
-            done = next_td.get(keys.terminated).expand_as(reward).clone()
-            weight = torch.ones_like(reward)
-            alive = tensordict.get(keys.alive, None)
-            if alive is not None:
-                weight = alive.to(reward.dtype)
-                done |= ~next_td.get(keys.alive)
-            target = reward + self.gamma * (~done).to(reward.dtype) * next_value
+            target, weight = td_target(tensordict, keys, self.gamma, next_value)
 
         loss = distance_loss(chosen, target, self.loss_function)
         denom = weight.sum().clamp_min(1.0)
