@@ -51,7 +51,7 @@ def versions() -> dict:
 
     return {"torch": torch.__version__, "torchrl": torchrl.__version__, "tensordict": tensordict.__version__,
             "python": platform.python_version(), "machine": platform.machine(),
-            "cores": torch.get_num_threads()}
+            "cores": os.cpu_count(), "torch_threads": torch.get_num_threads()}
 
 
 def seed_everything(seed: int) -> None:
