@@ -88,6 +88,18 @@ def test_resume_continues_the_counters(tmp_path):
         train(parse_overrides([f"training.resume={resumed['checkpoint']}", "training.total_frames=800"]))
 
 
+def test_n_step_training_and_time_snapshots(tmp_path):
+    """algo.n_steps > 1 trains on n-step transitions; training.snapshot_minutes keeps timed checkpoints."""
+    summary = train(tiny(tmp_path, "training.total_frames=480", "training.updates_per_batch=2", "algo.n_steps=3",
+                         "training.snapshot_minutes=0.00001"))
+    assert summary["counters"]["updates"] == 6
+    snapshots = sorted(tmp_path.glob("checkpoint_*min.pt"))
+    assert len(snapshots) == 3  # one per collector batch: each takes longer than 0.6 ms
+    assert all(load_checkpoint(p)["counters"]["frames"] in (160, 320, 480) for p in snapshots)
+    with pytest.raises(ValueError, match="n_steps"):
+        train(tiny(tmp_path, "algo.n_steps=0"))
+
+
 def test_auto_dtype_is_bf16_only_where_amx_is():
     has_amx = "amx_bf16" in open("/proc/cpuinfo").read()
     assert resolve_dtype("auto", "cpu") == ("bf16" if has_amx else "fp32")

@@ -42,7 +42,7 @@ from .checkpoint import load_checkpoint, save_checkpoint
 from .config import Config, from_dict, to_dict
 from .evaluation import evaluate
 from .modules import HGATActor, HGATCritic, HGATQNet, EpsilonCategorical, egreedy_policy, make_recurrent_transform
-from .objectives import HGATActorCriticLoss, RecurrentDQNLoss
+from .objectives import AgentMultiStep, HGATActorCriticLoss, RecurrentDQNLoss
 
 
 def versions() -> dict:
@@ -161,6 +161,8 @@ def check_schedule(cfg: Config) -> None:
             raise ValueError(f"training.{key} must be >= 1, got {getattr(t, key)}")
     if not 0 <= cfg.algo.eps_end <= 1 or not 0 <= cfg.algo.eps_init <= 1:
         raise ValueError("algo.eps_init and algo.eps_end must lie in [0, 1]")
+    if cfg.algo.n_steps < 1:
+        raise ValueError(f"algo.n_steps must be >= 1, got {cfg.algo.n_steps}")
 
 
 # --------------------------------------------------------------------------------------------- the run
@@ -259,6 +261,7 @@ def train(cfg: Config) -> dict:
     groups = list(nets)
     drop = [(g, k) for g in groups for k in ("action_value", "chosen_action_value", "logits", "episode_reward")]
     drop += [("next", g, "episode_reward") for g in groups] + [("next", "metrics"), "metrics", "collector"]
+    multistep = AgentMultiStep(cfg.algo.n_steps, cfg.algo.gamma, groups) if cfg.algo.n_steps > 1 else None
 
     logger = None
     if t.logger != "none":
@@ -291,6 +294,8 @@ def train(cfg: Config) -> dict:
         bar = tqdm(total=t.total_frames, initial=counters["frames"], unit="frame", dynamic_ncols=True,
                    file=sys.stdout)
     start = time.time() - counters["train_seconds"]
+    snapshot_every = 60 * t.snapshot_minutes
+    next_snapshot = (counters["train_seconds"] // snapshot_every + 1) * snapshot_every if snapshot_every else None
     stop = GracefulStop()
     try:
         for data in collector:
@@ -298,7 +303,8 @@ def train(cfg: Config) -> dict:
             counters["iterations"] += 1
             stats = episode_stats(data, groups)
             counters["episodes"] += stats.get("episode/count", 0)
-            buffer.extend(data.exclude(*drop).reshape(-1))
+            transitions = data.exclude(*drop)
+            buffer.extend((multistep(transitions) if multistep is not None else transitions).reshape(-1))
             losses = {}
             if counters["frames"] >= t.warmup_frames:
                 for _ in range(t.updates_per_batch):
@@ -325,6 +331,9 @@ def train(cfg: Config) -> dict:
                 bar.set_postfix(shown | {"eps": f"{eps:.2f}"}, refresh=False)
             if t.checkpoint_every and counters["iterations"] % t.checkpoint_every == 0:
                 checkpoint()
+            if next_snapshot is not None and counters["train_seconds"] >= next_snapshot:
+                checkpoint(f"checkpoint_{next_snapshot / 60:g}min.pt")
+                next_snapshot += snapshot_every
             if stop or (t.time_limit_minutes and counters["train_seconds"] >= 60 * t.time_limit_minutes):
                 break
     finally:

@@ -12,6 +12,7 @@ class HGATVBConfig:
 
     name: str = option("hgat_vb", "algorithm name (set with algo=NAME)")
     gamma: float = option(0.95, "discount factor")
+    n_steps: int = option(1, "n-step returns: rewards summed over this many steps before bootstrapping (paper: 1)")
     double_dqn: bool = option(False, "pick the next action with the online network")
     loss_function: str = option("l2", "TD loss", choices=("l2", "l1", "smooth_l1"))
     target_update_interval: int = option(5, "copy the online network to the target every this many updates")
@@ -27,6 +28,7 @@ class HGATACConfig:
 
     name: str = option("hgat_ac", "algorithm name (set with algo=NAME)")
     gamma: float = option(0.95, "discount factor")
+    n_steps: int = option(1, "n-step returns: rewards summed over this many steps before bootstrapping (paper: 1)")
     loss_function: str = option("l2", "critic TD loss", choices=("l2", "l1", "smooth_l1"))
     tau: float = option(0.01, "soft target update rate of the target actor and critic (paper: 0.01)")
     eps_init: float = option(0.9, "probability of a uniform action instead of a sample of pi at the start")

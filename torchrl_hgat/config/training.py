@@ -27,6 +27,8 @@ class TrainingConfig:
     logger: str = option("csv", "TorchRL logger", choices=("csv", "wandb", "tensorboard", "none"))
     log_every: int = option(1, "log every this many collector batches")
     checkpoint_every: int = option(10, "write a checkpoint every this many collector batches (0: only at the end)")
+    snapshot_minutes: float = option(0.0, "also keep checkpoint_<M>min.pt each time training passes a multiple of this "
+                                          "many minutes (0: none)")
     eval_episodes: int = option(32, "episodes of the evaluation at the end of training (0 skips it)")
     eval_epsilon: float = option(0.3, "epsilon of that evaluation (paper protocol: 0.3)")
     progress: bool = option(True, "show a progress bar")

@@ -50,7 +50,7 @@ class HGATActorCriticLoss(LossModule):
 
     @dataclass
     class _AcceptedKeys:
-        """Keys of the loss (``set_keys``); the constructor prefixes the group to the first five.
+        """Keys of the loss (``set_keys``); the constructor prefixes the group to the first six.
 
         Attributes:
             logits: the actor's logits, ``[*, n_a, n_actions]``.
@@ -58,6 +58,8 @@ class HGATActorCriticLoss(LossModule):
             action: the actions taken, int64 ``[*, n_a]``.
             reward: the rewards, read under ``"next"``, ``[*, n_a, 1]``.
             alive: which agents are present, bool ``[*, n_a]``; optional.
+            discount: the factor on the bootstrapped next value, read under ``"next"``, ``[*, n_a, 1]``;
+                optional (written by :class:`AgentMultiStep`); where absent, ``gamma · (1 − terminated)``.
             terminated: the root termination flag, read under ``"next"``, ``[*, 1]``.
         """
 
@@ -66,6 +68,7 @@ class HGATActorCriticLoss(LossModule):
         action: NestedKey = "action"
         reward: NestedKey = "reward"
         alive: NestedKey = "alive"
+        discount: NestedKey = "discount"
         terminated: NestedKey = "terminated"
 
     default_keys = _AcceptedKeys
@@ -100,7 +103,7 @@ class HGATActorCriticLoss(LossModule):
         self.convert_to_functional(critic, "critic_network", create_target_params=True)
         g = self.group
         self.set_keys(logits=(g, "logits"), action_value=(g, "action_value"), action=(g, "action"),
-                      reward=(g, "reward"), alive=(g, "alive"))
+                      reward=(g, "reward"), alive=(g, "alive"), discount=(g, "discount"))
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         """The TD(0) target is computed in ``forward``; there is no separate value estimator to forward to."""

@@ -42,13 +42,15 @@ class RecurrentDQNLoss(LossModule):
 
     @dataclass
     class _AcceptedKeys:
-        """Keys of the loss (``set_keys``); the constructor prefixes the group to the first four.
+        """Keys of the loss (``set_keys``); the constructor prefixes the group to the first five.
 
         Attributes:
             action_value: Q-values written by the value network, ``[*, n_a, n_actions]``.
             action: the actions taken, int64 ``[*, n_a]``.
             reward: the rewards, read under ``"next"``, ``[*, n_a, 1]``.
             alive: which agents are present, bool ``[*, n_a]``; optional.
+            discount: the factor on the bootstrapped next value, read under ``"next"``, ``[*, n_a, 1]``;
+                optional (written by :class:`AgentMultiStep`); where absent, ``gamma · (1 − terminated)``.
             terminated: the root termination flag, read under ``"next"``, ``[*, 1]``.
         """
 
@@ -56,6 +58,7 @@ class RecurrentDQNLoss(LossModule):
         action: NestedKey = "action"
         reward: NestedKey = "reward"
         alive: NestedKey = "alive"
+        discount: NestedKey = "discount"
         terminated: NestedKey = "terminated"
 
     default_keys = _AcceptedKeys
@@ -77,7 +80,8 @@ class RecurrentDQNLoss(LossModule):
         self.value_network_in_keys = list(value_network.in_keys)
         self.convert_to_functional(value_network, "value_network", create_target_params=True)
         g = self.group
-        self.set_keys(action_value=(g, "action_value"), action=(g, "action"), reward=(g, "reward"), alive=(g, "alive"))
+        self.set_keys(action_value=(g, "action_value"), action=(g, "action"), reward=(g, "reward"), alive=(g, "alive"),
+                      discount=(g, "discount"))
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         """The TD(0) target is computed in ``forward``; there is no separate value estimator to forward to."""
