@@ -23,6 +23,9 @@ declare -A runs=(
   # recipe variants against vb_uav_n20_bf16 (run by name: bash benchmarks/budget_runs.sh 10 runs/budget_extra NAME)
   [vb_uav_n20_bf16_double]="env.n_uavs=20 model.dtype=bf16 algo.double_dqn=true"
   [vb_uav_n20_bf16_h256]="env.n_uavs=20 model.dtype=bf16 model.hidden=256"
+  [vb_uav_n20_bf16_nstep3]="env.n_uavs=20 model.dtype=bf16 algo.n_steps=3"
+  [vb_uav_n20_bf16_nstep5]="env.n_uavs=20 model.dtype=bf16 algo.n_steps=5"
+  [vb_uav_n20_bf16_upd64]="env.n_uavs=20 model.dtype=bf16 training.updates_per_batch=64"
 )
 order=(vb_uav_n10 vb_uav_n30 vb_uav_n40 vb_uav_n20 vb_uav_n20_bf16 ac_uav_n20 vb_pp ac_pp)
 [ $# -gt 0 ] && order=("$@")

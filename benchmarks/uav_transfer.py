@@ -7,7 +7,7 @@
 
 Evaluates every policy over ``--episodes`` episodes at each N: the checkpoint under the paper's protocol
 (epsilon = 0.3) and greedily (epsilon = 0), ``--trained-at`` checkpoints at their own N, the random policy
-and the greedy coverage heuristic. Writes ``OUT.json`` (means, stds, command, machine, versions) and
+and the greedy coverage heuristic (as it is, and under the same epsilon = 0.3 as the learned policy). Writes ``OUT.json`` (means, stds, command, machine, versions) and
 ``OUT.png`` (coverage, fairness and energy against N).
 """
 from __future__ import annotations
@@ -24,6 +24,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
+from tensordict.nn import TensorDictSequential  # noqa: E402
+from torchrl.data import Categorical  # noqa: E402
+from torchrl.modules import EGreedyModule  # noqa: E402
 
 from torchrl_hgat.checkpoint import checkpoint_config, load_checkpoint, load_networks  # noqa: E402
 from torchrl_hgat.config import parse_overrides  # noqa: E402
@@ -42,11 +45,21 @@ def eval_checkpoint(path, n_uavs: int, epsilon: float, episodes: int, seed: int)
                     lambda env: make_policy(nets, epsilon), episodes)
 
 
-def eval_baseline(name: str, base_cfg, n_uavs: int, episodes: int, seed: int) -> dict:
+def eval_baseline(name: str, base_cfg, n_uavs: int, episodes: int, seed: int, epsilon: float = 0.0) -> dict:
+    """The random policy or the greedy coverage heuristic; with ``epsilon``, each UAV's action is replaced by
+    a uniform one with that probability, the test protocol of the learned policy."""
     cfg = parse_overrides([f"env.n_uavs={n_uavs}"], base=base_cfg)
-    policy = (lambda env: RandomPolicy("uav", generator=torch.Generator().manual_seed(seed))) if name == "random" \
-        else (lambda env: GreedyCoveragePolicy(recon_range=cfg.env.recon_range, area_size=cfg.env.area_size,
-                                               max_speed=cfg.env.max_speed, acc=cfg.env.acc))
+
+    def policy(env):
+        if name == "random":
+            return RandomPolicy("uav", generator=torch.Generator().manual_seed(seed))
+        greedy = GreedyCoveragePolicy(recon_range=cfg.env.recon_range, area_size=cfg.env.area_size,
+                                      max_speed=cfg.env.max_speed, acc=cfg.env.acc)
+        if not epsilon:
+            return greedy
+        return TensorDictSequential(greedy, EGreedyModule(Categorical(5), eps_init=epsilon, eps_end=epsilon,
+                                                          action_key=("uav", "action")))
+
     return evaluate(lambda n, s: cfg.env.make(num_envs=n, seed=seed + s), policy, episodes)
 
 
@@ -63,7 +76,7 @@ def main() -> None:
     trained_at = {int(k): v for k, v in (item.split("=", 1) for item in args.trained_at)}
 
     results: dict[str, dict[int, dict]] = {"HGAT-VB (eps=0.3)": {}, "HGAT-VB (eps=0)": {}, "random": {},
-                                           "greedy heuristic": {}}
+                                           "greedy heuristic": {}, "greedy heuristic (eps=0.3)": {}}
     if trained_at:
         results["HGAT-VB trained at N (eps=0.3)"] = {}
     start = time.time()
@@ -72,6 +85,7 @@ def main() -> None:
         results["HGAT-VB (eps=0)"][n] = eval_checkpoint(args.checkpoint, n, 0.0, args.episodes, args.seed)
         results["random"][n] = eval_baseline("random", base_cfg, n, args.episodes, args.seed)
         results["greedy heuristic"][n] = eval_baseline("greedy", base_cfg, n, args.episodes, args.seed)
+        results["greedy heuristic (eps=0.3)"][n] = eval_baseline("greedy", base_cfg, n, args.episodes, args.seed, 0.3)
         if n in trained_at:
             results["HGAT-VB trained at N (eps=0.3)"][n] = eval_checkpoint(trained_at[n], n, 0.3, args.episodes,
                                                                            args.seed)
