@@ -12,7 +12,9 @@ step is stored with the transition and the loss trains one step from it (the aut
 Schedule, in frames (a frame = one world-step, every agent of that world): collect
 ``training.frames_per_batch`` frames, then ``training.updates_per_batch`` updates per group on minibatches of
 ``training.batch_size`` transitions, after ``training.warmup_frames``. Epsilon stays at ``algo.eps_init`` for
-``algo.eps_hold_frames``, then falls linearly to ``algo.eps_end`` over ``algo.eps_decay_frames``.
+``algo.eps_hold_frames``, then falls linearly to ``algo.eps_end`` over ``algo.eps_decay_frames``. With
+``algo.n_steps > 1`` each collector batch becomes n-step transitions (:class:`AgentMultiStep`) before it
+enters the replay buffer.
 """
 from __future__ import annotations
 
