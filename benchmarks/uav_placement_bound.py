@@ -4,8 +4,8 @@
 
 Per world, at the first step of the episode, the controller reads every PoI (not only the observed ones),
 places N discs of the recon range greedily on PoI positions and a 2.5-unit grid (each disc where it covers
-the most PoIs not yet covered), gives each disc to a UAV (closest free pair first), and flies each UAV to its disc centre and
-holds it there (desired velocity ``gain·(target − x)``, the discrete action closest to it). With
+the most PoIs not yet covered), gives each disc to a UAV (closest free pair first), and flies each UAV to its
+disc centre and holds it there (desired velocity ``gain·(target − x)``, the discrete action closest to it). With
 ``epsilon`` each action is replaced by a uniform one with that probability, the test protocol of the learned
 policies. It shows what hovering over the best spots gives under that protocol: coverage is bounded by the
 placement's own coverage (``placement_coverage``), and fairness by the share of PoIs it covers.
@@ -23,12 +23,11 @@ from pathlib import Path
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
-from torchrl.data import Categorical
-from torchrl.modules import EGreedyModule
 
 from torchrl_hgat.config import parse_overrides
 from torchrl_hgat.evaluation import evaluate
 from torchrl_hgat.heuristics import choose_action
+from torchrl_hgat.modules import random_actions
 from torchrl_hgat.train import versions
 
 
@@ -109,14 +108,14 @@ def main() -> None:
         cfg = parse_overrides([f"env.n_uavs={n}"])
         for eps in args.epsilons:
             placement = PlacementPolicy(cfg.env.recon_range, cfg.env.area_size, cfg.env.max_speed, cfg.env.acc)
-            policy = placement if not eps else TensorDictSequential(
-                placement, EGreedyModule(Categorical(5), eps_init=eps, eps_end=eps, action_key=("uav", "action")))
+            policy = TensorDictSequential(placement, random_actions("uav", 5, eps)) if eps else placement
             metrics = evaluate(lambda b, s: cfg.env.make(num_envs=b, seed=args.seed + s), lambda env: policy,
                                args.episodes)
             share = torch.tensor(placement.placement_coverage)
             metrics["placement_coverage"] = {"mean": share.mean().item(), "std": share.std().item()}
             results[f"N={n}, eps={eps:g}"] = metrics
-            print(f"N={n} eps={eps:g}: " + "  ".join(f"{k} {v['mean']:.3f} ± {v['std']:.3f}" for k, v in metrics.items()))
+            print(f"N={n} eps={eps:g}: "
+                  + "  ".join(f"{k} {v['mean']:.3f} ± {v['std']:.3f}" for k, v in metrics.items()))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".json").write_text(json.dumps({

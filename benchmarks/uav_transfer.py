@@ -7,8 +7,9 @@
 
 Evaluates every policy over ``--episodes`` episodes at each N: the checkpoint under the paper's protocol
 (epsilon = 0.3) and greedily (epsilon = 0), ``--trained-at`` checkpoints at their own N, the random policy
-and the greedy coverage heuristic (as it is, and under the same epsilon = 0.3 as the learned policy). Writes ``OUT.json`` (means, stds, command, machine, versions) and
-``OUT.png`` (coverage, fairness and energy against N).
+and the greedy coverage heuristic (as it is, and under the same epsilon = 0.3 as the learned policy).
+Writes ``OUT.json`` (means, stds, command, machine, versions) and ``OUT.png`` (coverage, fairness and energy
+against N).
 """
 from __future__ import annotations
 
@@ -25,13 +26,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
 from tensordict.nn import TensorDictSequential  # noqa: E402
-from torchrl.data import Categorical  # noqa: E402
-from torchrl.modules import EGreedyModule  # noqa: E402
 
 from torchrl_hgat.checkpoint import checkpoint_config, load_checkpoint, load_networks  # noqa: E402
 from torchrl_hgat.config import parse_overrides  # noqa: E402
 from torchrl_hgat.evaluation import evaluate  # noqa: E402
 from torchrl_hgat.heuristics import GreedyCoveragePolicy, RandomPolicy  # noqa: E402
+from torchrl_hgat.modules import random_actions  # noqa: E402
 from torchrl_hgat.train import make_env, make_policy, versions  # noqa: E402
 
 METRICS = ("coverage", "fairness", "energy")
@@ -57,8 +57,7 @@ def eval_baseline(name: str, base_cfg, n_uavs: int, episodes: int, seed: int, ep
                                       max_speed=cfg.env.max_speed, acc=cfg.env.acc)
         if not epsilon:
             return greedy
-        return TensorDictSequential(greedy, EGreedyModule(Categorical(5), eps_init=epsilon, eps_end=epsilon,
-                                                          action_key=("uav", "action")))
+        return TensorDictSequential(greedy, random_actions("uav", 5, epsilon))
 
     return evaluate(lambda n, s: cfg.env.make(num_envs=n, seed=seed + s), policy, episodes)
 

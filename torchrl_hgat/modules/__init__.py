@@ -8,7 +8,7 @@ Typical use (one network per agent group; ``torchrl_hgat.modules.plotting.plot_a
     actor = HGATActor.from_env(env, group="uav", hidden_key="actor_hidden")
     actor_policy = eps_categorical_policy(actor, eps_init=0.3)       # actor -> EpsilonCategorical
 """
-from .exploration import EpsilonCategorical, egreedy_policy, eps_categorical_policy
+from .exploration import EpsilonCategorical, egreedy_policy, eps_categorical_policy, random_actions
 from .hgat import (
     CommunicationHGAT,
     GroupEncoders,
@@ -40,4 +40,5 @@ __all__ = [
     "hidden_primer",
     "make_recurrent_transform",
     "masked_attention",
+    "random_actions",
 ]

@@ -15,6 +15,19 @@ from torchrl.envs.utils import ExplorationType, exploration_type
 from torchrl.modules import EGreedyModule, QValueModule
 
 
+def random_actions(group: str, n_actions: int, eps_init: float = 0.3, eps_end: float | None = None,
+                   annealing_num_steps: int = 1) -> EGreedyModule:
+    """An ``EGreedyModule`` that replaces each agent's ``(group, "action")`` ``[*, n_a]`` by a uniform one with
+    probability ``eps``; placed after any policy (a Q-value head, a heuristic) that writes that action."""
+    return EGreedyModule(
+        Categorical(n_actions),
+        eps_init=float(eps_init),
+        eps_end=float(eps_init if eps_end is None else eps_end),
+        annealing_num_steps=annealing_num_steps,
+        action_key=(group, "action"),
+    )
+
+
 def egreedy_policy(
     qnet, eps_init: float = 0.3, eps_end: float | None = None, annealing_num_steps: int = 1
 ) -> TensorDictSequential:
@@ -30,14 +43,7 @@ def egreedy_policy(
         action_value_key=(a, "action_value"),
         out_keys=[(a, "action"), (a, "action_value"), (a, "chosen_action_value")],
     )
-    greedy = EGreedyModule(
-        Categorical(qnet.n_actions),
-        eps_init=float(eps_init),
-        eps_end=float(eps_init if eps_end is None else eps_end),
-        annealing_num_steps=annealing_num_steps,
-        action_key=(a, "action"),
-    )
-    return TensorDictSequential(qnet, qvalue, greedy)
+    return TensorDictSequential(qnet, qvalue, random_actions(a, qnet.n_actions, eps_init, eps_end, annealing_num_steps))
 
 
 class EpsilonCategorical(TensorDictModuleBase):

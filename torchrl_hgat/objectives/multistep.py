@@ -43,24 +43,25 @@ class AgentMultiStep(nn.Module):
         terminated = next_td.get("terminated").squeeze(-1)
         time = torch.arange(T, device=done.device)
 
+        rewards, survives = {}, {}  # per group [B, T, n_g]: the reward of each step, and whether the agent goes on
+        for g in self.groups:
+            rewards[g] = next_td.get((g, "reward")).squeeze(-1)
+            survives[g] = ~terminated.unsqueeze(-1).expand_as(rewards[g])
+            alive = next_td.get((g, "alive"), None)
+            if alive is not None:
+                survives[g] = survives[g] & alive
+
         steps = torch.zeros(B, T, dtype=torch.long, device=done.device)
         ended = torch.zeros(B, T, dtype=torch.bool, device=done.device)  # the window closed before step k
-        returns, live = {}, {}
+        returns = {g: torch.zeros_like(r) for g, r in rewards.items()}
+        live = {g: torch.ones_like(r, dtype=torch.bool) for g, r in rewards.items()}
         for k in range(self.n_steps):  # a loop over the window, not over worlds or agents
             index = (time + k).clamp(max=T - 1)
             in_window = (time + k < T) & ~ended  # [B, T]
             for g in self.groups:
-                reward = next_td.get((g, "reward"))[:, index].squeeze(-1)  # [B, T, n_g]
-                if k == 0:
-                    returns[g] = torch.zeros_like(reward)
-                    live[g] = torch.ones_like(reward, dtype=torch.bool)
                 step_in = in_window.unsqueeze(-1) & live[g]
-                returns[g] = returns[g] + torch.where(step_in, self.gamma ** k * reward, torch.zeros_like(reward))
-                survives = ~terminated[:, index].unsqueeze(-1).expand_as(reward)
-                alive = next_td.get((g, "alive"), None)
-                if alive is not None:
-                    survives = survives & alive[:, index]
-                live[g] = torch.where(step_in, live[g] & survives, live[g])
+                returns[g] = torch.where(step_in, returns[g] + self.gamma ** k * rewards[g][:, index], returns[g])
+                live[g] = torch.where(step_in, live[g] & survives[g][:, index], live[g])
             steps += in_window.long()
             ended |= ~in_window | done[:, index]
 
