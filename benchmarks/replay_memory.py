@@ -16,23 +16,23 @@ import shlex
 import sys
 from pathlib import Path
 
-import matplotlib
+import torch
+from matplotlib.figure import Figure
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import torch  # noqa: E402
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer  # noqa: E402
-
-from torchrl_hgat.config import parse_overrides  # noqa: E402
-from torchrl_hgat.train import build_networks, make_env, make_policy, versions  # noqa: E402
+from torchrl_hgat.algorithms import get_algorithm
+from torchrl_hgat.bookkeeping import versions
+from torchrl_hgat.config import parse_overrides
+from torchrl_hgat.plots import save_figure
 
 
 def stored_bytes(n_uavs: int, hidden: int) -> dict:
     cfg = parse_overrides([f"env.n_uavs={n_uavs}", "env.num_envs=4", f"model.hidden={hidden}"])
-    nets = build_networks(cfg, cfg.env.make(num_envs=1))
-    env = make_env(cfg, nets, seed=0)
+    algo = get_algorithm(cfg)
+    nets = algo.build_networks(cfg.env.make(num_envs=1))
+    env = algo.make_env(nets, seed=0)
     with torch.no_grad():
-        data = env.rollout(3, make_policy(nets, 0.3), break_when_any_done=False).reshape(-1)
+        data = env.rollout(3, algo.collection_policy(nets, 0.3), break_when_any_done=False).reshape(-1)
     data = data.exclude(("uav", "action_value"), ("uav", "chosen_action_value"), ("uav", "episode_reward"),
                         ("next", "uav", "episode_reward"), "metrics", ("next", "metrics"))
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(data.numel()))
@@ -67,7 +67,8 @@ def main() -> None:
     out.with_suffix(".json").write_text(json.dumps({
         "command": "python " + " ".join(shlex.quote(a) for a in sys.argv), "versions": versions(), "rows": rows},
         indent=2))
-    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    fig = Figure(figsize=(5.5, 3.6))
+    ax = fig.subplots()
     ns = [r["n_uavs"] for r in rows]
     ax.plot(ns, [r["bytes_states_masks_rest"] / 1e3 for r in rows], "o-", label="entity states + bool masks")
     ax.plot(ns, [r["bytes_gru_states"] / 1e3 for r in rows], "s--", label=f"GRU states h, h' (H={args.hidden})")
@@ -79,7 +80,7 @@ def main() -> None:
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(out.with_suffix(".png"), dpi=110)
+    save_figure(fig, out.with_suffix(".png"))
     print(f"wrote {out.with_suffix('.json')} and .png")
 
 

@@ -1,21 +1,18 @@
-"""Drawing of one world of UAV recon or predator–prey as an RGB array, and GIF writing.
+"""Drawing of one world of UAV recon or predator–prey as an RGB array (what the envs' ``render()`` returns).
 
 Pure functions on numpy arrays (matplotlib's Agg canvas, no pyplot state, no env import):
 ``pos`` arrays are ``[k, 2]`` world coordinates, flags are bool ``[k]``, the area is
-``[0, area_size]²``, and every frame is ``uint8 [size, size, 3]``.
+``[0, area_size]²``, and every frame is ``uint8 [size, size, 3]``. Writing frames to files
+(``save_gif``, ``rollout_gif``) lives in :mod:`torchrl_hgat.plots`.
 """
 from __future__ import annotations
 
-from typing import Callable, Sequence
-
-import imageio.v2 as imageio
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import EllipseCollection
 from matplotlib.figure import Figure
-from torchrl.envs.utils import step_mdp
 
-__all__ = ["render_uav_recon", "render_predator_prey", "save_gif", "rollout_gif"]
+__all__ = ["render_uav_recon", "render_predator_prey"]
 
 _DPI = 100
 
@@ -112,31 +109,10 @@ def render_predator_prey(
     return _to_rgb(canvas)
 
 
-def save_gif(frames: Sequence[np.ndarray], path, fps: float = 10) -> None:
-    """Write ``frames`` (each ``uint8 [H, W, 3]``, same shape) as a looping GIF at ``fps``."""
-    if len(frames) == 0:
-        raise ValueError("save_gif needs at least one frame, got 0")
-    imageio.mimsave(path, [np.asarray(f, dtype=np.uint8) for f in frames],
-                    duration=1000.0 / fps, loop=0)
+def __getattr__(name: str):
+    """``rollout_gif`` from its old home, for examples/quickstart.py until it imports ``torchrl_hgat.plots``."""
+    if name == "rollout_gif":
+        from torchrl_hgat.plots import rollout_gif
 
-
-def rollout_gif(env, policy: Callable | None, path, max_steps: int | None = None, fps: float = 10) -> list:
-    """Roll ``env`` out with ``policy`` (random actions if None), save world 0 as a GIF at ``path``.
-
-    Frames: the reset state, then one per step until world 0's episode is done or ``max_steps``
-    (default: the env's ``episode_length``) steps have run. ``env.render()`` must draw world 0's
-    current state. A plain loop rather than ``env.rollout(callback=...)``, whose callback skips
-    the last step. Returns the frames (``uint8 [H, W, 3]`` each).
-    """
-    steps = int(max_steps if max_steps is not None else env.episode_length)
-    td = env.reset()
-    frames = [env.render()]
-    for _ in range(steps):
-        td = policy(td) if policy is not None else env.rand_action(td)
-        td = env.step(td)
-        frames.append(env.render())
-        if bool(td.get(("next", "done")).reshape(td.batch_size[0], -1)[0].any()):
-            break
-        td = step_mdp(td)
-    save_gif(frames, path, fps=fps)
-    return frames
+        return rollout_gif
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -64,11 +64,11 @@ def softmax(logits):
     return [x / sum(z) for x in z]
 
 
-def actor_terms(logits, q, a):
-    """Hand-computed (log pi(a), b, entropy) of one agent from its logits and Q-values."""
+def actor_terms(logits, q):
+    """Hand-computed (pi, b, entropy) of one agent from its logits and Q-values."""
     pi = softmax(logits)
     b = sum(p * v for p, v in zip(pi, q))
-    return math.log(pi[a]), b, -sum(p * math.log(p) for p in pi)
+    return pi, b, -sum(p * math.log(p) for p in pi)
 
 
 def test_losses_equal_the_formulas():
@@ -82,19 +82,71 @@ def test_losses_equal_the_formulas():
     y = [1.0 + 0.5 * (LN2 / 2 + 1.0), -1.0 + 0.5 * (-4.0 / 3.0)]
     # Online: agent 0 logits (1, 2, 0), Q (1, 2, 3), a = 2; agent 1 logits (3, -1, 0), Q (3, -1, 2), a = 0.
     q_chosen = [3.0, 3.0]
-    (lp0, b0, h0), (lp1, b1, h1) = actor_terms([1.0, 2.0, 0.0], [1.0, 2.0, 3.0], 2), \
-        actor_terms([3.0, -1.0, 0.0], [3.0, -1.0, 2.0], 0)
+    (pi0, b0, h0), (pi1, b1, h1) = actor_terms([1.0, 2.0, 0.0], [1.0, 2.0, 3.0]), \
+        actor_terms([3.0, -1.0, 0.0], [3.0, -1.0, 2.0])
     # Baseline, eq. 17, written out for agent 0: b = (e·1 + e²·2 + 1·3) / (e + e² + 1).
     e = math.e
     assert b0 == pytest.approx((e * 1 + e**2 * 2 + 3) / (e + e**2 + 1))
     assert out["loss_critic"].item() == pytest.approx(((y[0] - 3.0) ** 2 + (y[1] - 3.0) ** 2) / 2)
-    assert out["loss_actor"].item() == pytest.approx(-(lp0 * (3.0 - b0) + lp1 * (3.0 - b1)) / 2)
+    # Eq. 16 as an exact expectation over the current policy: sum_a pi(a) (Q(a) - b) = 0 by construction.
+    assert out["loss_actor"].item() == pytest.approx(0.0, abs=1e-6)
+    assert out["loss_entropy"].item() == 0.0  # entropy_coef = 0: the paper's objective
     assert out["entropy"].item() == pytest.approx((h0 + h1) / 2)
+    assert out["policy_gap"].item() == pytest.approx(((3.0 - b0) + (3.0 - b1)) / 2)
     assert out["q_value"].item() == pytest.approx(sum(q_chosen) / 2)
     assert out["td_error"].item() == pytest.approx((abs(y[0] - 3.0) + abs(y[1] - 3.0)) / 2)
-    for key in ("entropy", "q_value", "td_error"):
+    for key in ("entropy", "policy_gap", "q_value", "td_error"):
         assert not out[key].requires_grad
     assert out["loss_actor"].requires_grad and out["loss_critic"].requires_grad
+
+
+def hand_actor_gradient(states, logits, qs, n_live, scale=1.0):
+    """d loss_actor / d W of the linear actor, by hand: for agent i with logits z = W s_i,
+    d/dz_k [-sum_a pi_a (Q_a - b)] / n = -pi_k (Q_k - b) / n (b is a constant and sum_a pi_a (Q_a - b) = 0),
+    and d z_k / d W[k, j] = s_i[j]."""
+    grad = [[0.0] * len(states[0]) for _ in logits[0]]
+    for s, z, q in zip(states, logits, qs):
+        pi, b, _ = actor_terms(z, q)
+        for k in range(len(z)):
+            for j in range(len(s)):
+                grad[k][j] += -pi[k] * (q[k] - b) / n_live / scale * s[j]
+    return torch.tensor(grad)
+
+
+def test_actor_gradient_is_the_exact_expectation_of_eq_16():
+    loss = setup()
+    states = [[1.0, 2.0], [3.0, -1.0]]
+    td = batch([states], [[2, 0]], [[1.0, -1.0]], [[[LN2, 1.0], [0.0, -2.0]]], [[False]])
+    logits = [[1.0, 2.0, 0.0], [3.0, -1.0, 0.0]]
+    qs = [[1.0, 2.0, 3.0], [3.0, -1.0, 2.0]]
+    grad = _grads(loss(td)["loss_actor"], loss.actor_network_params)[("module", "weight")]
+    torch.testing.assert_close(grad, hand_actor_gradient(states, logits, qs, 2))
+    # The replayed actions do not matter: the expectation is over pi, not over the actions in the buffer.
+    td["uav", "action"] = torch.tensor([[0, 1]])
+    torch.testing.assert_close(_grads(loss(td)["loss_actor"], loss.actor_network_params)[("module", "weight")], grad)
+
+
+def test_normalized_advantage_and_entropy_bonus():
+    loss = setup(entropy_coef=0.5, normalize_advantage=True)
+    states = [[1.0, 2.0], [3.0, -1.0]]
+    td = batch([states], [[2, 0]], [[1.0, -1.0]], [[[LN2, 1.0], [0.0, -2.0]]], [[False]])
+    logits = [[1.0, 2.0, 0.0], [3.0, -1.0, 0.0]]
+    qs = [[1.0, 2.0, 3.0], [3.0, -1.0, 2.0]]
+    # sigma = mean over agents of the (unbiased) std of Q over actions: std(1, 2, 3) = 1, std(3, -1, 2) = sqrt(13/3)
+    sigma = (1.0 + math.sqrt(13.0 / 3.0)) / 2
+    out = loss(td)
+    grad = _grads(out["loss_actor"], loss.actor_network_params)[("module", "weight")]
+    torch.testing.assert_close(grad, hand_actor_gradient(states, logits, qs, 2, scale=sigma))
+    h = [actor_terms(z, q)[2] for z, q in zip(logits, qs)]
+    assert out["loss_entropy"].item() == pytest.approx(-0.5 * sum(h) / 2)
+    # The entropy bonus pushes pi towards uniform: a step against its gradient raises the entropy.
+    w = loss.actor_network_params.get(("module", "weight"))
+    g = _grads(out["loss_entropy"], loss.actor_network_params)[("module", "weight")]
+    with torch.no_grad():
+        w.sub_(0.1 * g)
+    assert loss(td)["entropy"].item() > out["entropy"].item()
+    with pytest.raises(ValueError, match="entropy_coef"):
+        setup(entropy_coef=-0.1)
 
 
 def test_l1_loss_function():
@@ -126,10 +178,13 @@ def test_dead_agents_contribute_no_loss_and_dying_is_terminal():
     # Agent 2 dies at t+1: y = r = -10, Q(s, 1) = 1.
     y0, y2 = 0.5 * (LN2 / 2 + 1.0), -10.0
     assert out["loss_critic"].item() == pytest.approx(((y0 - 1.0) ** 2 + (y2 - 1.0) ** 2) / 2)
-    lp0, b0, h0 = actor_terms([1.0, 0.0, 0.0], [1.0, 0.0, 1.0], 0)
-    lp2, b2, h2 = actor_terms([0.0, 1.0, 0.0], [0.0, 1.0, 1.0], 1)
-    assert out["loss_actor"].item() == pytest.approx(-(lp0 * (1.0 - b0) + lp2 * (1.0 - b2)) / 2)
+    _, b0, h0 = actor_terms([1.0, 0.0, 0.0], [1.0, 0.0, 1.0])
+    _, b2, h2 = actor_terms([0.0, 1.0, 0.0], [0.0, 1.0, 1.0])
     assert out["entropy"].item() == pytest.approx((h0 + h2) / 2)
+    assert out["policy_gap"].item() == pytest.approx(((1.0 - b0) + (1.0 - b2)) / 2)
+    grad = _grads(out["loss_actor"], loss.actor_network_params)[("module", "weight")]
+    torch.testing.assert_close(grad, hand_actor_gradient([[1.0, 0.0], [0.0, 1.0]], [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+                                                         [[1.0, 0.0, 1.0], [0.0, 1.0, 1.0]], 2))
     assert out["q_value"].item() == pytest.approx(1.0)
     # The dead agent's inputs do not change anything.
     td["prey", "state"][0, 1] = torch.tensor([-5.0, 3.0])
@@ -159,16 +214,15 @@ def test_actor_loss_reaches_only_the_actor_and_critic_loss_only_the_critic():
         assert all(g is None or (g == 0).all() for g in _grads(out[name], other).values()), name
     for target in (loss.target_actor_network_params, loss.target_critic_network_params):
         assert not any(p.requires_grad for p in target.values(True, True))
-    # The actor gradient is -E[grad log pi(a) (Q(a) - b)] with Q and b constants (eq. 16): check it against
-    # autograd on a hand-written surrogate with those constants.
+    # The actor gradient is -E_{a~pi}[grad log pi(a) (Q(a) - b)] with Q and b constants (eq. 16): check it
+    # against autograd on the score-function form summed over every action, weighted by pi.
     W = torch.tensor(ACTOR_W, requires_grad=True)
-    s, a = td["uav", "state"], td["uav", "action"]
+    s = td["uav", "state"]
     with torch.no_grad():
         q = s @ torch.tensor(CRITIC_W).T
         pi = torch.softmax(s @ torch.tensor(ACTOR_W).T, -1)
-        adv = q.gather(-1, a.unsqueeze(-1)).squeeze(-1) - (pi * q).sum(-1)
-    log_pi_a = torch.log_softmax(s @ W.T, -1).gather(-1, a.unsqueeze(-1)).squeeze(-1)
-    (-(log_pi_a * adv).mean()).backward()
+        adv = q - (pi * q).sum(-1, keepdim=True)
+    (-(pi * torch.log_softmax(s @ W.T, -1) * adv).sum(-1).mean()).backward()
     torch.testing.assert_close(_grads(out["loss_actor"], loss.actor_network_params)[("module", "weight")], W.grad)
 
 

@@ -109,3 +109,20 @@ def test_set_keys_and_bad_arguments():
         RecurrentDQNLoss(net, loss_function="huber")
     with pytest.raises(ValueError, match="gamma"):
         RecurrentDQNLoss(net, gamma=1.5)
+
+
+def test_make_value_estimator_accepts_td0_and_gamma():
+    from torchrl.objectives.utils import ValueEstimators
+
+    from torchrl_hgat.objectives import HGATActorCriticLoss
+
+    qnet = TensorDictModule(torch.nn.Linear(2, 3), in_keys=[("uav", "state")], out_keys=[("uav", "action_value")])
+    actor = TensorDictModule(torch.nn.Linear(2, 3), in_keys=[("uav", "state")], out_keys=[("uav", "logits")])
+    for loss in (RecurrentDQNLoss(qnet, "uav"), HGATActorCriticLoss(actor, qnet, "uav")):
+        assert loss.make_value_estimator() is loss  # what TorchRL users call; must not raise
+        loss.make_value_estimator(ValueEstimators.TD0, gamma=0.5)
+        assert loss.gamma == 0.5
+        with pytest.raises(NotImplementedError, match="TD\\(0\\)"):
+            loss.make_value_estimator(ValueEstimators.GAE)
+        with pytest.raises(ValueError, match="gamma"):
+            loss.make_value_estimator(gamma=2.0)

@@ -7,13 +7,13 @@ import math
 import pytest
 import torch
 from tensordict import TensorDict
+from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.collectors import Collector
 from torchrl.envs import Transform, TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_hgat.envs import PredatorPreyEnv, UAVReconEnv
 from torchrl_hgat.modules import (
-    EpsilonCategorical,
     GRUCell,
     HGATActor,
     HGATCore,
@@ -24,9 +24,10 @@ from torchrl_hgat.modules import (
     eps_categorical_policy,
     make_recurrent_transform,
     masked_attention,
+    set_epsilon,
 )
 from torchrl_hgat.modules.hgat import observed_only, resolve_impl
-from torchrl_hgat.modules.plotting import plot_attention
+from torchrl_hgat.plots import plot_attention
 
 H = 16  # small hidden size keeps the file fast; the maths does not depend on it
 STATE_DIMS = {"uav": 4, "poi": 2}
@@ -569,22 +570,35 @@ def test_egreedy_policy_greedy_uniform_and_per_agent():
     assert math.isclose(float(half[-1].eps), 0.6, abs_tol=1e-6)
 
 
+class IdentityActor(TensorDictModule):
+    """An actor whose logits are its input ``("uav", "raw")``."""
+
+    group, out_name, n_actions = "uav", "logits", 5
+
+    def __init__(self):
+        super().__init__(lambda x: x, in_keys=[("uav", "raw")], out_keys=[("uav", "logits")])
+
+
 def test_eps_categorical_samples_the_mixture():
     torch.manual_seed(0)
-    logits = torch.log(torch.tensor([0.5, 0.3, 0.1, 0.1, 0.0]) + 1e-9).expand(40000, 5)
-    probs = torch.softmax(logits[0], 0)
+    logits = torch.log(torch.tensor([0.5, 0.3, 0.1, 0.1, 0.0]) + 1e-9).expand(40000, 1, 5)
+    td = TensorDict({"uav": TensorDict({"raw": logits.clone()}, [40000, 1])}, [40000])
+    probs = torch.softmax(logits[0, 0], 0)
     for eps in (0.0, 0.3, 1.0):
-        explore = EpsilonCategorical("uav", eps_init=eps)
-        action = explore(logits_td(logits.unsqueeze(1)))["uav", "action"]
+        policy = eps_categorical_policy(IdentityActor(), eps_init=eps)
+        action = policy(td.clone())["uav", "action"]
+        assert action.shape == (40000, 1) and action.dtype == torch.int64
         freq = torch.bincount(action.flatten(), minlength=5).float() / action.numel()
         torch.testing.assert_close(freq, (1 - eps) * probs + eps / 5, atol=0.01, rtol=0)
     with set_exploration_type(ExplorationType.DETERMINISTIC):
-        assert (explore(logits_td(logits.unsqueeze(1)))["uav", "action"] == 0).all()
-    annealed = EpsilonCategorical("uav", eps_init=0.9, eps_end=0.3, annealing_num_steps=100)
-    annealed.step(50)
-    assert math.isclose(float(annealed.eps), 0.6, abs_tol=1e-6)
-    annealed.step(500)
-    assert math.isclose(float(annealed.eps), 0.3, abs_tol=1e-6)
+        assert (policy(td.clone())["uav", "action"] == 0).all()
+    annealed = eps_categorical_policy(IdentityActor(), eps_init=0.9, eps_end=0.3, annealing_num_steps=100)
+    annealed[-1].step(50)
+    assert math.isclose(float(annealed[-1].eps), 0.6, abs_tol=1e-6)
+    annealed[-1].step(500)
+    assert math.isclose(float(annealed[-1].eps), 0.3, abs_tol=1e-6)
+    set_epsilon(TensorDictSequential(annealed, egreedy_policy(qnet())), 0.15)
+    assert math.isclose(float(annealed[-1].eps), 0.15, abs_tol=1e-6)
 
 
 def test_eps_categorical_policy_on_env():

@@ -1,11 +1,12 @@
-"""Rendering: frame shape/dtype, what the drawing shows, GIF writing, and env.render / rollout_gif."""
-import imageio.v2 as imageio
+"""Rendering: frame shape/dtype, what the drawing shows, and env.render (GIF writing: tests/test_plots.py)."""
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
 from torchrl_hgat.envs import PredatorPreyEnv, UAVReconEnv
-from torchrl_hgat.envs.render import render_predator_prey, render_uav_recon, rollout_gif, save_gif
-from torchrl_hgat.heuristics import GreedyCoveragePolicy
+from torchrl_hgat.envs.render import render_predator_prey, render_uav_recon
 
 UAVS = np.array([[50.0, 50.0], [150.0, 120.0]])
 POIS = np.array([[55.0, 50.0], [20.0, 180.0], [100.0, 100.0]])
@@ -62,26 +63,23 @@ def test_predator_prey_frame_marks_eliminated_prey_differently():
     assert green.sum() > (((dead[..., 1] > 140) & (dead[..., 0] < 60) & (dead[..., 2] < 90)).sum())
 
 
-def test_save_gif_writes_every_frame(tmp_path):
-    frames = [uav_frame([i % 2 == 0, i % 3 == 0, False], title=f"t = {i}") for i in range(7)]
-    path = tmp_path / "episode.gif"
-    save_gif(frames, path, fps=5)
-    back = imageio.mimread(path)
-    assert len(back) == 7 and back[0].shape[:2] == (480, 480)
-
-
-def test_save_gif_rejects_no_frames(tmp_path):
-    with pytest.raises(ValueError, match="at least one frame"):
-        save_gif([], tmp_path / "x.gif")
-
-
-def test_env_render_and_rollout_gif(tmp_path):
+def test_env_render_draws_world_0():
     env = UAVReconEnv(num_envs=2, n_uavs=4, n_pois=20, episode_length=6, seed=0)
     env.reset()
-    assert env.render().shape == (480, 480, 3)
-    frames = rollout_gif(env, GreedyCoveragePolicy(), tmp_path / "uav.gif")
-    assert len(frames) == 7                                # reset + 6 steps, stopped at done
-    assert len(imageio.mimread(tmp_path / "uav.gif")) == 7
+    frame = env.render()
+    assert frame.shape == (480, 480, 3) and frame.dtype == np.uint8
     pp = PredatorPreyEnv(num_envs=1, seed=0)
-    frames = rollout_gif(pp, None, tmp_path / "pp.gif", max_steps=4)
-    assert len(frames) == 5 and frames[-1].dtype == np.uint8
+    pp.reset()
+    assert pp.render().shape == (480, 480, 3)
+
+
+def test_envs_render_without_the_models_or_the_plots():
+    code = (
+        "import sys\n"
+        "from torchrl_hgat.envs import PredatorPreyEnv, UAVReconEnv\n"
+        "for env in (UAVReconEnv(num_envs=1, seed=0), PredatorPreyEnv(num_envs=1, seed=0)):\n"
+        "    env.reset(); env.render()\n"
+        "print(sorted(m for m in sys.modules if m.startswith('torchrl_hgat.') and not m.startswith('torchrl_hgat.envs')))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"

@@ -10,13 +10,14 @@ import pytest
 import torch
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
+from torchrl_hgat.algorithms import get_algorithm
+from torchrl_hgat.bookkeeping import seed_everything
 from torchrl_hgat.checkpoint import load_checkpoint, load_networks
 from torchrl_hgat.cli import main as cli_main
 from torchrl_hgat.config import ConfigError, parse_overrides
-from torchrl_hgat.config.model import resolve_dtype
 from torchrl_hgat.evaluation import evaluate
 from torchrl_hgat.heuristics import RandomPolicy
-from torchrl_hgat.train import build_learners, build_networks, make_env, make_policy, seed_everything, train, update
+from torchrl_hgat.train import build_learners, resume_config, train, update
 
 TINY = ["env.num_envs=8", "env.n_uavs=3", "env.n_pois=10", "env.area_size=60", "env.episode_length=20",
         "model.hidden=32", "model.dtype=fp32", "training.frames_per_batch=160", "training.batch_size=64", "training.warmup_frames=160",
@@ -31,17 +32,18 @@ def test_a_few_hundred_updates_lower_the_td_loss(tmp_path):
     """Against a fixed target (no target copy during the test), 500 updates fit the TD targets of a replay."""
     cfg = tiny(tmp_path, "algo.target_update_interval=100000")
     seed_everything(0)
-    nets = build_networks(cfg, cfg.env.make(num_envs=1))
-    learners = build_learners(cfg, nets)
-    env = make_env(cfg, nets, num_envs=16, seed=5)
+    algo = get_algorithm(cfg)
+    nets = algo.build_networks(cfg.env.make(num_envs=1))
+    learners = build_learners(algo, nets)
+    env = algo.make_env(nets, num_envs=16, seed=5)
     with torch.no_grad():
-        data = env.rollout(cfg.env.episode_length, make_policy(nets, 1.0), break_when_any_done=False).reshape(-1)
+        data = env.rollout(cfg.env.episode_length, algo.policy(nets, 1.0), break_when_any_done=False).reshape(-1)
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(data.numel()), batch_size=64)
     buffer.extend(data)
     loss = learners["uav"].loss
     before = loss(data)["loss_qvalue"].item()
     for _ in range(500):
-        update(learners, buffer, cfg)
+        update(learners, buffer)
     assert loss(data)["loss_qvalue"].item() < 0.5 * before
 
 
@@ -52,8 +54,9 @@ def test_training_beats_the_random_policy(tmp_path):
     summary = train(cfg)
     assert summary["counters"]["updates"] == 12 * 30
     nets = load_networks(load_checkpoint(summary["checkpoint"]), cfg.env.make(num_envs=1))
-    learned = evaluate(lambda n, s: make_env(cfg, nets, num_envs=n, seed=100 + s),
-                       lambda env: make_policy(nets, 0.0), episodes=64)
+    algo = get_algorithm(cfg)
+    learned = evaluate(lambda n, s: algo.make_env(nets, num_envs=n, seed=100 + s),
+                       lambda env: algo.policy(nets, 0.0), episodes=64)
     random = evaluate(lambda n, s: cfg.env.make(num_envs=n, seed=100 + s),
                       lambda env: RandomPolicy("uav", generator=torch.Generator().manual_seed(0)), episodes=64)
     assert learned["coverage"]["mean"] > random["coverage"]["mean"]
@@ -65,27 +68,30 @@ def test_save_load_gives_identical_actions_and_transfers_to_other_sizes(tmp_path
     state = load_checkpoint(summary["checkpoint"])
     trained = load_networks(state, cfg.env.make(num_envs=1))
     reloaded = load_networks(load_checkpoint(summary["checkpoint"]), cfg.env.make(num_envs=1))
-    env = make_env(cfg, trained, num_envs=4, seed=3)
+    algo = get_algorithm(cfg)
+    env = algo.make_env(trained, num_envs=4, seed=3)
     td = env.reset()
-    a = make_policy(trained, 0.0)(td.clone())[("uav", "action_value")]
-    b = make_policy(reloaded, 0.0)(td.clone())[("uav", "action_value")]
+    a = algo.policy(trained, 0.0)(td.clone())[("uav", "action_value")]
+    b = algo.policy(reloaded, 0.0)(td.clone())[("uav", "action_value")]
     assert torch.equal(a, b)
-    bigger = parse_overrides(["env.n_uavs=7", "env.n_pois=13"], base=cfg)
-    env7 = make_env(bigger, trained, num_envs=2, seed=0)
-    out = make_policy(trained, 0.0)(env7.reset())
+    bigger = get_algorithm(parse_overrides(["env.n_uavs=7", "env.n_pois=13"], base=cfg))
+    env7 = bigger.make_env(trained, num_envs=2, seed=0)
+    out = bigger.policy(trained, 0.0)(env7.reset())
     assert out[("uav", "action")].shape == (2, 7)
 
 
 def test_resume_continues_the_counters(tmp_path):
     first = train(tiny(tmp_path, "training.total_frames=480", "training.updates_per_batch=2"))
     assert first["counters"]["frames"] == 480 and first["counters"]["updates"] == 6
-    resumed = train(parse_overrides([f"training.resume={first['checkpoint']}", "training.total_frames=800"]))
+    resumed = train(parse_overrides([f"training.resume={first['checkpoint']}", "training.total_frames=800"],
+                                    base=resume_config(first["checkpoint"])))
     c = resumed["counters"]
     assert c["frames"] == 800 and c["iterations"] == 5 and c["updates"] == 10
     rows = [json.loads(line) for line in open(resumed["history"])]
     assert [r["frames"] for r in rows] == [160, 320, 480, 640, 800]
     with pytest.raises(ValueError, match="already reached"):
-        train(parse_overrides([f"training.resume={resumed['checkpoint']}", "training.total_frames=800"]))
+        train(parse_overrides([f"training.resume={resumed['checkpoint']}", "training.total_frames=800"],
+                              base=resume_config(resumed["checkpoint"])))
 
 
 def test_n_step_training_and_time_snapshots(tmp_path):
@@ -100,18 +106,12 @@ def test_n_step_training_and_time_snapshots(tmp_path):
         train(tiny(tmp_path, "algo.n_steps=0"))
 
 
-def test_auto_dtype_is_bf16_only_where_amx_is():
-    has_amx = "amx_bf16" in open("/proc/cpuinfo").read()
-    assert resolve_dtype("auto", "cpu") == ("bf16" if has_amx else "fp32")
-    assert resolve_dtype("fp32", "cpu") == "fp32" and resolve_dtype("bf16", "cpu") == "bf16"
-
-
 def test_bad_config_errors_name_the_key():
     with pytest.raises(ConfigError, match="env.nuavs"):
         parse_overrides(["env.nuavs=3"])
     with pytest.raises(ConfigError, match=r"model.dtype must be one of \('auto', 'fp32', 'bf16'\)"):
         parse_overrides(["model.dtype=fp16"])
-    with pytest.raises(ConfigError, match="env.n_uavs must be a int"):
+    with pytest.raises(ConfigError, match="env.n_uavs must be an int"):
         parse_overrides(["env.n_uavs=many"])
     with pytest.raises(ConfigError, match="env must be one of"):
         parse_overrides(["env=starcraft"])
@@ -124,7 +124,7 @@ def test_bad_config_errors_name_the_key():
 
 def test_cli_reports_errors_with_exit_code_2(capsys, tmp_path):
     assert cli_main(["train", "env.n_uavs=0", f"training.out_dir={tmp_path}"]) == 2
-    assert "n_uavs must be an integer >= 1" in capsys.readouterr().err
+    assert "env.n_uavs must be >= 1, got 0" in capsys.readouterr().err
     assert cli_main(["train", "training.frames_per_batch=100", "env.num_envs=32"]) == 2
     assert "multiple of env.num_envs" in capsys.readouterr().err
     assert cli_main(["evaluate", "--checkpoint", str(tmp_path / "none.pt"), "--episodes", "2",

@@ -1,4 +1,5 @@
-"""Checkpoints: written atomically, loaded whole (to resume) or one agent group at a time (to act)."""
+"""Checkpoints: written atomically, loaded whole (to resume) or one agent group at a time (to act); a policy
+exported alone (:func:`export_policy`) loads the same way for acting."""
 from __future__ import annotations
 
 import os
@@ -35,7 +36,11 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"checkpoint {str(path)!r} does not exist")
-    state = torch.load(path, map_location="cpu", weights_only=False)
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # truncated, empty or foreign files fail in many ways (EOFError, UnpicklingError, ...)
+        reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise ValueError(f"{str(path)!r} is not a readable torchrl_hgat checkpoint ({reason})") from None
     if not isinstance(state, dict) or "format_version" not in state or "config" not in state:
         raise ValueError(f"{str(path)!r} is not a torchrl_hgat checkpoint")
     return state
@@ -52,7 +57,7 @@ def load_networks(state: dict, env, groups=None) -> dict:
     A network depends on the state sizes of the entity groups only, so ``env`` may have other numbers of
     agents and entities than the env it was trained on.
     """
-    from .train import build_networks
+    from .algorithms import get_algorithm
 
     cfg = checkpoint_config(state)
     trained = list(state["networks"])
@@ -60,7 +65,16 @@ def load_networks(state: dict, env, groups=None) -> dict:
     missing = [g for g in groups if g not in trained]
     if missing:
         raise ValueError(f"checkpoint holds no network for group(s) {missing}; it has {trained}")
-    nets = build_networks(cfg, env, groups)
+    nets = get_algorithm(cfg).build_networks(env, groups)
     for g, net in nets.items():
         net.load_state_dict(state["networks"][g])
     return nets
+
+
+def export_policy(checkpoint, out) -> Path:
+    """Write the policy of ``checkpoint`` alone to ``out``: config, networks, counters and versions, without the
+    losses' target copies, the optimisers, the RNG and logger state. ``evaluate``, ``tournament`` and
+    :func:`load_networks` read it as they read a checkpoint; it cannot resume training."""
+    state = load_checkpoint(checkpoint)
+    keep = {k: state[k] for k in ("config", "networks", "counters", "epsilon", "versions") if k in state}
+    return save_checkpoint(out, {**keep, "exported_from": str(checkpoint)})

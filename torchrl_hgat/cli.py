@@ -1,11 +1,14 @@
-"""Command line: ``torchrl-hgat train|evaluate`` (also ``python -m torchrl_hgat``).
+"""Command line: ``torchrl-hgat train|evaluate|tournament|export`` (also ``python -m torchrl_hgat``).
 
-    torchrl-hgat train [key=value ...]            e.g. env.n_uavs=10 model.dtype=bf16 resume=runs/x/checkpoint.pt
-    torchrl-hgat evaluate --checkpoint PATH --episodes K [--epsilon E] --out FILE.json [env.key=value ...]
-    torchrl-hgat evaluate --baseline random|greedy --episodes K --out FILE.json [env.key=value ...]
-    torchrl-hgat tournament --predators A.pt random heuristic --prey B.pt heuristic --episodes K --out FILE.json
+    torchrl-hgat train [key=value ...]            e.g. env.n_uavs=10 algo=NAME model.dtype=bf16
+    torchrl-hgat train resume=runs/x/checkpoint.pt training.total_frames=800000
+    torchrl-hgat evaluate --checkpoint PATH --episodes K [--epsilon E] [--out FILE.json] [env.key=value ...]
+    torchrl-hgat evaluate --baseline random|greedy --episodes K [--out FILE.json] [env.key=value ...]
+    torchrl-hgat tournament --predators A.pt random heuristic --prey B.pt heuristic --episodes K [--out FILE.json]
+    torchrl-hgat export CHECKPOINT OUT.pt        the policy alone (what evaluate and tournament need)
 
-``resume=PATH`` and ``logger=NAME`` are short for ``training.resume`` and ``training.logger``.
+``resume=PATH`` and ``logger=NAME`` are short for ``training.resume`` and ``training.logger``. Results are
+printed; ``--out`` also writes them. Errors end in one line naming the problem, with exit code 2.
 """
 from __future__ import annotations
 
@@ -27,12 +30,18 @@ def _overrides(items: list[str]) -> list[str]:
     return out
 
 
+def _command() -> str:
+    return "torchrl-hgat " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
 def _train(args) -> int:
     from .config import parse_overrides
-    from .train import train
+    from .train import resume_config, train
 
-    cfg = parse_overrides(_overrides(args.overrides))
-    summary = train(cfg)
+    overrides = _overrides(args.overrides)
+    resume = [o.partition("=")[2] for o in overrides if o.startswith("training.resume=")]
+    base = resume_config(resume[-1]) if resume and resume[-1] else None  # a resumed run changes its own config
+    summary = train(parse_overrides(overrides, base=base))
     c = summary["counters"]
     print(f"trained {c['frames']} frames, {c['updates']} updates in {c['train_seconds']:.0f} s; "
           f"checkpoint: {summary['checkpoint']}")
@@ -51,60 +60,83 @@ def _baseline_policy(name: str, env):
                                 acc=base.acc)
 
 
+def _check_env_overrides(command: str, overrides: list[str]) -> None:
+    from .config import ConfigError
+
+    bad = [o for o in overrides if not o.startswith("env.")]
+    if bad:
+        raise ConfigError(f"{command} takes env.* overrides only, got {bad}")
+
+
+def _write(result: dict, out) -> str:
+    if out is None:
+        return ""
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    Path(out).write_text(json.dumps(result, indent=2))
+    return f"   -> {out}"
+
+
 def _evaluate(args) -> int:
+    from .algorithms import get_algorithm
+    from .bookkeeping import versions
     from .checkpoint import checkpoint_config, load_checkpoint, load_networks
     from .config import Config, ConfigError, parse_overrides
     from .evaluation import evaluate
-    from .train import make_env, make_policy, versions
 
     if (args.checkpoint is None) == (args.baseline is None):
         raise ConfigError("give exactly one of --checkpoint PATH or --baseline {random,greedy}")
-    bad = [o for o in args.overrides if not o.startswith("env.")]
-    if bad:
-        raise ConfigError(f"evaluate takes env.* overrides only, got {bad}")
+    _check_env_overrides("evaluate", args.overrides)
     if not 0.0 <= args.epsilon <= 1.0:
         raise ConfigError(f"--epsilon must be in [0, 1], got {args.epsilon}")
-    if args.episodes < 1:
-        raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
+    for name in ("episodes", "chunk"):
+        if getattr(args, name) < 1:
+            raise ConfigError(f"--{name} must be >= 1, got {getattr(args, name)}")
     if args.checkpoint is not None:
         state = load_checkpoint(args.checkpoint)
         cfg = parse_overrides(args.overrides, base=checkpoint_config(state))
+        algorithm = get_algorithm(cfg)
         nets = load_networks(state, cfg.env.make(num_envs=1))
         for net in nets.values():
             net.eval()
-        make = lambda n, seed: make_env(cfg, nets, num_envs=n, seed=args.seed + seed)  # noqa: E731
-        policy_of = lambda env: make_policy(nets, args.epsilon)  # noqa: E731
+        make = lambda n, c: algorithm.make_env(nets, num_envs=n, seed=args.seed + c)  # noqa: E731
+        policy_of = lambda env: algorithm.policy(nets, args.epsilon)  # noqa: E731
         source = {"checkpoint": str(args.checkpoint), "epsilon": args.epsilon}
     else:
         cfg = parse_overrides(args.overrides, base=Config())
         if cfg.env.name != "uav_recon":
             raise ConfigError("--baseline runs on UAV recon only; use the tournament for predator-prey")
-        make = lambda n, seed: cfg.env.make(num_envs=n, seed=args.seed + seed)  # noqa: E731
+        make = lambda n, c: cfg.env.make(num_envs=n, seed=args.seed + c)  # noqa: E731
         policy_of = lambda env: _baseline_policy(args.baseline, env)  # noqa: E731
         source = {"baseline": args.baseline}
-    metrics = evaluate(make, policy_of, args.episodes, chunk=args.chunk)
-    result = {"metrics": metrics, "episodes": args.episodes, **source, "env": vars(cfg.env),
-              "command": "torchrl-hgat " + " ".join(shlex.quote(a) for a in sys.argv[1:]), "versions": versions()}
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=2))
-    print("  ".join(f"{k} {v['mean']:.3f} ± {v['std']:.3f}" for k, v in metrics.items()) + f"   -> {args.out}")
+    metrics = evaluate(make, policy_of, args.episodes, chunk=args.chunk, seed=args.seed, progress=sys.stdout.isatty())
+    result = {"metrics": metrics, "episodes": args.episodes, "seed": args.seed, **source, "env": vars(cfg.env),
+              "command": _command(), "versions": versions()}
+    print("  ".join(f"{k} {v['mean']:.3f} ± {v['std']:.3f}" for k, v in metrics.items()) + _write(result, args.out))
     return 0
 
 
 def _tournament(args) -> int:
-    from .train import versions
+    from .bookkeeping import versions
+    from .config import ConfigError
     from .tournament import markdown, tournament, write
 
-    bad = [o for o in args.overrides if not o.startswith("env.")]
-    if bad:
-        raise ValueError(f"tournament takes env.* overrides only, got {bad}")
+    _check_env_overrides("tournament", args.overrides)
     if args.episodes < 1:
-        raise ValueError(f"--episodes must be >= 1, got {args.episodes}")
+        raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
     result = tournament(args.predators, args.prey, args.episodes, args.epsilon, args.overrides, args.seed)
-    result["command"] = "torchrl-hgat " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    result["command"] = _command()
     result["versions"] = versions()
-    paths = write(result, args.out)
-    print(markdown(result) + "wrote " + ", ".join(str(p) for p in paths.values()))
+    print(markdown(result), end="")
+    if args.out is not None:
+        print("wrote " + ", ".join(str(p) for p in write(result, args.out).values()))
+    return 0
+
+
+def _export(args) -> int:
+    from .checkpoint import export_policy
+
+    path = export_policy(args.checkpoint, args.out)
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB, from {Path(args.checkpoint).stat().st_size / 1e6:.2f} MB)")
     return 0
 
 
@@ -113,19 +145,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser = argparse.ArgumentParser(prog="torchrl-hgat", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command", required=True)
-    train = sub.add_parser("train", help="train HGAT on a scenario", epilog=describe(),
-                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="{train,evaluate,tournament,export}")
+    train = sub.add_parser("train", help="train an algorithm on a scenario (every config field: train --help)",
+                           epilog=describe(), formatter_class=argparse.RawDescriptionHelpFormatter)
     train.add_argument("overrides", nargs="*", help="config overrides key=value (see below)")
     train.set_defaults(func=_train)
 
     ev = sub.add_parser("evaluate", help="evaluate a checkpoint or a baseline over whole episodes")
-    ev.add_argument("--checkpoint", type=Path, help="a checkpoint written by train")
+    ev.add_argument("--checkpoint", type=Path, help="a checkpoint written by train (or export)")
     ev.add_argument("--baseline", choices=BASELINES, help="a built-in UAV recon policy instead of a checkpoint")
     ev.add_argument("--episodes", type=int, required=True, help="number of episodes")
     ev.add_argument("--epsilon", type=float, default=0.3, help="exploration epsilon at test (paper protocol: 0.3)")
-    ev.add_argument("--out", required=True, help="JSON file to write")
-    ev.add_argument("--seed", type=int, default=1000, help="seed of the evaluation worlds")
+    ev.add_argument("--out", help="JSON file to write (the result is printed either way)")
+    ev.add_argument("--seed", type=int, default=1000, help="seed of the evaluation worlds and the policy's draws")
     ev.add_argument("--chunk", type=int, default=64, help="worlds run at once")
     ev.add_argument("overrides", nargs="*", help="env overrides, e.g. env.n_uavs=30 env.poi_distribution=clustered")
     ev.set_defaults(func=_evaluate)
@@ -135,10 +167,15 @@ def build_parser() -> argparse.ArgumentParser:
     tour.add_argument("--prey", nargs="+", required=True, help="checkpoints ([LABEL=]PATH) or random|heuristic")
     tour.add_argument("--episodes", type=int, required=True, help="episodes per pair")
     tour.add_argument("--epsilon", type=float, default=0.0, help="exploration epsilon of the learned policies")
-    tour.add_argument("--seed", type=int, default=2000, help="seed of the worlds")
-    tour.add_argument("--out", required=True, help="JSON file; .md and .png are written beside it")
+    tour.add_argument("--seed", type=int, default=2000, help="seed of the worlds and the policies' draws")
+    tour.add_argument("--out", help="JSON file; .md and .png are written beside it (the table is printed either way)")
     tour.add_argument("overrides", nargs="*", help="env overrides, e.g. env.n_prey=3")
     tour.set_defaults(func=_tournament)
+
+    ex = sub.add_parser("export", help="write a checkpoint's policy alone (no optimiser, targets or RNG state)")
+    ex.add_argument("checkpoint", help="a checkpoint written by train")
+    ex.add_argument("out", help="the policy file to write")
+    ex.set_defaults(func=_export)
     return parser
 
 

@@ -6,6 +6,7 @@ fall or T for predator–prey), so ``episodes`` worlds give ``episodes`` indepen
 from __future__ import annotations
 
 import math
+import sys
 
 import torch
 from tensordict import TensorDictBase
@@ -50,15 +51,31 @@ def summarize(metrics: TensorDictBase) -> dict:
     return out
 
 
-def evaluate(make_env, make_policy, episodes: int, chunk: int = 64) -> dict:
-    """Summary of ``episodes`` episodes, run ``chunk`` worlds at a time.
+def evaluate(make_env, make_policy, episodes: int, chunk: int = 64, seed: int = 0, progress: bool | str = False) -> dict:
+    """Summary of ``episodes`` episodes, run ``chunk`` worlds at a time; the same ``seed`` gives the same figures.
 
-    ``make_env(num_envs, seed)`` returns an env ready for the policy; ``make_policy(env)`` its policy.
-    Chunk c uses seed ``c`` so that results are reproducible and chunks differ.
+    ``make_env(num_envs, c)`` returns an env ready for the policy (chunk ``c`` = 0, 1, ...: seed its worlds
+    from ``c`` so that chunks differ); ``make_policy(env)`` its policy. The policy's own random draws (epsilon,
+    sampled actions) in chunk ``c`` come from torch's RNG seeded with ``seed + c`` inside a fork, so torch's
+    global RNG is left as it was. ``progress`` (True or a label) shows a progress bar over the episodes.
     """
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=episodes, unit="episode", desc=progress if isinstance(progress, str) else "evaluation",
+                   dynamic_ncols=True, file=sys.stdout, leave=False)
     results = []
     for c in range(math.ceil(episodes / chunk)):
         n = min(chunk, episodes - c * chunk)
-        env = make_env(n, c)
-        results.append(run_episodes(env, make_policy(env)))
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed + c)
+            env = make_env(n, c)
+            results.append(run_episodes(env, make_policy(env)))
+        if bar is not None:
+            bar.update(n)
+    if bar is not None:
+        bar.close()
     return summarize(torch.cat(results, 0))

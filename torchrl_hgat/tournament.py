@@ -9,20 +9,17 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import matplotlib
+import torch
+from tensordict.nn import TensorDictSequential
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import torch  # noqa: E402
-from tensordict.nn import TensorDictSequential  # noqa: E402
-
-from .checkpoint import checkpoint_config, load_checkpoint, load_networks  # noqa: E402
-from .config import parse_overrides  # noqa: E402
-from .config.env import PredatorPreyConfig  # noqa: E402
-from .evaluation import evaluate  # noqa: E402
-from .heuristics import ChaseNearestPredator, FleeNearestPrey, RandomPolicy  # noqa: E402
-from .plots import save_figure  # noqa: E402
-from .train import make_env, make_policy  # noqa: E402
+from .algorithms import get_algorithm
+from .checkpoint import checkpoint_config, load_checkpoint, load_networks
+from .config import parse_overrides
+from .config.env import PredatorPreyConfig
+from .environment import make_env
+from .evaluation import evaluate
+from .heuristics import ChaseNearestPredator, FleeNearestPrey, RandomPolicy
+from .plots import score_heatmap
 
 BUILTINS = ("random", "heuristic")
 
@@ -40,10 +37,11 @@ def parse_side(spec: str) -> tuple[str, str]:
 
 
 class Side:
-    """One side's policy for ``group``: a checkpoint's network (epsilon-greedy / epsilon-categorical) or a built-in."""
+    """One side's policy for ``group``: a checkpoint's network under its algorithm's acting policy (at
+    ``epsilon``) or a built-in. ``modules`` are the TensorDict modules whose recurrent state the env carries."""
 
     def __init__(self, source: str, group: str, env_cfg: PredatorPreyConfig, epsilon: float):
-        self.group, self.nets = group, {}
+        self.group, self.modules = group, []
         if source == "random":
             self.make = lambda: RandomPolicy(group, generator=torch.Generator().manual_seed(0))
         elif source == "heuristic":
@@ -54,17 +52,18 @@ class Side:
             state = load_checkpoint(source)
             if checkpoint_config(state).env.name != "predator_prey":
                 raise ValueError(f"checkpoint {source!r} was not trained on predator_prey")
-            self.nets = load_networks(state, env_cfg.make(num_envs=1), groups=[group])
-            self.make = lambda: make_policy(self.nets, epsilon)
+            algorithm = get_algorithm(checkpoint_config(state))
+            nets = load_networks(state, env_cfg.make(num_envs=1), groups=[group])
+            for net in nets.values():
+                net.eval()
+            self.modules = algorithm.env_modules(nets[group])
+            self.make = lambda: algorithm.policy(nets, epsilon)
 
 
 def play(predator: Side, prey: Side, env_cfg: PredatorPreyConfig, episodes: int, seed: int) -> dict:
     """Score summary ``{"mean", "std", "n"}`` of ``episodes`` episodes of ``predator`` against ``prey``."""
-    cfg = parse_overrides(["env=predator_prey"])
-    cfg.env = env_cfg
-    nets = {**predator.nets, **prey.nets}
-    summary = evaluate(lambda n, s: make_env(cfg, nets, num_envs=n, seed=seed + s),
-                       lambda env: TensorDictSequential(predator.make(), prey.make()), episodes)
+    summary = evaluate(lambda n, s: make_env(env_cfg, predator.modules + prey.modules, num_envs=n, seed=seed + s),
+                       lambda env: TensorDictSequential(predator.make(), prey.make()), episodes, seed=seed)
     return summary["score"]
 
 
@@ -90,25 +89,6 @@ def markdown(result: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def heatmap(result: dict, path) -> Path:
-    scores = result["scores"]
-    preds, prey = list(scores), list(next(iter(scores.values())))
-    values = [[scores[p][q]["mean"] for q in prey] for p in preds]
-    fig, ax = plt.subplots(figsize=(1.8 + 1.3 * len(prey), 1.2 + 0.8 * len(preds)))
-    im = ax.imshow(values, cmap="viridis", vmin=0, vmax=max(1e-6, max(max(r) for r in values)))
-    ax.set_xticks(range(len(prey)), prey, rotation=30, ha="right")
-    ax.set_yticks(range(len(preds)), preds)
-    ax.set_xlabel("prey")
-    ax.set_ylabel("predator")
-    for i, row in enumerate(values):
-        for j, v in enumerate(row):
-            ax.text(j, i, f"{v:.3f}", ha="center", va="center", color="w" if v < 0.6 * im.norm.vmax else "k")
-    fig.colorbar(im, ax=ax, label="score S")
-    ax.set_title(f"predator–prey score ({result['episodes']} episodes each)")
-    fig.tight_layout()
-    return save_figure(fig, path)
-
-
 def write(result: dict, out) -> dict[str, Path]:
     """``out`` as JSON, plus ``.md`` (table) and ``.png`` (heatmap) beside it."""
     out = Path(out)
@@ -116,4 +96,4 @@ def write(result: dict, out) -> dict[str, Path]:
     out.write_text(json.dumps(result, indent=2))
     md = out.with_suffix(".md")
     md.write_text(markdown(result))
-    return {"json": out, "markdown": md, "heatmap": heatmap(result, out.with_suffix(".png"))}
+    return {"json": out, "markdown": md, "heatmap": score_heatmap(result, out.with_suffix(".png"))}

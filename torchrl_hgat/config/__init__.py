@@ -1,7 +1,8 @@
 """Configuration: one dataclass per component, combined into :class:`Config` and overridden by ``key=value``.
 
-Components (one file each): ``env`` (:mod:`.env`), ``algo`` (:mod:`.algo`), ``model`` (:mod:`.model`),
-``training`` (:mod:`.training`). ``env=NAME`` and ``algo=NAME`` pick the variant; every other override is
+Components (one file each): ``env`` (:mod:`.env`), ``model`` (:mod:`.model`), ``training`` (:mod:`.training`);
+each algorithm's config dataclass lives in its own file beside the algorithm (``torchrl_hgat/algorithms/``)
+and is found through the registry (:data:`torchrl_hgat.algorithms.ALGORITHMS`). ``env=NAME`` and ``algo=NAME`` pick the variant; every other override is
 ``component.field=value`` (e.g. ``env.n_uavs=30 training.total_frames=200000 model.dtype=bf16``).
 Each field's help text is in its ``metadata["help"]``; ``torchrl-hgat train --help`` prints them all.
 """
@@ -12,16 +13,27 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, get_type_hints
 
-from .algo import ALGOS, HGATVBConfig
 from .env import ENVS, UAVReconConfig
 from .model import ModelConfig
 from .training import TrainingConfig
 
-__all__ = ["Config", "ConfigError", "parse_overrides", "describe", "to_dict", "from_dict"]
+__all__ = ["Config", "ConfigError", "algo_configs", "check", "parse_overrides", "describe", "to_dict", "from_dict"]
 
 
 class ConfigError(ValueError):
     """A bad configuration key or value; the message names it and what is allowed."""
+
+
+def algo_configs() -> dict[str, type]:
+    """``{algo name: config dataclass}`` of every registered algorithm (imported on first use: the algorithms
+    import this package)."""
+    from ..algorithms import ALGORITHMS
+
+    return {name: cls.config_class for name, cls in ALGORITHMS.items()}
+
+
+def _default_algo():
+    return algo_configs()["hgat_vb"]()
 
 
 @dataclass
@@ -29,7 +41,7 @@ class Config:
     """A whole run: the env, the algorithm, the network and the training schedule."""
 
     env: Any = field(default_factory=UAVReconConfig)
-    algo: Any = field(default_factory=HGATVBConfig)
+    algo: Any = field(default_factory=_default_algo)
     model: ModelConfig = field(default_factory=ModelConfig)
     training: TrainingConfig = field(default_factory=TrainingConfig)
 
@@ -53,18 +65,23 @@ def _coerce(text: str, typ, key: str):
         if typ is float:
             return float(text)
     except ValueError:
-        raise ConfigError(f"{key} must be a {typ.__name__}, got {text!r}") from None
+        raise ConfigError(f"{key} must be {'an int' if typ is int else 'a float'}, got {text!r}") from None
     return text
 
 
-def _check_choices(cfg: Config) -> None:
+def check(cfg: Config) -> None:
+    """Raise :class:`ConfigError` naming the full key of any value outside its field's ``choices``, ``min``
+    (inclusive) or ``gt`` (exclusive) bound."""
     for name in ("env", "algo", "model", "training"):
         component = getattr(cfg, name)
         for f in dataclasses.fields(component):
-            choices = f.metadata.get("choices")
-            value = getattr(component, f.name)
-            if choices and value not in choices:
-                raise ConfigError(f"{name}.{f.name} must be one of {tuple(choices)}, got {value!r}")
+            value, meta = getattr(component, f.name), f.metadata
+            if meta.get("choices") and value not in meta["choices"]:
+                raise ConfigError(f"{name}.{f.name} must be one of {tuple(meta['choices'])}, got {value!r}")
+            if "min" in meta and value < meta["min"]:
+                raise ConfigError(f"{name}.{f.name} must be >= {meta['min']}, got {value!r}")
+            if "gt" in meta and not value > meta["gt"]:
+                raise ConfigError(f"{name}.{f.name} must be > {meta['gt']}, got {value!r}")
 
 
 def parse_overrides(overrides: list[str], base: Config | None = None) -> Config:
@@ -86,10 +103,11 @@ def parse_overrides(overrides: list[str], base: Config | None = None) -> Config:
             if type(cfg.env) is not ENVS[value]:
                 cfg.env = ENVS[value]()
         elif key == "algo":
-            if value not in ALGOS:
-                raise ConfigError(f"algo must be one of {tuple(ALGOS)}, got {value!r}")
-            if type(cfg.algo) is not ALGOS[value]:
-                cfg.algo = ALGOS[value]()
+            algos = algo_configs()
+            if value not in algos:
+                raise ConfigError(f"algo must be one of {tuple(algos)}, got {value!r}")
+            if type(cfg.algo) is not algos[value]:
+                cfg.algo = algos[value]()
     for key, value in pairs:
         if key in ("env", "algo"):
             continue
@@ -107,7 +125,7 @@ def parse_overrides(overrides: list[str], base: Config | None = None) -> Config:
             allowed = ", ".join(f.name for f in dataclasses.fields(component))
             raise ConfigError(f"unknown config key {key!r} for {type(component).__name__}; allowed: {allowed}")
         setattr(component, name, _coerce(value, hints[name], key))
-    _check_choices(cfg)
+    check(cfg)
     return cfg
 
 
@@ -119,14 +137,15 @@ def to_dict(cfg: Config) -> dict:
 def from_dict(data: dict) -> Config:
     """Inverse of :func:`to_dict`."""
     env = ENVS[data["env"]["name"]](**data["env"])
-    algo = ALGOS[data["algo"]["name"]](**data["algo"])
+    algo = algo_configs()[data["algo"]["name"]](**data["algo"])
     return Config(env=env, algo=algo, model=ModelConfig(**data["model"]), training=TrainingConfig(**data["training"]))
 
 
 def describe() -> str:
     """Every component's fields with type, default and help, for ``--help``."""
-    lines = ["Variants: env=" + "|".join(ENVS) + "   algo=" + "|".join(ALGOS)]
-    sections = [("env", cls) for cls in ENVS.values()] + [("algo", cls) for cls in ALGOS.values()]
+    algos = algo_configs()
+    lines = ["Variants: env=" + "|".join(ENVS) + "   algo=" + "|".join(algos)]
+    sections = [("env", cls) for cls in ENVS.values()] + [("algo", cls) for cls in algos.values()]
     sections += [("model", ModelConfig), ("training", TrainingConfig)]
     for section, cls in sections:
         lines.append(f"\n[{section}] {cls.__name__}: {cls.__doc__.strip().splitlines()[0]}")

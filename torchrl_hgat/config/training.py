@@ -10,27 +10,29 @@ from ._field import option
 class TrainingConfig:
     """Collection and update schedule (a frame = one world-step, holding every agent of that world)."""
 
-    total_frames: int = option(200_000, "frames to collect in the whole run")
-    time_limit_minutes: float = option(0.0, "stop (with a final checkpoint) after this much training time; 0: no limit")
-    frames_per_batch: int = option(3200, "frames per collector batch (a multiple of env.num_envs)")
-    updates_per_batch: int = option(32, "gradient updates after each collector batch")
-    batch_size: int = option(128, "transitions per minibatch (paper: 128)")
-    buffer_size: int = option(50_000, "replay buffer capacity in transitions (paper: 50K)")
-    warmup_frames: int = option(3200, "frames collected before the first update")
-    lr: float = option(1e-3, "Adam learning rate (paper: 1e-3)")
-    grad_clip: float = option(10.0, "max global gradient norm (0 disables clipping)")
+    total_frames: int = option(200_000, "frames to collect in the whole run", min=1)
+    time_limit_minutes: float = option(0.0, "stop (with a final checkpoint) after this much training time; 0: no limit", min=0)
+    frames_per_batch: int = option(3200, "frames per collector batch (a multiple of env.num_envs)", min=1)
+    updates_per_batch: int = option(32, "gradient updates after each collector batch", min=0)
+    batch_size: int = option(128, "transitions per minibatch (paper: 128)", min=1)
+    buffer_size: int = option(50_000, "replay buffer capacity in transitions (paper: 50K)", min=1)
+    warmup_frames: int = option(3200, "frames collected before the first update", min=0)
+    lr: float = option(1e-3, "Adam learning rate (paper: 1e-3)", gt=0)
+    grad_clip: float = option(10.0, "max global gradient norm (0 disables clipping)", min=0)
     reward_scale: float = option(1.0, "rewards are multiplied by this in the loss")
     seed: int = option(0, "seed of torch, the env and the replay buffer")
     device: str = option("cpu", "device of the networks and the env")
-    threads: int = option(0, "torch threads (0 keeps torch's default)")
+    threads: int = option(0, "torch threads (0 keeps torch's default)", min=0)
     out_dir: str = option("runs/hgat", "folder for logs, checkpoints and plots")
     logger: str = option("csv", "TorchRL logger", choices=("csv", "wandb", "tensorboard", "none"))
-    log_every: int = option(1, "log every this many collector batches")
-    checkpoint_every: int = option(10, "write a checkpoint every this many collector batches (0: only at the end)")
+    log_every: int = option(1, "log every this many collector batches", min=1)
+    checkpoint_every: int = option(10, "write a checkpoint every this many collector batches (0: only at the end)", min=0)
     snapshot_minutes: float = option(0.0, "also keep checkpoint_<M>min.pt each time training passes a multiple of this "
-                                          "many minutes (0: none)")
-    eval_episodes: int = option(32, "episodes of the evaluation at the end of training (0 skips it)")
-    eval_epsilon: float = option(0.3, "epsilon of that evaluation (paper protocol: 0.3)")
+                                          "many minutes (0: none)", min=0)
+    eval_episodes: int = option(32, "episodes of the evaluation at the end of training (0 skips it)", min=0)
+    eval_epsilon: float = option(0.3, "epsilon of that evaluation (paper protocol: 0.3)", min=0)
     progress: bool = option(True, "show a progress bar")
-    resume: str = option("", "checkpoint to resume from (counters, networks, optimiser, epsilon, RNG); the run keeps "
-                             "its own config except total_frames and time_limit_minutes (the replay buffer refills)")
+    resume: str = option("", "checkpoint to resume from (counters, networks, optimiser, epsilon, RNG; the replay buffer "
+                             "refills); the run keeps the checkpoint's config, and only total_frames, time_limit_minutes, "
+                             "eval_episodes, eval_epsilon, progress, checkpoint_every, snapshot_minutes, log_every and "
+                             "threads of training may change")

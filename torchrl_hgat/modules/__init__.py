@@ -6,9 +6,9 @@ Typical use (one network per agent group; ``torchrl_hgat.modules.plotting.plot_a
     env = TransformedEnv(env, make_recurrent_transform(env, qnet))  # InitTracker + zero hidden-state primer
     policy = egreedy_policy(qnet, eps_init=0.3)                      # qnet -> QValueModule -> EGreedyModule
     actor = HGATActor.from_env(env, group="uav", hidden_key="actor_hidden")
-    actor_policy = eps_categorical_policy(actor, eps_init=0.3)       # actor -> EpsilonCategorical
+    actor_policy = eps_categorical_policy(actor, eps_init=0.3)       # ProbabilisticActor -> EGreedyModule
 """
-from .exploration import EpsilonCategorical, egreedy_policy, eps_categorical_policy, random_actions
+from .exploration import egreedy_policy, eps_categorical_policy, random_actions, set_epsilon
 from .hgat import (
     CommunicationHGAT,
     GroupEncoders,
@@ -24,7 +24,6 @@ from .recurrent import hidden_primer, make_recurrent_transform
 
 __all__ = [
     "CommunicationHGAT",
-    "EpsilonCategorical",
     "GRUCell",
     "GroupEncoders",
     "HGATActor",
@@ -41,4 +40,5 @@ __all__ = [
     "make_recurrent_transform",
     "masked_attention",
     "random_actions",
+    "set_epsilon",
 ]

@@ -1,6 +1,7 @@
 """Exploration policies: epsilon-greedy over Q-values (eq. 11) and epsilon-categorical over an actor.
 
-Both act only under ``ExplorationType.RANDOM`` (TorchRL's default while collecting); under
+Both are TorchRL modules ending in the same ``EGreedyModule`` (:func:`random_actions`): they explore only
+under ``ExplorationType.RANDOM`` (TorchRL's default while collecting); under
 ``set_exploration_type(DETERMINISTIC)`` they are greedy. Both keep ``eps`` as a buffer with TorchRL's
 linear annealing ``step(frames)`` from ``eps_init`` to ``eps_end`` over ``annealing_num_steps`` frames.
 Decisions are drawn independently per agent: actions are ``(a, "action")`` int64 ``[*, n_a]``.
@@ -8,11 +9,9 @@ Decisions are drawn independently per agent: actions are ``(a, "action")`` int64
 from __future__ import annotations
 
 import torch
-from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModuleBase, TensorDictSequential
+from tensordict.nn import InteractionType, TensorDictModuleBase, TensorDictSequential
 from torchrl.data import Categorical
-from torchrl.envs.utils import ExplorationType, exploration_type
-from torchrl.modules import EGreedyModule, QValueModule
+from torchrl.modules import EGreedyModule, ProbabilisticActor, QValueModule
 
 
 def random_actions(group: str, n_actions: int, eps_init: float = 0.3, eps_end: float | None = None,
@@ -46,54 +45,26 @@ def egreedy_policy(
     return TensorDictSequential(qnet, qvalue, random_actions(a, qnet.n_actions, eps_init, eps_end, annealing_num_steps))
 
 
-class EpsilonCategorical(TensorDictModuleBase):
-    """The paper's epsilon-categorical policy (Sec. 5.3): ``a ~ pi`` with probability 1 - eps, else uniform.
-
-    Reads ``(group, logits_key)`` ``[*, n_a, n_actions]``, writes ``(group, "action")`` int64 ``[*, n_a]``;
-    argmax of the logits outside ``ExplorationType.RANDOM``.
-    """
-
-    def __init__(
-        self,
-        group: str,
-        eps_init: float = 0.3,
-        eps_end: float | None = None,
-        annealing_num_steps: int = 1,
-        logits_key: str = "logits",
-    ) -> None:
-        eps_end = eps_init if eps_end is None else eps_end
-        if not 0.0 <= eps_end <= eps_init <= 1.0:
-            raise ValueError(f"need 0 <= eps_end <= eps_init <= 1, got {eps_init=} {eps_end=}")
-        super().__init__()
-        self.in_keys = [(group, logits_key)]
-        self.out_keys = [(group, "action")]
-        self.register_buffer("eps_init", torch.tensor(float(eps_init)))
-        self.register_buffer("eps_end", torch.tensor(float(eps_end)))
-        self.register_buffer("eps", torch.tensor(float(eps_init)))
-        self.annealing_num_steps = annealing_num_steps
-
-    def step(self, frames: int = 1) -> None:
-        """Anneal eps linearly by ``frames`` frames towards ``eps_end``."""
-        delta = (self.eps_init - self.eps_end) * frames / self.annealing_num_steps
-        self.eps.copy_(torch.maximum(self.eps_end, self.eps - delta))
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        logits = tensordict.get(self.in_keys[0])
-        if exploration_type() in (ExplorationType.RANDOM, None):
-            probs = torch.softmax(logits.float(), dim=-1)
-            sampled = torch.multinomial(probs.reshape(-1, probs.shape[-1]), 1).reshape(probs.shape[:-1])
-            uniform = torch.randint_like(sampled, probs.shape[-1])
-            explore = torch.rand(sampled.shape, device=logits.device) < self.eps
-            action = torch.where(explore, uniform, sampled)
-        else:
-            action = logits.argmax(dim=-1)
-        tensordict.set(self.out_keys[0], action)
-        return tensordict
-
-
 def eps_categorical_policy(
     actor, eps_init: float = 0.3, eps_end: float | None = None, annealing_num_steps: int = 1
 ) -> TensorDictSequential:
-    """``actor -> EpsilonCategorical`` for agent group ``actor.group``; ``policy[-1]`` holds ``eps``."""
-    explore = EpsilonCategorical(actor.group, eps_init, eps_end, annealing_num_steps, logits_key=actor.out_name)
-    return TensorDictSequential(actor, explore)
+    """The paper's epsilon-categorical policy (Sec. 5.3) for agent group ``actor.group``: ``a ~ pi`` with
+    probability 1 - eps, else uniform, drawn independently per agent.
+
+    ``ProbabilisticActor(actor, Categorical(logits))`` samples ``(a, "action")`` int64 ``[*, n_a]`` from the
+    actor's ``(a, actor.out_name)`` logits ``[*, n_a, n_actions]``, then :func:`random_actions` replaces each
+    agent's action by a uniform one with probability ``eps`` (the same mixture). Outside
+    ``ExplorationType.RANDOM`` it takes the argmax of the logits. ``policy[-1]`` holds ``eps`` (``step``).
+    """
+    a = actor.group
+    sampler = ProbabilisticActor(actor, in_keys={"logits": (a, actor.out_name)}, out_keys=[(a, "action")],
+                                 distribution_class=torch.distributions.Categorical,
+                                 default_interaction_type=InteractionType.RANDOM)
+    return TensorDictSequential(sampler, random_actions(a, actor.n_actions, eps_init, eps_end, annealing_num_steps))
+
+
+def set_epsilon(policy: TensorDictModuleBase, eps: float) -> None:
+    """Set the exploration epsilon of every epsilon module (``EGreedyModule``) inside ``policy``."""
+    for module in policy.modules():
+        if isinstance(module, EGreedyModule):
+            module.eps.fill_(eps)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import torch
 from tensordict import TensorDictBase
+from torchrl.objectives.utils import ValueEstimators
 
 
 def td_target(tensordict: TensorDictBase, keys, gamma: float, next_value: torch.Tensor):
@@ -26,3 +27,28 @@ def td_target(tensordict: TensorDictBase, keys, gamma: float, next_value: torch.
     if alive is not None:
         done |= ~next_td.get(keys.alive)
     return reward + gamma * (~done).to(reward.dtype) * next_value, weight
+
+
+class TD0Target:
+    """Mixin of the losses here: their TD(0) target (eq. 13/15, or the n-step target of
+    :class:`AgentMultiStep`) is computed in ``forward``, so TorchRL's ``make_value_estimator`` accepts TD(0),
+    the default, and may change ``gamma``; other estimators (TD(lambda), GAE, V-trace) do not apply."""
+
+    default_value_estimator = ValueEstimators.TD0
+
+    def make_value_estimator(self, value_type=None, **hyperparams):
+        if value_type not in (None, ValueEstimators.TD0):
+            raise NotImplementedError(f"{type(self).__name__} computes its own TD(0) target from the stored GRU states; "
+                                      f"value_type {value_type} is not supported (use None or ValueEstimators.TD0)")
+        unknown = set(hyperparams) - {"gamma"}
+        if unknown:
+            raise ValueError(f"make_value_estimator takes gamma only, got {sorted(unknown)}")
+        if "gamma" in hyperparams:
+            if not 0.0 <= hyperparams["gamma"] <= 1.0:
+                raise ValueError(f"gamma must be in [0, 1], got {hyperparams['gamma']!r}")
+            self.gamma = float(hyperparams["gamma"])
+        self.value_type = ValueEstimators.TD0
+        return self
+
+    def _forward_value_estimator_keys(self, **kwargs) -> None:
+        """No separate value estimator to forward keys to."""

@@ -10,11 +10,11 @@ from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 from torchrl.objectives.utils import distance_loss
 
-from ._agents import td_target
+from ._agents import TD0Target, td_target
 from .dqn import LOSS_FUNCTIONS
 
 
-class HGATActorCriticLoss(LossModule):
+class HGATActorCriticLoss(TD0Target, LossModule):
     """Actor–critic per agent group, trained one step from the GRU states stored with each transition.
 
     The actor pi writes logits ``(group, "logits")`` and the critic Q writes ``(group, "action_value")``,
@@ -26,9 +26,21 @@ class HGATActorCriticLoss(LossModule):
       ``y_i = r_i + gamma · (1 − d_i) · Σ_a' pi'(a' | o'_i, m'_i, h'^pi_i) · Q'(o'_i, m'_i, a', h'^Q_i)``;
     - ``loss_critic = mean_i distance(Q(o_i, m_i, a_i, h^Q_i), y_i)`` (eq. 13 with this target);
     - baseline (eq. 17): ``b_i = Σ_a pi(a | o_i, m_i, h^pi_i) · Q(o_i, m_i, a, h^Q_i)``;
-    - ``loss_actor = − mean_i log pi(a_i | o_i, m_i, h^pi_i) · (Q(o_i, m_i, a_i, h^Q_i) − b_i)``, whose gradient
-      is the negative of eq. 16. ``Q`` and ``b`` are detached: the actor loss sends no gradient into the critic
-      and the critic loss none into the actor.
+    - ``loss_actor = − mean_i Σ_a pi(a | o_i, m_i, h^pi_i) · (Q(o_i, m_i, a, h^Q_i) − b_i)`` with ``Q`` and ``b``
+      detached: eq. 16 taken exactly as its expectation over a ~ pi of the *current* policy, whose gradient is
+      the negative of eq. 16's. Its value is 0 by construction (b_i is pi's own mean of Q); only its gradient
+      acts. The replayed action a_i is not used: off-policy, the sampled form ``log pi(a_i) · (Q(a_i) − b_i)``
+      on actions drawn by old, mostly uniform policies is unbounded below and collapses pi (measured:
+      entropy 0 within 6,400 frames), so it is not offered;
+    - ``loss_entropy = − entropy_coef · mean_i H(pi(· | o_i, m_i, h^pi_i))`` (0 gives the paper's objective).
+
+    With ``normalize_advantage`` (default) the actor term is divided by ``sigma``, the batch mean of the
+    critic's spread over actions (``std_a Q(o_i, a)``, detached). This changes no agent's gradient direction,
+    only the weight of the policy term against the entropy bonus: ``entropy_coef`` is then in units of the
+    critic's action spread (the optimum is ``pi ∝ exp(Q / (entropy_coef · sigma))``) and means the same
+    whatever the reward scale and however far the critic has learned.
+
+    The actor losses send no gradient into the critic and the critic loss none into the actor.
 
     The online networks read the transition's root entries, the target networks its ``"next"`` entries.
     ``d_i`` is the root ``terminated`` flag expanded to the agents; where the group has an ``alive`` entry
@@ -42,10 +54,12 @@ class HGATActorCriticLoss(LossModule):
         group: the agent group; defaults to ``actor.group``.
         gamma: discount factor (paper: 0.95).
         loss_function: distance of the critic loss, ``"l2"`` (paper), ``"l1"`` or ``"smooth_l1"``.
+        entropy_coef: weight of the entropy bonus (>= 0; 0 is the paper's eq. 16 alone).
+        normalize_advantage: divide the actor term by the critic's mean action spread ``sigma`` (see above).
 
-    Returns a TensorDict with ``loss_actor``, ``loss_critic`` and the detached diagnostics ``entropy``
-    (mean entropy of pi), ``q_value`` (mean chosen Q) and ``td_error`` (mean |y − Q|), all means over the
-    live agents.
+    Returns a TensorDict with ``loss_actor``, ``loss_critic``, ``loss_entropy`` and the detached diagnostics
+    ``entropy`` (mean entropy of pi), ``policy_gap`` (mean ``max_a Q − b``: 0 when pi is greedy on Q),
+    ``q_value`` (mean chosen Q) and ``td_error`` (mean |y − Q|), all means over the live agents.
     """
 
     @dataclass
@@ -79,14 +93,17 @@ class HGATActorCriticLoss(LossModule):
     critic_network: TensorDictModuleBase
     critic_network_params: TensorDictParams
     target_critic_network_params: TensorDictParams
-    out_keys = ["loss_actor", "loss_critic", "entropy", "q_value", "td_error"]
+    out_keys = ["loss_actor", "loss_critic", "loss_entropy", "entropy", "policy_gap", "q_value", "td_error"]
 
     def __init__(self, actor: TensorDictModuleBase, critic: TensorDictModuleBase, group: str | None = None, *,
-                 gamma: float = 0.95, loss_function: str = "l2") -> None:
+                 gamma: float = 0.95, loss_function: str = "l2", entropy_coef: float = 0.0,
+                 normalize_advantage: bool = False) -> None:
         if loss_function not in LOSS_FUNCTIONS:
             raise ValueError(f"loss_function must be one of {LOSS_FUNCTIONS}, got {loss_function!r}")
         if not 0.0 <= gamma <= 1.0:
             raise ValueError(f"gamma must be in [0, 1], got {gamma!r}")
+        if not entropy_coef >= 0.0:
+            raise ValueError(f"entropy_coef must be >= 0, got {entropy_coef!r}")
         if group is None:
             group = getattr(actor, "group", None)
             if group is None:
@@ -97,6 +114,7 @@ class HGATActorCriticLoss(LossModule):
                 raise ValueError(f"the {name} serves group {net_group!r}, the loss group {group!r}")
         super().__init__()
         self.group, self.gamma, self.loss_function = group, float(gamma), loss_function
+        self.entropy_coef, self.normalize_advantage = float(entropy_coef), bool(normalize_advantage)
         self.actor_network_in_keys = list(actor.in_keys)
         self.critic_network_in_keys = list(critic.in_keys)
         self.convert_to_functional(actor, "actor_network", create_target_params=True)
@@ -104,9 +122,6 @@ class HGATActorCriticLoss(LossModule):
         g = self.group
         self.set_keys(logits=(g, "logits"), action_value=(g, "action_value"), action=(g, "action"),
                       reward=(g, "reward"), alive=(g, "alive"), discount=(g, "discount"))
-
-    def _forward_value_estimator_keys(self, **kwargs) -> None:
-        """The TD(0) target is computed in ``forward``; there is no separate value estimator to forward to."""
 
     @property
     def in_keys(self) -> list:
@@ -145,13 +160,17 @@ class HGATActorCriticLoss(LossModule):
         log_pi = torch.log_softmax(logits, dim=-1)
         pi = log_pi.exp()
         q_detached = q.detach()
-        baseline = (pi.detach() * q_detached).sum(-1)  # eq. 17
-        advantage = chosen.detach() - baseline
-        log_pi_a = log_pi.gather(-1, action).squeeze(-1)
+        baseline = (pi.detach() * q_detached).sum(-1, keepdim=True)  # eq. 17
+        entropy = mean(-(pi * log_pi).sum(-1))
+        policy_term = mean((pi * (q_detached - baseline)).sum(-1))  # eq. 16, exact over a ~ pi
+        if self.normalize_advantage:
+            policy_term = policy_term / mean(q_detached.std(-1)).clamp_min(1e-6)
         return TensorDict({
-            "loss_actor": -mean(log_pi_a * advantage),  # eq. 16
+            "loss_actor": -policy_term,
             "loss_critic": mean(distance_loss(chosen, target, self.loss_function)),
-            "entropy": mean(-(pi * log_pi).sum(-1)).detach(),
+            "loss_entropy": -self.entropy_coef * entropy,
+            "entropy": entropy.detach(),
+            "policy_gap": mean(q_detached.max(-1).values - baseline.squeeze(-1)),
             "q_value": mean(chosen.detach()),
             "td_error": mean((target - chosen.detach()).abs()),
         }, batch_size=[])

@@ -10,12 +10,12 @@ from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 from torchrl.objectives.utils import distance_loss
 
-from ._agents import td_target
+from ._agents import TD0Target, td_target
 
 LOSS_FUNCTIONS = ("l2", "l1", "smooth_l1")
 
 
-class RecurrentDQNLoss(LossModule):
+class RecurrentDQNLoss(TD0Target, LossModule):
     """DQN per agent group, trained one step from the GRU state stored with each transition.
 
     For each agent i of ``group`` in a sampled transition (Q-values ``[*, n_a, n_actions]``):
@@ -82,9 +82,6 @@ class RecurrentDQNLoss(LossModule):
         g = self.group
         self.set_keys(action_value=(g, "action_value"), action=(g, "action"), reward=(g, "reward"), alive=(g, "alive"),
                       discount=(g, "discount"))
-
-    def _forward_value_estimator_keys(self, **kwargs) -> None:
-        """The TD(0) target is computed in ``forward``; there is no separate value estimator to forward to."""
 
     @property
     def in_keys(self) -> list:

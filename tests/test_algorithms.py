@@ -1,0 +1,149 @@
+"""The algorithm plug-in interface: registry, a new algorithm through every entry point, on-policy batches,
+committed checkpoints that still load, and an HGAT-AC that learns on a tiny world."""
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+import torch
+
+from torchrl_hgat.algorithms import ALGORITHMS, get_algorithm, register
+from torchrl_hgat.algorithms.hgat_vb import HGATVB, HGATVBConfig
+from torchrl_hgat.checkpoint import checkpoint_config, load_checkpoint, load_networks
+from torchrl_hgat.cli import main as cli_main
+from torchrl_hgat.config import ConfigError, parse_overrides
+from torchrl_hgat.config._field import option
+from torchrl_hgat.evaluation import evaluate, run_episodes, summarize
+from torchrl_hgat.heuristics import RandomPolicy
+from torchrl_hgat.train import train
+
+RESULTS = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
+TINY = ["env.num_envs=8", "env.n_uavs=3", "env.n_pois=10", "env.area_size=60", "env.episode_length=20",
+        "model.hidden=32", "model.dtype=fp32", "training.frames_per_batch=160", "training.batch_size=64",
+        "training.warmup_frames=160", "training.progress=false", "training.checkpoint_every=0",
+        "training.eval_episodes=0", "training.logger=none"]
+
+
+def test_registry_maps_names_to_algorithms_and_configs():
+    assert {"hgat_vb", "hgat_ac"} <= set(ALGORITHMS)
+    for name, cls in ALGORITHMS.items():
+        cfg = parse_overrides([f"algo={name}"])
+        assert isinstance(cfg.algo, cls.config_class) and isinstance(get_algorithm(cfg), cls)
+    with pytest.raises(ConfigError, match=r"algo must be one of \("):
+        parse_overrides(["algo=maddpg_not_yet"])
+
+
+@dataclass
+class OnPolicyVBConfig(HGATVBConfig):
+    """HGAT-VB trained on the batch just collected (a test of the on-policy path)."""
+
+    name: str = option("test_on_policy_vb", "algorithm name (set with algo=NAME)")
+
+
+class OnPolicyVB(HGATVB):
+    """Records how many transitions the buffer holds at each update."""
+
+    config_class = OnPolicyVBConfig
+    on_policy = True
+    seen: list = []
+
+    def replay_buffer(self):
+        buffer = super().replay_buffer()
+        loss_of = self.make_loss
+
+        def make_loss(group, net):
+            loss = loss_of(group, net)
+            forward = loss.forward
+            loss.forward = lambda td: (OnPolicyVB.seen.append(len(buffer)), forward(td))[1]
+            return loss
+
+        self.make_loss = make_loss
+        self.buffer = buffer
+        return buffer
+
+
+@pytest.fixture
+def on_policy_algorithm():
+    register(OnPolicyVB)
+    OnPolicyVB.seen = []
+    yield OnPolicyVB
+    ALGORITHMS.pop("test_on_policy_vb")
+
+
+def test_a_new_algorithm_runs_through_train_evaluate_and_the_on_policy_path(on_policy_algorithm, tmp_path):
+    cfg = parse_overrides(TINY + ["algo=test_on_policy_vb", "training.total_frames=480", "training.updates_per_batch=2",
+                                  f"training.out_dir={tmp_path}"])
+    summary = train(cfg)
+    assert summary["counters"]["updates"] == 6
+    assert isinstance(get_algorithm(checkpoint_config(load_checkpoint(summary["checkpoint"]))), OnPolicyVB)
+    out = tmp_path / "eval.json"
+    assert cli_main(["evaluate", "--checkpoint", summary["checkpoint"], "--episodes", "3", "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["metrics"]["coverage"]["n"] == 3
+
+
+def test_on_policy_buffer_holds_only_the_last_batch(on_policy_algorithm, tmp_path):
+    cfg = parse_overrides(TINY + ["algo=test_on_policy_vb", "training.total_frames=480", "training.updates_per_batch=2",
+                                  "training.batch_size=32", f"training.out_dir={tmp_path}"])
+    algo = get_algorithm(cfg)
+    buffer = algo.replay_buffer()
+    nets = algo.build_networks(cfg.env.make(num_envs=1))
+    from torchrl_hgat.train import build_learners, update
+
+    learners = build_learners(algo, nets)
+    env = algo.make_env(nets, seed=0)
+    for _ in range(3):
+        with torch.no_grad():
+            batch = env.rollout(20, algo.collection_policy(nets, 0.5), break_when_any_done=False)
+        buffer.extend(batch.exclude(("uav", "action_value"), ("uav", "chosen_action_value")).reshape(-1))
+        update(learners, buffer)
+        update(learners, buffer)
+        buffer.empty()  # what the loop does for an on-policy algorithm
+    assert OnPolicyVB.seen == [160] * 6 and len(buffer) == 0
+
+
+def test_committed_checkpoints_load_and_evaluate_to_the_same_figures():
+    """Figures computed with the code before the algorithm interface (commit b9d41ef) on the same seeds."""
+    state = load_checkpoint(RESULTS / "checkpoints" / "hgat_vb_uav_n20.pt")
+    cfg = checkpoint_config(state)
+    algo = get_algorithm(cfg)
+    nets = load_networks(state, cfg.env.make(num_envs=1))
+    metrics = summarize(run_episodes(algo.make_env(nets, num_envs=8, seed=123), algo.policy(nets, 0.0)))
+    assert metrics["coverage"]["mean"] == pytest.approx(0.3699166774749756, abs=1e-6)
+    assert metrics["fairness"]["mean"] == pytest.approx(0.39373284578323364, abs=1e-6)
+    assert metrics["energy"]["mean"] == pytest.approx(0.5361461043357849, abs=1e-6)
+    state = load_checkpoint(RESULTS / "checkpoints" / "budget10_ac_uav_n20.pt")
+    cfg = checkpoint_config(state)
+    nets = load_networks(state, cfg.env.make(num_envs=1))
+    td = cfg.env.make(num_envs=2, seed=5).reset()
+    with torch.no_grad():
+        logits = nets["uav"].actor(td.clone())["uav", "logits"]
+        q = nets["uav"].critic(td.clone())["uav", "action_value"]
+    torch.testing.assert_close(logits[0, 0], torch.tensor([-4.038015365600586, -17.42388916015625, -115.46527099609375,
+                                                           121.82974243164062, -34.76919174194336]), rtol=1e-5, atol=1e-4)
+    torch.testing.assert_close(q[1, :3].sum(-1), torch.tensor([52.90367889404297, 31.196544647216797, 29.191144943237305]),
+                               rtol=1e-5, atol=1e-4)
+
+
+def test_hgat_ac_beats_the_uniform_policy_on_a_tiny_world(tmp_path):
+    torch.set_num_threads(1)
+    cfg = parse_overrides(TINY + ["algo=hgat_ac", "training.total_frames=4800", "training.updates_per_batch=12",
+                                  "algo.eps_decay_frames=3200", "algo.eps_end=0.1", f"training.out_dir={tmp_path}"])
+    summary = train(cfg)
+    rows = [json.loads(line) for line in open(summary["history"])]
+    assert min(r["train/uav_entropy"] for r in rows if "train/uav_entropy" in r) > 0.1  # no collapse
+    algo = get_algorithm(cfg)
+    nets = load_networks(load_checkpoint(summary["checkpoint"]), cfg.env.make(num_envs=1))
+    learned = evaluate(lambda n, c: algo.make_env(nets, num_envs=n, seed=100 + c), lambda env: algo.policy(nets, 0.0),
+                       episodes=64)
+    uniform = evaluate(lambda n, c: cfg.env.make(num_envs=n, seed=100 + c),
+                       lambda env: RandomPolicy("uav", generator=torch.Generator().manual_seed(0)), episodes=64)
+    assert learned["coverage"]["mean"] > 1.15 * uniform["coverage"]["mean"]
+
+
+def test_the_loop_and_its_users_never_name_an_algorithm():
+    """The trainer, evaluation, tournament and CLI reach algorithms through the registry only."""
+    root = Path(__file__).resolve().parents[1] / "torchrl_hgat"
+    for name in ("train.py", "evaluation.py", "tournament.py", "cli.py", "checkpoint.py", "bookkeeping.py"):
+        text = (root / name).read_text()
+        for word in ("hgat_vb", "hgat_ac", "HGATVB", "HGATAC", "ActorCritic", "HGATQNet", "HGATActor"):
+            assert word not in text, f"{name} names {word}"

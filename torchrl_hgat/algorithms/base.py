@@ -1,0 +1,131 @@
+"""The algorithm plug-in interface: what the trainer, the evaluation and the tournament ask of an algorithm.
+
+An :class:`Algorithm` is built from a whole :class:`~torchrl_hgat.config.Config` and, for every agent group,
+builds the group's network (the module a checkpoint stores under ``networks[group]``), the exploring policy
+used for collection, the acting policy used for evaluation, the loss, its target updater and the optimiser's
+parameters. It says whether it trains from a replay buffer (off-policy) or from the batch just collected
+(``on_policy``); the loop honours that and never asks for the algorithm's name or type.
+
+Its config is a dataclass (one per algorithm, in the algorithm's file) with a ``name`` field; the algorithm
+and its config are registered together with :func:`register`. See README "Add an algorithm".
+"""
+from __future__ import annotations
+
+from typing import ClassVar
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase, TensorDictSequential
+from torch import nn
+from torchrl.data import LazyTensorStorage, SamplerWithoutReplacement, TensorDictReplayBuffer
+from torchrl.objectives import LossModule
+from torchrl.objectives.utils import TargetNetUpdater
+
+from ..environment import make_env
+from ..objectives import AgentMultiStep
+
+
+class Algorithm:
+    """Base class of the algorithms; subclasses set ``config_class`` and implement the four abstract builders.
+
+    Args:
+        cfg: the whole run's config (``cfg.algo`` is an instance of ``config_class``).
+
+    Builders every algorithm implements, per agent group ``group``:
+
+    - :meth:`make_network` ``(env, group) -> nn.Module``: everything that learns for the group (what a
+      checkpoint stores); it depends on the env's specs only, never on the number of agents;
+    - :meth:`policy` ``(nets, eps) -> TensorDictSequential``: the acting policy of the groups in ``nets``, writing
+      ``(group, "action")``, with its exploration epsilon set to ``eps`` (0: greedy);
+    - :meth:`make_loss` ``(group, net) -> LossModule`` with ``loss_*`` outputs;
+    - :meth:`make_target_updater` ``(loss) -> TargetNetUpdater | None``.
+
+    Defaults that subclasses may override: :meth:`collection_policy` (the policy run while collecting:
+    :meth:`policy`), :meth:`env_modules` (the TensorDict modules inside a network that run in the env, whose
+    recurrent state the env must carry), :meth:`train_parameters`, :meth:`process_batch` (n-step returns when
+    the config has ``n_steps > 1``), :meth:`replay_buffer` and :meth:`epsilon_at`.
+    """
+
+    config_class: ClassVar[type]
+    on_policy: ClassVar[bool] = False  # True: train on the batch just collected, then discard it
+    #: entries the policy writes for acting only, dropped before transitions are stored
+    scratch_keys: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, cfg) -> None:
+        if not isinstance(cfg.algo, self.config_class):
+            raise TypeError(f"{type(self).__name__} needs cfg.algo to be a {self.config_class.__name__}, "
+                            f"got {type(cfg.algo).__name__}")
+        self.cfg, self.config = cfg, cfg.algo
+
+    # ------------------------------------------------------------------------------------- to implement
+    def make_network(self, env, group: str) -> nn.Module:
+        raise NotImplementedError
+
+    def policy(self, nets: dict, eps: float) -> TensorDictSequential:
+        raise NotImplementedError
+
+    def make_loss(self, group: str, net: nn.Module) -> LossModule:
+        raise NotImplementedError
+
+    def make_target_updater(self, loss: LossModule) -> TargetNetUpdater | None:
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------------------------------ defaults
+    def build_networks(self, env, groups=None) -> dict[str, nn.Module]:
+        """``{group: make_network(env, group)}`` for ``groups`` (all of ``env.group_map`` when None)."""
+        groups = list(env.group_map) if groups is None else list(groups)
+        return {g: self.make_network(env, g).to(self.cfg.training.device) for g in groups}
+
+    def collection_policy(self, nets: dict, eps: float) -> TensorDictSequential:
+        """The policy that collects training data (everything whose output the loss reads from the buffer)."""
+        return self.policy(nets, eps)
+
+    def env_modules(self, net: nn.Module) -> list[TensorDictModuleBase]:
+        """The TensorDict modules of ``net`` that run in the env (their recurrent state is carried there)."""
+        return [net]
+
+    def make_env(self, nets: dict, num_envs: int | None = None, seed: int | None = None):
+        """The configured env, ready for the policies of ``nets`` (:func:`~torchrl_hgat.environment.make_env`)."""
+        modules = [m for net in nets.values() for m in self.env_modules(net)]
+        return make_env(self.cfg.env, modules, num_envs=num_envs, seed=seed, device=self.cfg.training.device)
+
+    def train_parameters(self, loss: LossModule) -> list[nn.Parameter]:
+        """What the group's optimiser trains: the loss's parameters that take gradients (not the targets)."""
+        return [p for p in loss.parameters() if p.requires_grad]
+
+    def make_optimizer(self, params: list[nn.Parameter]) -> torch.optim.Optimizer:
+        return torch.optim.Adam(params, lr=self.cfg.training.lr)
+
+    def process_batch(self, batch: TensorDictBase, groups: list[str]) -> TensorDictBase:
+        """A collector batch ``[worlds, time]`` of ``groups`` -> the transitions to store (n-step returns of
+        :class:`~torchrl_hgat.objectives.AgentMultiStep` when the config has ``n_steps > 1``)."""
+        n_steps = getattr(self.config, "n_steps", 1)
+        return AgentMultiStep(n_steps, self.config.gamma, groups)(batch) if n_steps > 1 else batch
+
+    def replay_buffer(self) -> TensorDictReplayBuffer:
+        """Off-policy: ``training.buffer_size`` transitions, sampled uniformly. On-policy: one collector batch,
+        sampled without replacement (the loop empties it after the batch's updates)."""
+        t = self.cfg.training
+        if self.on_policy:
+            return TensorDictReplayBuffer(storage=LazyTensorStorage(t.frames_per_batch, device=t.device),
+                                          sampler=SamplerWithoutReplacement(), batch_size=t.batch_size)
+        return TensorDictReplayBuffer(storage=LazyTensorStorage(t.buffer_size, device=t.device),
+                                      batch_size=t.batch_size)
+
+    def epsilon_at(self, frames: int) -> float:
+        """Exploration epsilon after ``frames`` frames: ``eps_init`` for ``eps_hold_frames``, then linear to
+        ``eps_end`` over ``eps_decay_frames``."""
+        a = self.config
+        progress = min(max(frames - a.eps_hold_frames, 0) / max(a.eps_decay_frames, 1), 1.0)
+        return a.eps_init + (a.eps_end - a.eps_init) * progress
+
+    def check(self) -> None:
+        """Raise ``ValueError`` naming a bad field of the algorithm's config."""
+        a = self.config
+        for key in ("eps_init", "eps_end"):
+            if not 0.0 <= getattr(a, key) <= 1.0:
+                raise ValueError(f"algo.{key} must lie in [0, 1], got {getattr(a, key)}")
+        if getattr(a, "n_steps", 1) < 1:
+            raise ValueError(f"algo.n_steps must be >= 1, got {a.n_steps}")
+        if not 0.0 <= a.gamma <= 1.0:
+            raise ValueError(f"algo.gamma must lie in [0, 1], got {a.gamma}")
