@@ -27,16 +27,10 @@ from pathlib import Path
 
 import torch
 
-ACC_DIRECTIONS = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0), (0.0, 0.0))
+from torchrl_hgat.envs import ACTION_DIRECTIONS, N_ACTIONS, PredatorPreyEnv, UAVReconEnv, squared_distance
+
 SIZES = (1, 64, 1024, 4096)
 RESULTS = Path(__file__).parent / "results"
-
-
-def sq_dist(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """``[B, n, m]`` squared distances of positions a ``[B, n, 2]``, b ``[B, m, 2]``, per coordinate."""
-    dx = a[..., 0].unsqueeze(-1) - b[..., 0].unsqueeze(-2)
-    dy = a[..., 1].unsqueeze(-1) - b[..., 1].unsqueeze(-2)
-    return dx * dx + dy * dy
 
 
 class RawUAVRecon:
@@ -57,7 +51,7 @@ class RawUAVRecon:
         self.vmax, self.Eh, self.Em, self.p = max_speed, hover_energy, move_energy, penalty
         self.eta1, self.eta2, self.T = eta1, eta2, episode_length
         self.gen = torch.Generator().manual_seed(seed)
-        self.acc_table = torch.tensor(ACC_DIRECTIONS) * acc
+        self.acc_table = torch.tensor(ACTION_DIRECTIONS) * acc
         self.pos = torch.zeros(num_envs, n_uavs, 2)
         self.vel = torch.zeros(num_envs, n_uavs, 2)
         self.poi = torch.zeros(num_envs, n_pois, 2)
@@ -76,7 +70,7 @@ class RawUAVRecon:
         self.t = torch.where(mask, 0, self.t)
         self.c = torch.where(mask.view(-1, 1), 0.0, self.c)
         self.energy_sum = torch.where(mask, 0.0, self.energy_sum)
-        self._masks(sq_dist(self.pos, self.poi), sq_dist(self.pos, self.pos))
+        self._masks(squared_distance(self.pos, self.poi), squared_distance(self.pos, self.pos))
         self.done = torch.zeros_like(mask)
 
     def _masks(self, d_up: torch.Tensor, d_uu: torch.Tensor) -> None:
@@ -96,7 +90,7 @@ class RawUAVRecon:
         self.vel = vel.masked_fill(out, 0.0)
         penalty = out.any(-1).float() * self.p                            # [B, N]
 
-        d_up = sq_dist(self.pos, self.poi)                                # [B, N, n]
+        d_up = squared_distance(self.pos, self.poi)                       # [B, N, n]
         cover = d_up < self.R2
         k = cover.sum(-2, keepdim=True)                                   # [B, 1, n]
         alone = (cover & (k == 1)).sum(-1).float()
@@ -114,7 +108,7 @@ class RawUAVRecon:
         self.coverage = total / (self.n * t)
         self.fairness = torch.where(sq > 0, total.square() / (self.n * sq.clamp_min(1e-12)), 0.0)
         self.energy = self.energy_sum / t
-        self._masks(d_up, sq_dist(self.pos, self.pos))
+        self._masks(d_up, squared_distance(self.pos, self.pos))
         self.done = self.t >= self.T
         return reward
 
@@ -122,8 +116,6 @@ class RawUAVRecon:
 def check_raw_matches_env(num_envs: int = 16, steps: int = 100) -> dict:
     """Run UAVReconEnv and RawUAVRecon from the same states with the same random actions for one
     episode; raise if any reward, mask, state, metric or done flag differs. Returns the max errors."""
-    from torchrl_hgat.envs import UAVReconEnv
-
     env = UAVReconEnv(num_envs=num_envs, seed=1)
     td = env.reset()
     raw = RawUAVRecon(num_envs)
@@ -132,7 +124,7 @@ def check_raw_matches_env(num_envs: int = 16, steps: int = 100) -> dict:
     gen = torch.Generator().manual_seed(2)
     err = {"reward": 0.0, "state": 0.0, "metrics": 0.0}
     for _ in range(steps):
-        a = torch.randint(0, 5, (num_envs, env.n_uavs), generator=gen)
+        a = torch.randint(0, N_ACTIONS, (num_envs, env.n_uavs), generator=gen)
         td["uav", "action"] = a
         nxt = env.step(td)["next"]
         r = raw.step(a)
@@ -190,7 +182,7 @@ def torchrl_stepper(env):
 def raw_stepper(num_envs: int):
     raw = RawUAVRecon(num_envs)
     gen = torch.Generator().manual_seed(0)
-    return lambda: raw.step(torch.randint(0, 5, (num_envs, raw.N), generator=gen))
+    return lambda: raw.step(torch.randint(0, N_ACTIONS, (num_envs, raw.N), generator=gen))
 
 
 def make(name: str, num_envs: int):
@@ -198,10 +190,8 @@ def make(name: str, num_envs: int):
     if name == "raw_uav":
         return raw_stepper(num_envs), 20
     if name == "uav_recon":
-        from torchrl_hgat.envs import UAVReconEnv
         env = UAVReconEnv(num_envs=num_envs, seed=0)
     elif name == "predator_prey":
-        from torchrl_hgat.envs import PredatorPreyEnv
         env = PredatorPreyEnv(num_envs=num_envs, seed=0)
     else:
         from torchrl.envs.libs.vmas import VmasEnv

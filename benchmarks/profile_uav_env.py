@@ -1,10 +1,9 @@
 """Where UAVReconEnv's step time goes, against the raw-torch step of ``env_throughput.py``.
 
 1. torch-profiler table of ``rand_action`` + ``step_and_maybe_reset`` at ``--num-envs``, ops grouped
-   by input shape (so the [B, N, n, 2] distance tensor stands out);
-2. interleaved timing of: the env as it is; the env with ``envs._common.squared_distance``
-   computed per coordinate (``dx*dx + dy*dy``, bit-identical, checked first; patched in this process
-   only); and the raw step.
+   by input shape (so the ``[B, N, n]`` distance tensors stand out);
+2. interleaved timing of the env and the raw step (both compute distances with
+   ``envs.squared_distance``).
 
 Run: ``python benchmarks/profile_uav_env.py --num-envs 1024 --threads 1``.
 """
@@ -17,9 +16,8 @@ import time
 import torch
 from torch.profiler import ProfilerActivity, profile
 
-import torchrl_hgat.envs._common as common
-from env_throughput import RawUAVRecon, sq_dist
-from torchrl_hgat.envs import UAVReconEnv
+from env_throughput import RawUAVRecon
+from torchrl_hgat.envs import N_ACTIONS, UAVReconEnv
 
 
 def env_rate(num_envs: int, steps: int) -> float:
@@ -39,10 +37,10 @@ def env_rate(num_envs: int, steps: int) -> float:
 def raw_rate(num_envs: int, steps: int) -> float:
     raw = RawUAVRecon(num_envs)
     for _ in range(3):
-        raw.step(torch.randint(0, 5, (num_envs, raw.N)))
+        raw.step(torch.randint(0, N_ACTIONS, (num_envs, raw.N)))
     t0 = time.perf_counter()
     for _ in range(steps):
-        raw.step(torch.randint(0, 5, (num_envs, raw.N)))
+        raw.step(torch.randint(0, N_ACTIONS, (num_envs, raw.N)))
     return num_envs * steps / (time.perf_counter() - t0)
 
 
@@ -70,19 +68,12 @@ def main() -> None:
     print(prof.key_averages(group_by_input_shape=True).table(
         sort_by="self_cpu_time_total", row_limit=15, max_name_column_width=24, max_shapes_column_width=56))
 
-    original = common.squared_distance
-    a, b = torch.rand(B, 20, 2) * 200, torch.rand(B, 120, 2) * 200
-    assert torch.equal(original(a, b), sq_dist(a, b)) and torch.equal(original(a, a), sq_dist(a, a))
-    rates = {"env": [], "env, squared_distance per coordinate": [], "raw step": []}
+    rates = {"env": [], "raw step": []}
     for _ in range(args.rounds):
-        common.squared_distance = original
         rates["env"].append(env_rate(B, args.steps))
-        common.squared_distance = sq_dist
-        rates["env, squared_distance per coordinate"].append(env_rate(B, args.steps))
         rates["raw step"].append(raw_rate(B, args.steps))
-    common.squared_distance = original
     for name, r in rates.items():
-        print(f"{name:40s} best {max(r):10,.0f} env-steps/s   runs {[round(x) for x in r]}")
+        print(f"{name:10s} best {max(r):10,.0f} env-steps/s   runs {[round(x) for x in r]}")
     print(f"load average at the end {os.getloadavg()[0]:.2f}")
 
 

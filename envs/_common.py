@@ -1,10 +1,12 @@
 """Pieces both environments share: the action set, kinematics, masks, specs and argument checks."""
 from __future__ import annotations
 
+import numbers
+
 import torch
 from torchrl.data import Binary, Categorical, Composite, Unbounded
 
-#: The 5 discrete actions as unit accelerations: +x, -x, +y, -y, none (DESIGN.md §3).
+#: The 5 discrete actions as unit accelerations: +x, -x, +y, -y, none (DESIGN.md §3); the project's only table.
 ACTION_DIRECTIONS = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0), (0.0, 0.0))
 N_ACTIONS = len(ACTION_DIRECTIONS)
 #: Length of a timeslot.
@@ -13,23 +15,44 @@ DT = 1.0
 
 def check_int(name: str, value, minimum: int) -> int:
     """Return ``value`` as an int, or raise ``ValueError`` naming ``name`` unless it is an int >= minimum."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return value
+    return int(value)
 
 
 def check_positive(name: str, value) -> float:
     """Return ``value`` as a float, or raise ``ValueError`` naming ``name`` unless it is a number > 0."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not value > 0:
         raise ValueError(f"{name} must be a number > 0, got {value!r}")
     return float(value)
 
 
 def check_non_negative(name: str, value) -> float:
     """Return ``value`` as a float, or raise ``ValueError`` naming ``name`` unless it is a number >= 0."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not value >= 0:
         raise ValueError(f"{name} must be a number >= 0, got {value!r}")
     return float(value)
+
+
+def check_device(device) -> torch.device | None:
+    """Return ``device`` as a ``torch.device`` (None stays None), or raise ``ValueError`` unless this machine has it."""
+    if device is None:
+        return None
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError) as error:
+        raise ValueError(f"device must be a device this machine has, such as 'cpu', got {device!r} ({error})") from None
+    backend = getattr(torch, dev.type, None)
+    if dev.type == "cpu" or not hasattr(backend, "is_available"):  # e.g. "meta": nothing to check
+        return dev
+    if not backend.is_available():
+        raise ValueError(f"device {str(dev)!r} is not available on this machine "
+                         f"(torch.{dev.type}.is_available() is False); use device='cpu'")
+    count = backend.device_count() if hasattr(backend, "device_count") else None
+    if dev.index is not None and count is not None and dev.index >= count:
+        raise ValueError(f"device {str(dev)!r} is not available on this machine "
+                         f"(torch.{dev.type}.device_count() is {count}); use an index below {count} or device='cpu'")
+    return dev
 
 
 def check_actions(key, action: torch.Tensor) -> torch.Tensor:
@@ -76,7 +99,10 @@ def within(a: torch.Tensor, b: torch.Tensor, radius: float) -> torch.Tensor:
 
 
 def squared_distance(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """``[B, n, m]`` squared Euclidean distances between positions a ``[B, n, 2]`` and b ``[B, m, 2]``."""
+    """``[..., n, m]`` squared Euclidean distances between positions a ``[..., n, 2]`` and b ``[..., m, 2]``.
+
+    The one distance rule of the project: the envs' masks and coverage, the heuristics and the benchmarks use it.
+    """
     dx = a[..., 0].unsqueeze(-1) - b[..., 0].unsqueeze(-2)  # per coordinate: no [B, n, m, 2] temporary
     dy = a[..., 1].unsqueeze(-1) - b[..., 1].unsqueeze(-2)
     return dx * dx + dy * dy

@@ -54,7 +54,7 @@ class PredatorPreyEnv(EnvBase):
         for name in ("area_size", "attack_range", "obs_range", "comm_range", "predator_max_speed",
                      "prey_max_speed"):
             setattr(self, name, C.check_positive(name, locals()[name]))
-        super().__init__(batch_size=torch.Size([self.num_envs]), device=device)
+        super().__init__(batch_size=torch.Size([self.num_envs]), device=C.check_device(device))
         self._directions = torch.tensor(C.ACTION_DIRECTIONS, device=self.device)
         self._make_specs()
         self._generator = C.make_generator(self.device, seed)

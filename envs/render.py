@@ -108,11 +108,3 @@ def render_predator_prey(
         ax.scatter(pred[:, 0], pred[:, 1], s=50, marker="o", c="#c0392b", zorder=4)
     return _to_rgb(canvas)
 
-
-def __getattr__(name: str):
-    """``rollout_gif`` from its old home, for examples/quickstart.py until it imports ``torchrl_hgat.plots``."""
-    if name == "rollout_gif":
-        from torchrl_hgat.plots import rollout_gif
-
-        return rollout_gif
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -63,7 +63,7 @@ class UAVReconEnv(EnvBase):
         if poi_distribution not in POI_DISTRIBUTIONS:
             raise ValueError(f"poi_distribution must be one of {POI_DISTRIBUTIONS}, got {poi_distribution!r}")
         self.poi_distribution = poi_distribution
-        super().__init__(batch_size=torch.Size([self.num_envs]), device=device)
+        super().__init__(batch_size=torch.Size([self.num_envs]), device=C.check_device(device))
         self._directions = torch.tensor(C.ACTION_DIRECTIONS, device=self.device)
         self._make_specs()
         self._generator = C.make_generator(self.device, seed)

@@ -1,70 +1,92 @@
 """The main job: a short HGAT-VB training on UAV recon, then an evaluation next to random and greedy policies.
 
-    python examples/quickstart.py [--minutes M] [--out outputs/quickstart]
+    python examples/quickstart.py [--frames 192000] [--out outputs/quickstart]
 
-Trains for ``--minutes`` of wall-clock on the paper's world (20 UAVs, 120 PoIs, T = 100) with a small
-network, evaluates the result over 64 episodes under the paper's protocol (epsilon = 0.3) and greedily
-(epsilon = 0), and writes to ``--out``: ``results.json``, ``training.png``, ``evaluation.png`` and
-``episode.gif`` (one greedy episode of the trained policy). A few minutes of CPU training beat the random
-policy's coverage; the paper's figures need far longer runs (see benchmarks/README.md).
+Trains for ``--frames`` frames (a frame = one world-step) on the paper's world (20 UAVs, 120 PoIs, T = 100)
+with a small fp32 network and a fixed seed, so the result is the same wherever it runs; only the time it
+takes varies. It then evaluates the policy over 64 seeded episodes under the paper's protocol (epsilon = 0.3)
+and greedily (epsilon = 0), next to the random policy and the greedy coverage heuristic, and writes to
+``--out``: ``results.json``, ``training.png``, ``evaluation.png`` and ``episode.gif`` (one greedy episode).
+A few minutes of CPU training beat the random policy's coverage; the paper's figures need far longer runs
+(see benchmarks/README.md). The expected result is committed in ``benchmarks/results/quickstart.json``.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import shlex
+import sys
 from pathlib import Path
 
 import torch
 
+from torchrl_hgat.algorithms import get_algorithm
+from torchrl_hgat.bookkeeping import versions
+from torchrl_hgat.checkpoint import load_checkpoint, load_networks
 from torchrl_hgat.config import parse_overrides
-from torchrl_hgat.envs.render import rollout_gif
 from torchrl_hgat.evaluation import evaluate
 from torchrl_hgat.heuristics import GreedyCoveragePolicy, RandomPolicy
-from torchrl_hgat.plots import plot_metric_bars, plot_training, read_history
-from torchrl_hgat.train import make_env, make_policy, train, versions
+from torchrl_hgat.plots import plot_metric_bars, plot_training, read_history, rollout_gif
+from torchrl_hgat.train import train
+
+# Measured with this script's defaults on an idle 2-core Intel Xeon (AVX512, no AMX), 2 torch threads:
+# training frames per second, and seconds for the evaluation and the GIF.
+REFERENCE_FRAMES_PER_SECOND = 1000
+REFERENCE_EVAL_SECONDS = 60
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--minutes", type=float, default=3.0, help="training time")
+    parser.add_argument("--frames", type=int, default=192_000, help="training frames (a multiple of 3200)")
     parser.add_argument("--out", default="outputs/quickstart", help="output folder")
     parser.add_argument("--episodes", type=int, default=64, help="evaluation episodes per policy")
     args = parser.parse_args()
+    if args.frames < 3200 or args.frames % 3200:
+        parser.error(f"--frames must be a positive multiple of 3200, got {args.frames}")
     out = Path(args.out)
 
-    # Training stops after --minutes (about 1,000 frames/s here with bf16); epsilon reaches 0.3 at 100K frames.
-    frames = max(6400, int(args.minutes * 60 * 2000) // 3200 * 3200)
+    # 32 worlds x 100 timeslots per batch, 32 updates per batch; epsilon 0.9 -> 0.3 over the first 100K frames.
     cfg = parse_overrides([
-        "env.num_envs=32", "model.hidden=64", "training.frames_per_batch=3200", "training.updates_per_batch=32",
-        f"training.total_frames={frames}", f"training.time_limit_minutes={args.minutes}",
+        "env.num_envs=32", "model.hidden=64", "model.dtype=fp32", "training.seed=0",
+        "training.frames_per_batch=3200", "training.updates_per_batch=32", f"training.total_frames={args.frames}",
         "training.warmup_frames=3200", "algo.eps_decay_frames=100000",
         f"training.out_dir={out / 'run'}", "training.checkpoint_every=0", "training.eval_episodes=0",
     ])
-    print(f"training HGAT-VB on UAV recon for {args.minutes} min ...")
+    expected = args.frames / REFERENCE_FRAMES_PER_SECOND + REFERENCE_EVAL_SECONDS
+    print(f"training HGAT-VB on UAV recon for {args.frames} frames: about {expected / 60:.1f} min on an idle "
+          f"2-core CPU, longer on a busy or slower one (the result does not depend on it)")
     summary = train(cfg)
     plot_training({"HGAT-VB": read_history(summary["history"])}, out / "training.png")
+    fps = summary["counters"]["frames"] / summary["counters"]["train_seconds"]
+    if fps < 0.6 * REFERENCE_FRAMES_PER_SECOND:
+        print(f"warning: this machine trained {fps:.0f} frames/s, {REFERENCE_FRAMES_PER_SECOND / fps:.1f}x slower than "
+              f"the reference ({REFERENCE_FRAMES_PER_SECOND} frames/s); the result is the same, it only takes longer",
+              file=sys.stderr)
 
-    from torchrl_hgat.checkpoint import load_checkpoint, load_networks
-
+    algo = get_algorithm(cfg)
     nets = load_networks(load_checkpoint(summary["checkpoint"]), cfg.env.make(num_envs=1))
-    env_for = lambda n, seed: make_env(cfg, nets, num_envs=n, seed=1000 + seed)  # noqa: E731
-    plain_env = lambda n, seed: cfg.env.make(num_envs=n, seed=1000 + seed)  # noqa: E731
-    results = {
-        "HGAT-VB (eps=0.3)": evaluate(env_for, lambda env: make_policy(nets, 0.3), args.episodes),
-        "HGAT-VB (eps=0)": evaluate(env_for, lambda env: make_policy(nets, 0.0), args.episodes),
-        "random": evaluate(plain_env, lambda env: RandomPolicy("uav", generator=torch.Generator().manual_seed(0)),
-                           args.episodes),
-        "greedy heuristic": evaluate(plain_env, lambda env: GreedyCoveragePolicy(), args.episodes),
+    env_for = lambda n, c: algo.make_env(nets, num_envs=n, seed=1000 + c)  # noqa: E731
+    plain_env = lambda n, c: cfg.env.make(num_envs=n, seed=1000 + c)  # noqa: E731
+    policies = {
+        "HGAT-VB (eps=0.3)": (env_for, lambda env: algo.policy(nets, 0.3)),
+        "HGAT-VB (eps=0)": (env_for, lambda env: algo.policy(nets, 0.0)),
+        "random": (plain_env, lambda env: RandomPolicy("uav", generator=torch.Generator().manual_seed(0))),
+        "greedy heuristic": (plain_env, lambda env: GreedyCoveragePolicy()),
     }
+    results = {name: evaluate(make_env, make_policy, args.episodes, seed=1000, progress=f"evaluating {name}")
+               for name, (make_env, make_policy) in policies.items()}
     plot_metric_bars(results, out / "evaluation.png", title=f"UAV recon, N=20, {args.episodes} episodes")
-    rollout_gif(make_env(cfg, nets, num_envs=1, seed=7), make_policy(nets, 0.0), out / "episode.gif")
+    print("writing one greedy episode to episode.gif ...")
+    rollout_gif(algo.make_env(nets, num_envs=1, seed=7), algo.policy(nets, 0.0), out / "episode.gif")
 
-    (out / "results.json").write_text(json.dumps({"results": results, "counters": summary["counters"],
-                                                  "config": summary["config"], "versions": versions()}, indent=2))
+    (out / "results.json").write_text(json.dumps({
+        "command": "python " + " ".join(shlex.quote(a) for a in sys.argv), "results": results,
+        "counters": summary["counters"], "config": summary["config"], "versions": versions()}, indent=2))
     print(f"\n{'policy':<20}{'coverage':>10}{'fairness':>10}{'energy':>10}")
     for name, res in results.items():
         print(f"{name:<20}" + "".join(f"{res[m]['mean']:>10.3f}" for m in ("coverage", "fairness", "energy")))
-    print(f"\nwrote {out}/results.json, training.png, evaluation.png, episode.gif")
+    print(f"\ntrained {summary['counters']['frames']} frames in {summary['counters']['train_seconds'] / 60:.1f} min; "
+          f"wrote {out}/results.json, training.png, evaluation.png, episode.gif")
 
 
 if __name__ == "__main__":

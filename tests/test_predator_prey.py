@@ -1,4 +1,6 @@
 """Predator–prey: elimination, rewards, the 10·S bonus, termination, score and masks (DESIGN.md §4)."""
+import re
+
 import pytest
 import torch
 from tensordict import TensorDict
@@ -177,6 +179,28 @@ def test_specs_and_group_map():
 def test_bad_arguments_raise_value_error_naming_them(kwargs, name):
     with pytest.raises(ValueError, match=name):
         PredatorPreyEnv(**kwargs)
+
+
+@pytest.mark.parametrize("name", ["num_envs", "n_predators", "n_prey", "episode_length"])
+@pytest.mark.parametrize("value", [0, -2, 5.0, "5", False, None])
+def test_counts_must_be_ints_of_at_least_one(name, value):
+    with pytest.raises(ValueError, match=rf"^{name} must be an integer >= 1, got {re.escape(repr(value))}$"):
+        PredatorPreyEnv(**{name: value})
+
+
+@pytest.mark.parametrize("name", ["area_size", "attack_range", "obs_range", "comm_range", "predator_max_speed",
+                                  "prey_max_speed"])
+@pytest.mark.parametrize("value", [0, -0.5, float("nan"), "8", None])
+def test_sizes_ranges_and_speeds_must_be_positive_numbers(name, value):
+    with pytest.raises(ValueError, match=rf"^{name} must be a number > 0, got "):
+        PredatorPreyEnv(**{name: value})
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA")
+def test_cuda_without_cuda_raises_one_line_value_error():
+    with pytest.raises(ValueError, match=r"^device 'cuda' is not available on this machine "
+                                         r"\(torch\.cuda\.is_available\(\) is False\); use device='cpu'$"):
+        PredatorPreyEnv(device="cuda")
 
 
 def test_action_outside_range_raises():

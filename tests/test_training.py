@@ -163,6 +163,8 @@ def test_interrupt_writes_a_checkpoint(tmp_path):
     assert proc.returncode == 130, err.decode()[-2000:]
     state = load_checkpoint(tmp_path / "checkpoint.pt")
     assert state["counters"]["frames"] >= 320
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["interrupted"] and summary["counters"]["frames"] == state["counters"]["frames"]
 
 
 @pytest.mark.parametrize("logger, produced", [("csv", "logs/*/scalars/frames.csv"),

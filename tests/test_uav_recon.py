@@ -1,6 +1,8 @@
 """UAV recon: hand-computed rewards, masks, metrics, resets, seeding and argument checks (DESIGN.md §3)."""
 import math
+import re
 
+import numpy as np
 import pytest
 import torch
 from tensordict import TensorDict
@@ -223,6 +225,40 @@ def test_group_map_and_key_layout():
 def test_bad_arguments_raise_value_error_naming_them(kwargs, name):
     with pytest.raises(ValueError, match=name):
         UAVReconEnv(**kwargs)
+
+
+@pytest.mark.parametrize("name", ["num_envs", "n_uavs", "n_pois", "episode_length"])
+@pytest.mark.parametrize("value", [0, -3, 2.0, "4", True, None])
+def test_counts_must_be_ints_of_at_least_one(name, value):
+    with pytest.raises(ValueError, match=rf"^{name} must be an integer >= 1, got {re.escape(repr(value))}$"):
+        UAVReconEnv(**{name: value})
+
+
+@pytest.mark.parametrize("name", ["area_size", "recon_range", "obs_range", "comm_range", "max_speed", "acc"])
+@pytest.mark.parametrize("value", [0, -1.5, float("nan"), "10", None])
+def test_sizes_ranges_and_speeds_must_be_positive_numbers(name, value):
+    with pytest.raises(ValueError, match=rf"^{name} must be a number > 0, got "):
+        UAVReconEnv(**{name: value})
+
+
+def test_numpy_scalars_are_accepted():
+    env = UAVReconEnv(num_envs=np.int64(2), n_uavs=np.int32(3), n_pois=np.int64(4), obs_range=np.float32(12.5))
+    assert (env.num_envs, env.n_uavs, env.obs_range) == (2, 3, 12.5) and type(env.num_envs) is int
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA")
+@pytest.mark.parametrize("device", ["cuda", "cuda:1", torch.device("cuda")])
+def test_cuda_without_cuda_raises_one_line_value_error(device):
+    with pytest.raises(ValueError, match=r"^device 'cuda(:1)?' is not available on this machine "
+                                         r"\(torch\.cuda\.is_available\(\) is False\); use device='cpu'$"):
+        UAVReconEnv(device=device)
+
+
+def test_device_index_beyond_the_machine_and_unknown_device_raise():
+    with pytest.raises(ValueError, match=r"^device 'cuda:99' is not available on this machine"):
+        UAVReconEnv(device="cuda:99")
+    with pytest.raises(ValueError, match=r"^device must be a device this machine has, such as 'cpu', got 'gpu'"):
+        UAVReconEnv(device="gpu")
 
 
 @pytest.mark.parametrize("bad", [5, -1])

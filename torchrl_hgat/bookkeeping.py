@@ -2,7 +2,9 @@
 rows, TorchRL logger, progress bar) and timed snapshots. Nothing here trains."""
 from __future__ import annotations
 
+import contextlib
 import json
+import logging
 import os
 import platform
 import random
@@ -41,6 +43,20 @@ def set_rng_state(state: dict) -> None:
     torch.set_rng_state(state["torch"])
     np.random.set_state(state["numpy"])
     random.setstate(state["python"])
+
+
+@contextlib.contextmanager
+def quiet_torchrl():
+    """TorchRL's INFO lines (e.g. "Initialized LazyTensorStorage") off for the block, unless the user chose a
+    level with ``RL_LOGGING_LEVEL``: they would break the progress bar."""
+    logger = logging.getLogger("torchrl")
+    level = logger.level
+    if "RL_LOGGING_LEVEL" not in os.environ:
+        logger.setLevel(max(level, logging.WARNING))
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
 
 
 class GracefulStop:

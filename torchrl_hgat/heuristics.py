@@ -1,7 +1,7 @@
 """Hand-written policies to compare learned ones with, as TensorDictModules.
 
 They read only the layout keys of DESIGN.md §2 and write ``(a, "action")`` int64 ``[B, n_a]``,
-vectorised over worlds and agents. Actions are accelerations
+vectorised over worlds and agents. Actions are the accelerations ``acc·ACTION_DIRECTIONS[k]``:
 ``0:(+acc,0) 1:(-acc,0) 2:(0,+acc) 3:(0,-acc) 4:(0,0)``; each controller forms a desired
 velocity per agent and picks the action whose next velocity (``v + a·dt``, scaled back to
 ``max_speed``) lands closest to it, so "brake" and "hover" fall out of the same rule.
@@ -12,6 +12,8 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
+from .envs import ACTION_DIRECTIONS, squared_distance
+
 __all__ = [
     "RandomPolicy",
     "GreedyCoveragePolicy",
@@ -20,7 +22,6 @@ __all__ = [
     "choose_action",
 ]
 
-_DIRECTIONS = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0), (0.0, 0.0))
 _EPS = 1e-6
 
 
@@ -29,7 +30,7 @@ def choose_action(vel: torch.Tensor, desired: torch.Tensor, acc: float, max_spee
 
     vel, desired: ``[..., 2]``; returns int64 ``[...]`` in 0..4 (ties go to the lower index).
     """
-    table = vel.new_tensor(_DIRECTIONS) * (acc * dt)                      # [5, 2]
+    table = vel.new_tensor(ACTION_DIRECTIONS) * (acc * dt)               # [5, 2]
     nxt = vel.unsqueeze(-2) + table                                      # [..., 5, 2]
     speed = nxt.norm(dim=-1, keepdim=True)
     nxt = nxt * torch.clamp(max_speed / speed.clamp_min(_EPS), max=1.0)
@@ -46,13 +47,6 @@ def _cap(x: torch.Tensor, max_norm: float) -> torch.Tensor:
     """``x`` scaled back to norm ≤ ``max_norm`` over the last dim."""
     n = x.norm(dim=-1, keepdim=True)
     return x * torch.clamp(max_norm / n.clamp_min(_EPS), max=1.0)
-
-
-def _sq_dist(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """``[..., n, m]`` squared distances of positions a ``[..., n, 2]``, b ``[..., m, 2]`` (exact, as the envs)."""
-    dx = a[..., 0].unsqueeze(-1) - b[..., 0].unsqueeze(-2)
-    dy = a[..., 1].unsqueeze(-1) - b[..., 1].unsqueeze(-2)
-    return dx * dx + dy * dy
 
 
 def _wall_push(pos: torch.Tensor, area_size: float, margin: float) -> torch.Tensor:
@@ -131,7 +125,7 @@ class GreedyCoveragePolicy(TensorDictModuleBase):
         eye = torch.eye(n_agents, dtype=torch.bool, device=pos.device)
         hears = tensordict.get((g, "comm_mask", g)) & ~eye                  # [B, N, N]
 
-        d = _sq_dist(pos, poi)                                              # [B, N, n]
+        d = squared_distance(pos, poi)                                      # [B, N, n]
         covers = d < self.recon_range ** 2
         # claimed[b,i,k]: some neighbour j of i covers k and is closer to it than i
         closer = covers.unsqueeze(-3) & (d.unsqueeze(-3) < d.unsqueeze(-2))  # [B, i, j, n]
@@ -194,7 +188,7 @@ class ChaseNearestPredator(TensorDictModuleBase):
         prey = tensordict.get((t, "state"))
         aim = prey[..., :2] + self.lead * self.dt * prey[..., 2:4]          # [B, Nq, 2]
         sees = tensordict.get((g, "obs_mask", t))                           # [B, Np, Nq]
-        d = _sq_dist(pos, prey[..., :2]).masked_fill(~sees, float("inf"))
+        d = squared_distance(pos, prey[..., :2]).masked_fill(~sees, float("inf"))
         nearest = d.argmin(-1)                                              # [B, Np]
         target = torch.gather(aim, -2, nearest.unsqueeze(-1).expand(*nearest.shape, 2))
         chase = self.max_speed * _unit(target - pos)
@@ -240,7 +234,7 @@ class FleeNearestPrey(TensorDictModuleBase):
         pos, vel = state[..., :2], state[..., 2:4]                          # [B, Nq, 2]
         threat = tensordict.get((t, "state"))[..., :2]                      # [B, Np, 2]
         sees = tensordict.get((g, "obs_mask", t))                           # [B, Nq, Np]
-        d = _sq_dist(pos, threat).masked_fill(~sees, float("inf"))
+        d = squared_distance(pos, threat).masked_fill(~sees, float("inf"))
         nearest = d.argmin(-1)
         danger = torch.gather(threat, -2, nearest.unsqueeze(-1).expand(*nearest.shape, 2))
         away = _unit(pos - danger)

@@ -28,7 +28,8 @@ from torchrl.collectors import Collector
 from torchrl.objectives import LossModule
 
 from .algorithms import Algorithm, get_algorithm
-from .bookkeeping import GracefulStop, RunLog, Snapshots, episode_stats, rng_state, seed_everything, set_rng_state, versions
+from .bookkeeping import (GracefulStop, RunLog, Snapshots, episode_stats, quiet_torchrl, rng_state, seed_everything,
+                          set_rng_state, versions)
 from .checkpoint import load_checkpoint, save_checkpoint
 from .config import Config, ConfigError, check, from_dict, to_dict
 from .config.model import describe_dtype_choice
@@ -121,6 +122,11 @@ def train(cfg: Config) -> dict:
     With ``training.resume=PATH``, ``cfg`` is the checkpoint's config (:func:`resume_config`) with the changes
     wanted; only the :data:`RESUMABLE` options may differ from it.
     """
+    with quiet_torchrl():
+        return _train(cfg)
+
+
+def _train(cfg: Config) -> dict:
     state = None
     if cfg.training.resume:
         state = load_checkpoint(cfg.training.resume)

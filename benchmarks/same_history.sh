@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Do two commits train the same? Runs the same seeded short HGAT-VB trainings (UAV recon; predator-prey with
+# 3-step returns) with the library of each commit and compares their history.jsonl row by row, timing columns
+# (seconds, frames_per_second) left out.
+# Usage: bash benchmarks/same_history.sh OLD_COMMIT [NEW_COMMIT=HEAD]    (run from the repository root)
+set -euo pipefail
+old=$1; new=${2:-HEAD}
+work=$(mktemp -d)
+common=(model.hidden=32 model.dtype=fp32 training.threads=1 training.frames_per_batch=320 training.total_frames=1920
+        training.updates_per_batch=4 training.batch_size=32 training.warmup_frames=320 training.progress=false
+        training.eval_episodes=0 training.checkpoint_every=0 training.logger=none)
+for rev in "$old" "$new"; do
+  mkdir -p "$work/$rev/src" && git archive "$rev" | tar -x -C "$work/$rev/src"
+  mv "$work/$rev/src/envs" "$work/$rev/src/torchrl_hgat/envs"  # the layout pyproject's package-dir installs
+  (cd "$work/$rev/src" &&
+   python -m torchrl_hgat train env.num_envs=16 env.n_uavs=4 env.n_pois=12 env.area_size=80 env.episode_length=20 \
+     "${common[@]}" "training.out_dir=$work/$rev/vb_uav" > /dev/null &&
+   python -m torchrl_hgat train env=predator_prey env.num_envs=16 env.episode_length=20 algo.n_steps=3 \
+     "${common[@]}" "training.out_dir=$work/$rev/vb_pp" > /dev/null)
+done
+python - "$work/$old" "$work/$new" <<'PY'
+import json, sys
+same = True
+for run in ("vb_uav", "vb_pp"):
+    rows = [[json.loads(line) for line in open(f"{d}/{run}/history.jsonl")] for d in sys.argv[1:]]
+    strip = lambda r: {k: v for k, v in r.items() if k not in ("seconds", "frames_per_second")}
+    equal = len(rows[0]) == len(rows[1]) and all(strip(a) == strip(b) for a, b in zip(*rows))
+    same &= equal
+    print(f"{run}: {len(rows[0])} rows, {'identical' if equal else 'DIFFERENT'}")
+sys.exit(0 if same else 1)
+PY
