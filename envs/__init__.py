@@ -1,4 +1,4 @@
-"""The environments of torchrl_hgat: vectorised TorchRL ``EnvBase`` classes emitting the layout of DESIGN.md §2.
+"""The environments of torchrl_hgat: vectorised TorchRL ``EnvBase`` classes emitting the layout of docs/contract.md §2.
 
 Also the rules both share that policies and benchmarks need: the action table and the distance helper.
 """

@@ -6,7 +6,7 @@ import numbers
 import torch
 from torchrl.data import Binary, Categorical, Composite, Unbounded
 
-#: The 5 discrete actions as unit accelerations: +x, -x, +y, -y, none (DESIGN.md §3); the project's only table.
+#: The 5 discrete actions as unit accelerations: +x, -x, +y, -y, none (docs/contract.md §5); the project's only table.
 ACTION_DIRECTIONS = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0), (0.0, 0.0))
 N_ACTIONS = len(ACTION_DIRECTIONS)
 #: Length of a timeslot.

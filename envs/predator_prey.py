@@ -1,4 +1,4 @@
-"""Predator–prey, the competitive scenario of the paper (Sec. 4.2; rules fixed in DESIGN.md §4).
+"""Predator–prey, the competitive scenario of the paper (Sec. 4.2; rules in docs/contract.md §6).
 
 Predators chase faster prey in an ``area_size``² square for ``episode_length`` timeslots. Each timeslot:
 

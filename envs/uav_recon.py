@@ -1,4 +1,4 @@
-"""UAV recon, the cooperative scenario of the paper (Sec. 4.1; rules fixed in DESIGN.md §3).
+"""UAV recon, the cooperative scenario of the paper (Sec. 4.1; rules in docs/contract.md §5).
 
 N UAVs scout n static points of interest (PoIs) in an ``area_size``² square for ``episode_length``
 timeslots. Each timeslot, every UAV picks one of 5 accelerations (+x, −x, +y, −y, none):

@@ -12,7 +12,7 @@ from torchrl_hgat.algorithms.hgat_vb import HGATVB, HGATVBConfig
 from torchrl_hgat.checkpoint import checkpoint_config, load_checkpoint, load_networks
 from torchrl_hgat.cli import main as cli_main
 from torchrl_hgat.config import ConfigError, parse_overrides
-from torchrl_hgat.config._field import option
+from torchrl_hgat.config import option
 from torchrl_hgat.evaluation import evaluate, run_episodes, summarize
 from torchrl_hgat.heuristics import RandomPolicy
 from torchrl_hgat.train import train

@@ -207,7 +207,7 @@ def test_greedy_beats_random_coverage_in_uav_env():
 
 
 def test_greedy_reaches_the_reference_coverage_at_paper_size():
-    # DESIGN.md §3: random C ≈ 0.125, a nearest-uncovered-PoI heuristic C ≈ 0.264 (N = 20, n = 120)
+    # measured references (N = 20, uniform PoIs): random C ≈ 0.125, a nearest-uncovered-PoI heuristic C ≈ 0.264 (N = 20, n = 120)
     env = UAVReconEnv(num_envs=8, seed=0)
     greedy = episode_metric(env, GreedyCoveragePolicy(), "coverage")
     assert greedy.mean() > 0.264

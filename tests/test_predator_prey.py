@@ -1,4 +1,4 @@
-"""Predator–prey: elimination, rewards, the 10·S bonus, termination, score and masks (DESIGN.md §4)."""
+"""Predator–prey: elimination, rewards, the 10·S bonus, termination, score and masks (docs/contract.md §6)."""
 import re
 
 import pytest

@@ -1,6 +1,6 @@
 """Property tests of both environments at random sizes, ranges and seeds (hypothesis; no example database).
 
-Every observation of a short random rollout with auto-reset is checked against the rules of DESIGN.md §2–4,
+Every observation of a short random rollout with auto-reset is checked against the rules of docs/contract.md §2–6,
 recomputed independently from the emitted states: masks equal the distance rule (in float64; pairs within a
 relative 1e-5 of a range are left out), alive agents have self-loops, masks the rules make symmetric are,
 dead prey are in no mask, agents stay in the area under their max speed, metrics lie in [0, 1]; specs pass

@@ -1,4 +1,4 @@
-"""UAV recon: hand-computed rewards, masks, metrics, resets, seeding and argument checks (DESIGN.md §3)."""
+"""UAV recon: hand-computed rewards, masks, metrics, resets, seeding and argument checks (docs/contract.md §5)."""
 import math
 import re
 

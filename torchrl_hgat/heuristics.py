@@ -1,6 +1,6 @@
 """Hand-written policies to compare learned ones with, as TensorDictModules.
 
-They read only the layout keys of DESIGN.md §2 and write ``(a, "action")`` int64 ``[B, n_a]``,
+They read only the layout keys of docs/contract.md §2 and write ``(a, "action")`` int64 ``[B, n_a]``,
 vectorised over worlds and agents. Actions are the accelerations ``acc·ACTION_DIRECTIONS[k]``:
 ``0:(+acc,0) 1:(-acc,0) 2:(0,+acc) 3:(0,-acc) 4:(0,0)``; each controller forms a desired
 velocity per agent and picks the action whose next velocity (``v + a·dt``, scaled back to

@@ -8,7 +8,7 @@ from tensordict.nn import TensorDictSequential
 from torch import nn
 from torchrl.objectives import SoftUpdate
 
-from ..config._field import option
+from ..config import option
 from ..modules import HGATActor, HGATCritic, eps_categorical_policy
 from ..objectives import HGATActorCriticLoss
 from .base import Algorithm

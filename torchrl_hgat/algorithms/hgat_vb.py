@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from tensordict.nn import TensorDictSequential
 from torchrl.objectives import HardUpdate
 
-from ..config._field import option
+from ..config import option
 from ..modules import HGATQNet, egreedy_policy
 from ..objectives import RecurrentDQNLoss
 from .base import Algorithm

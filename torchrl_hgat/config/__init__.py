@@ -13,11 +13,12 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, get_type_hints
 
+from ._field import option
 from .env import ENVS, UAVReconConfig
 from .model import ModelConfig
 from .training import TrainingConfig
 
-__all__ = ["Config", "ConfigError", "algo_configs", "check", "parse_overrides", "describe", "to_dict", "from_dict"]
+__all__ = ["Config", "ConfigError", "algo_configs", "check", "option", "parse_overrides", "describe", "to_dict", "from_dict"]
 
 
 class ConfigError(ValueError):

@@ -1,4 +1,4 @@
-"""Model component: the HGAT network of DESIGN.md §5 (defaults = paper Sec. 6.1)."""
+"""Model component: the HGAT network of docs/network.md (defaults = paper Sec. 6.1)."""
 from __future__ import annotations
 
 import functools

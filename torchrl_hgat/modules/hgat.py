@@ -173,7 +173,7 @@ class ObservationHGAT(nn.Module):
 class CommunicationHGAT(nn.Module):
     """Second HGAT layer(s): agent ``i`` attends over the messages ``e'_j`` of the agents it hears.
 
-    Communication is within the agent group (DESIGN.md Sec. 2). Hop ``k`` maps ``x^{k-1}`` to
+    Communication is within the agent group (docs/contract.md §3). Hop ``k`` maps ``x^{k-1}`` to
     ``x^k = HGAT(query x^{k-1}_i, messages x^{k-1}_j, comm_mask)`` with ``x^0 = e'``; ``e'' = x^{n_hops}``.
     ``forward(e_prime [B, n_a, H], mask bool [B, n_a, n_a]) -> [B, n_a, H]``.
     """

@@ -1,7 +1,7 @@
 """The HGAT networks of the paper (Figure 3) as TensorDict modules: Q-network, actor and critic.
 
 Each network serves one agent group ``a`` (parameters shared by its agents, separate per group). It reads
-the keys of DESIGN.md Sec. 2 for any leading batch shape ``[*]``, any number of agents ``n_a`` and
+the keys of docs/contract.md §2 for any leading batch shape ``[*]``, any number of agents ``n_a`` and
 entities ``n_g``:
 
 - ``(g, "state")`` float ``[*, n_g, d_g]`` for ``a`` and its observation groups,
