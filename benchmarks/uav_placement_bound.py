@@ -1,6 +1,8 @@
 """An omniscient reference for UAV recon: fly to a greedy static placement and hold it, at epsilon 0 and 0.3.
 
     python benchmarks/uav_placement_bound.py --episodes 200 --out benchmarks/results/uav_placement_bound
+    python benchmarks/uav_placement_bound.py env.poi_distribution=clustered env.max_speed=4 env.acc=2   # any env.*
+    python benchmarks/uav_placement_bound.py --grid --episodes 64 --out benchmarks/results/uav_placement_bound_grid
 
 Per world, at the first step of the episode, the controller reads every PoI (not only the observed ones),
 places N discs of the recon range greedily on PoI positions and a 2.5-unit grid (each disc where it covers
@@ -9,7 +11,10 @@ disc centre and holds it there (desired velocity ``gain·(target − x)``, the d
 ``epsilon`` each action is replaced by a uniform one with that probability, the test protocol of the learned
 policies. It shows what hovering over the best spots gives under that protocol: coverage is bounded by the
 placement's own coverage (``placement_coverage``), and fairness by the share of PoIs it covers.
-Writes ``OUT.json`` (means, stds, command, machine, versions).
+``--grid`` runs the table over PoI layout (uniform, clustered) x (max speed, acc) in {(10, 5), (10, 2.5),
+(4, 4), (4, 2)} x epsilon, the settings that tell the literal Table 1 rules (uniform, 10, 5) from the
+authors' earlier public setting (clustered, 4, 2: ``env=uav_recon_drgn``). Writes ``OUT.json`` (means,
+stds, command, machine, versions) and, with ``--grid``, ``OUT.md`` (the table).
 """
 from __future__ import annotations
 
@@ -28,7 +33,9 @@ from torchrl_hgat.config import parse_overrides
 from torchrl_hgat.evaluation import evaluate
 from torchrl_hgat.heuristics import choose_action
 from torchrl_hgat.modules import random_actions
-from torchrl_hgat.train import versions
+from torchrl_hgat.bookkeeping import versions
+
+GRID = [(layout, speed, acc) for layout in ("uniform", "clustered") for speed, acc in ((10, 5), (10, 2.5), (4, 4), (4, 2))]
 
 
 def greedy_placement(poi: torch.Tensor, n_discs: int, radius: float, area_size: float,
@@ -92,6 +99,17 @@ class PlacementPolicy(TensorDictModuleBase):
         return tensordict
 
 
+def bound(overrides: list[str], eps: float, episodes: int, seed: int) -> dict:
+    """The placement controller's episode metrics under ``overrides`` (``env.*``) at ``eps``."""
+    cfg = parse_overrides(overrides)
+    placement = PlacementPolicy(cfg.env.recon_range, cfg.env.area_size, cfg.env.max_speed, cfg.env.acc)
+    policy = TensorDictSequential(placement, random_actions("uav", 5, eps)) if eps else placement
+    metrics = evaluate(lambda b, s: cfg.env.make(num_envs=b, seed=seed + s), lambda env: policy, episodes, seed=seed)
+    share = torch.tensor(placement.placement_coverage)
+    metrics["placement_coverage"] = {"mean": share.mean().item(), "std": share.std().item()}
+    return metrics
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sizes", type=int, nargs="+", default=[20])
@@ -99,28 +117,34 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--seed", type=int, default=1000)
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--grid", action="store_true", help="the table over layout x (max speed, acc) x epsilon")
     parser.add_argument("--out", default="benchmarks/results/uav_placement_bound")
+    parser.add_argument("overrides", nargs="*", help="env.* overrides, e.g. env.poi_distribution=clustered")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     start = time.time()
-    results = {}
+    settings = [[*args.overrides, f"env.poi_distribution={layout}", f"env.max_speed={speed}", f"env.acc={acc}"]
+                for layout, speed, acc in GRID] if args.grid else [args.overrides]
+    results, rows = {}, []
     for n in args.sizes:
-        cfg = parse_overrides([f"env.n_uavs={n}"])
-        for eps in args.epsilons:
-            placement = PlacementPolicy(cfg.env.recon_range, cfg.env.area_size, cfg.env.max_speed, cfg.env.acc)
-            policy = TensorDictSequential(placement, random_actions("uav", 5, eps)) if eps else placement
-            metrics = evaluate(lambda b, s: cfg.env.make(num_envs=b, seed=args.seed + s), lambda env: policy,
-                               args.episodes)
-            share = torch.tensor(placement.placement_coverage)
-            metrics["placement_coverage"] = {"mean": share.mean().item(), "std": share.std().item()}
-            results[f"N={n}, eps={eps:g}"] = metrics
-            print(f"N={n} eps={eps:g}: "
-                  + "  ".join(f"{k} {v['mean']:.3f} ± {v['std']:.3f}" for k, v in metrics.items()))
+        for overrides in settings:
+            for eps in args.epsilons:
+                metrics = bound([*overrides, f"env.n_uavs={n}"], eps, args.episodes, args.seed)
+                name = " ".join([f"N={n}", *overrides, f"eps={eps:g}"])
+                results[name] = metrics
+                rows.append((n, " ".join(o.split("=", 1)[1] for o in overrides[-3:]) if args.grid else "", eps, metrics))
+                print(f"{name}: " + "  ".join(f"{k} {v['mean']:.3f} ± {v['std']:.3f}" for k, v in metrics.items()))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.with_suffix(".json").write_text(json.dumps({
         "command": "python " + " ".join(shlex.quote(a) for a in sys.argv), "episodes": args.episodes,
         "seconds": time.time() - start, "versions": versions(), "results": results}, indent=2))
+    if args.grid:
+        lines = ["| N | PoIs, max speed, acc | eps | coverage | fairness | energy | placement covers |", "|---" * 7 + "|"]
+        lines += [f"| {n} | {setting} | {eps:g} | " + " | ".join(f"{m[k]['mean']:.3f}" for k in
+                  ("coverage", "fairness", "energy", "placement_coverage")) + " |" for n, setting, eps, m in rows]
+        out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+        print("\n".join(lines))
     print(f"wrote {out.with_suffix('.json')}")
 
 

@@ -176,3 +176,13 @@ def test_loggers_write_their_files(tmp_path, monkeypatch, logger, produced):
     monkeypatch.delenv("WANDB_API_KEY", raising=False)  # no account: wandb must run offline
     train(tiny(tmp_path, f"training.logger={logger}", "training.total_frames=320", "training.updates_per_batch=1"))
     assert list(tmp_path.glob(produced)), sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*"))
+
+
+def test_named_drgn_setting_is_one_word_and_table_1_stays_the_default():
+    cfg = parse_overrides(["env=uav_recon_drgn"])
+    assert (cfg.env.poi_distribution, cfg.env.max_speed, cfg.env.acc) == ("clustered", 4.0, 2.0)
+    env = cfg.env.make(num_envs=2, seed=0)
+    assert (env.poi_distribution, env.max_speed, env.acc) == ("clustered", 4.0, 2.0)
+    assert parse_overrides(["env=uav_recon_drgn", "env.max_speed=6"]).env.max_speed == 6.0
+    default = parse_overrides([]).env
+    assert (default.name, default.poi_distribution, default.max_speed, default.acc) == ("uav_recon", "uniform", 10.0, 5.0)

@@ -81,6 +81,7 @@ def _evaluate(args) -> int:
     from .bookkeeping import versions
     from .checkpoint import checkpoint_config, load_checkpoint, load_networks
     from .config import Config, ConfigError, parse_overrides
+    from .config.env import UAVReconConfig
     from .evaluation import evaluate
 
     if (args.checkpoint is None) == (args.baseline is None):
@@ -103,7 +104,7 @@ def _evaluate(args) -> int:
         source = {"checkpoint": str(args.checkpoint), "epsilon": args.epsilon}
     else:
         cfg = parse_overrides(args.overrides, base=Config())
-        if cfg.env.name != "uav_recon":
+        if not isinstance(cfg.env, UAVReconConfig):
             raise ConfigError("--baseline runs on UAV recon only; use the tournament for predator-prey")
         make = lambda n, c: cfg.env.make(num_envs=n, seed=args.seed + c)  # noqa: E731
         policy_of = lambda env: _baseline_policy(args.baseline, env)  # noqa: E731

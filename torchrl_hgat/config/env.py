@@ -60,4 +60,19 @@ class PredatorPreyConfig:
         return PredatorPreyEnv(num_envs=num_envs or self.num_envs, seed=seed, device=device, **kwargs)
 
 
-ENVS = {"uav_recon": UAVReconConfig, "predator_prey": PredatorPreyConfig}
+@dataclass
+class UAVReconDRGNConfig(UAVReconConfig):
+    """UAV recon in the authors' earlier public setting: clustered PoIs, max speed 4, acceleration 2.
+
+    Inferred from their code (yerfor/Soft-DRGN, ``scenarios/continuous_uav_mbs.py``: 3 Gaussian hot spots of
+    PoIs; a UAV at its "10 m/s" moves 0.02 of the side per timeslot, 4 of 200), not stated by the paper,
+    whose Table 1 (``env=uav_recon``) stays the default. Every field can still be overridden.
+    """
+
+    name: str = option("uav_recon_drgn", "scenario name (set with env=NAME)")
+    max_speed: float = option(4.0, "maximum speed per timeslot (Soft-DRGN: 0.02 of the side)", gt=0)
+    acc: float = option(2.0, "acceleration of each action", min=0)
+    poi_distribution: str = option("clustered", "PoI layout", choices=("uniform", "clustered"))
+
+
+ENVS = {"uav_recon": UAVReconConfig, "uav_recon_drgn": UAVReconDRGNConfig, "predator_prey": PredatorPreyConfig}
