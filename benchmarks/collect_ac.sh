@@ -10,7 +10,7 @@ ck=$res/checkpoints
 export OMP_NUM_THREADS=1
 for run in frames320k_ac_uav_n20 frames320k_vb_uav_n20 frames755k_ac_pp; do
   python -m torchrl_hgat export "$res/runs/$run/checkpoint.pt" "$ck/$run.pt"
-  rm -f "$res/runs/$run"/checkpoint*.pt
+  rm -rf "$res/runs/$run"/checkpoint*.pt "$res/runs/$run/logs"
 done
 python benchmarks/plot_training.py --runs HGAT-VB="$res/runs/frames320k_vb_uav_n20" \
   HGAT-AC="$res/runs/frames320k_ac_uav_n20" --out "$res/curves_ac_vs_vb_frames320k"

@@ -67,7 +67,13 @@ def load_networks(state: dict, env, groups=None) -> dict:
         raise ValueError(f"checkpoint holds no network for group(s) {missing}; it has {trained}")
     nets = get_algorithm(cfg).build_networks(env, groups)
     for g, net in nets.items():
-        net.load_state_dict(state["networks"][g])
+        try:
+            net.load_state_dict(state["networks"][g])
+        except (RuntimeError, ValueError) as err:
+            reason = str(err).strip().splitlines()[0]
+            raise ValueError(f"the checkpoint's {g!r} network ({cfg.algo.name}) does not fit this env: {reason}. A "
+                             f"network whose input grows with the numbers of agents and entities runs only at the "
+                             f"sizes it was trained at") from None
     return nets
 
 

@@ -166,7 +166,8 @@ def _train(cfg: Config) -> dict:
 
     env = algorithm.make_env(nets, seed=t.seed + counters["iterations"])
     policy = algorithm.collection_policy(nets, algorithm.epsilon_at(counters["frames"]))
-    collector = Collector(env, policy, frames_per_batch=t.frames_per_batch, total_frames=remaining)
+    collector = Collector(env, policy, frames_per_batch=t.frames_per_batch, total_frames=remaining,
+                          auto_register_policy_transforms=False)  # the algorithm's make_env adds what its policy needs
     buffer = algorithm.replay_buffer()
     scratch = [(g, k) for g in groups for k in (*algorithm.scratch_keys, "episode_reward")]
     scratch += [("next", g, "episode_reward") for g in groups] + [("next", "metrics"), "metrics", "collector"]

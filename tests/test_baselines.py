@@ -1,0 +1,70 @@
+"""The paper's padded-vector input (PaddedObservation) and the DQN baseline on it (algo=dqn)."""
+import json
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.envs import TransformedEnv
+from torchrl.envs.utils import check_env_specs
+
+from torchrl_hgat.cli import main as cli_main
+from torchrl_hgat.config import parse_overrides
+from torchrl_hgat.envs import PredatorPreyEnv, UAVReconEnv
+from torchrl_hgat.train import train
+from torchrl_hgat.transforms import PaddedObservation, padded_size
+
+
+def test_padded_vector_puts_each_observed_entity_in_its_slot():
+    # 3 UAVs, 2 PoIs; UAV 0 observes UAV 2 and PoI 1; UAV 1 observes nobody; UAV 2 observes UAV 0 and PoI 0.
+    uav = torch.tensor([[[1.0, 2.0, 3.0, 4.0], [5.0, 6.0, 7.0, 8.0], [9.0, 10.0, 11.0, 12.0]]])
+    poi = torch.tensor([[[20.0, 21.0], [30.0, 31.0]]])
+    obs_uav = torch.tensor([[[True, False, True], [False, True, False], [True, False, True]]])
+    obs_poi = torch.tensor([[[False, True], [False, False], [True, False]]])
+    td = TensorDict({"uav": TensorDict({"state": uav, "obs_mask": TensorDict({"uav": obs_uav, "poi": obs_poi}, [1, 3])},
+                                       [1, 3]),
+                     "poi": TensorDict({"state": poi}, [1, 2])}, [1])
+    padded = PaddedObservation(["uav"], {"uav": ["uav", "poi"]}).padded(td, "uav")[0]
+    z4, z2 = [0.0] * 4, [0.0] * 2
+    expected = torch.tensor([
+        [1, 2, 3, 4, *z4, 9, 10, 11, 12, *z2, 30, 31],  # own; companions UAV 1 (unseen), UAV 2; PoI 0 (unseen), PoI 1
+        [5, 6, 7, 8, *z4, *z4, *z2, *z2],  # own; companions UAV 0, UAV 2; no PoI
+        [9, 10, 11, 12, 1, 2, 3, 4, *z4, 20, 21, *z2],  # own; companions UAV 0, UAV 1 (unseen); PoI 0
+    ], dtype=torch.float32)
+    torch.testing.assert_close(padded, expected)
+
+
+@pytest.mark.parametrize("make", [lambda: UAVReconEnv(num_envs=3, n_uavs=5, n_pois=7, area_size=40, seed=0),
+                                  lambda: PredatorPreyEnv(num_envs=3, n_predators=2, n_prey=3, seed=0)])
+def test_padded_observation_is_a_torchrl_transform_at_reset_and_step(make):
+    env = make()
+    tenv = TransformedEnv(env, PaddedObservation.from_env(env))
+    check_env_specs(tenv)
+    td = tenv.rollout(4, break_when_any_done=False)
+    for a in env.group_map:
+        assert td[a, "padded_obs"].shape == (3, 4, env.full_observation_spec[(a, "state")].shape[-2],
+                                             padded_size(env, a))
+        assert torch.isfinite(td["next", a, "padded_obs"]).all()
+
+
+TINY = ["algo=dqn", "env.num_envs=8", "env.episode_length=20", "model.hidden=32", "model.dtype=fp32",
+        "training.frames_per_batch=160", "training.batch_size=32", "training.warmup_frames=160",
+        "training.total_frames=640", "training.updates_per_batch=3", "training.progress=false",
+        "training.checkpoint_every=0", "training.eval_episodes=2", "training.logger=none"]
+
+
+@pytest.mark.parametrize("env", [["env.n_uavs=3", "env.n_pois=10", "env.area_size=60"],
+                                 ["env=predator_prey", "env.n_predators=2", "env.n_prey=2", "env.area_size=40"]])
+def test_dqn_trains_on_both_envs_with_finite_changing_losses(tmp_path, env):
+    summary = train(parse_overrides(TINY + env + [f"training.out_dir={tmp_path}"]))
+    rows = [json.loads(line) for line in open(summary["history"])]
+    losses = {k: [r[k] for r in rows if k in r] for k in rows[-1] if k.endswith("_loss_qvalue")}
+    assert losses and all(len(v) == 4 and all(torch.isfinite(torch.tensor(v))) and len(set(v)) == 4
+                          for v in losses.values())
+
+
+def test_dqn_runs_only_at_the_size_it_was_trained_at(tmp_path, capsys):
+    summary = train(parse_overrides(TINY + ["env.n_uavs=3", "env.n_pois=10", "env.area_size=60",
+                                            f"training.out_dir={tmp_path}"]))
+    assert cli_main(["evaluate", "--checkpoint", summary["checkpoint"], "--episodes", "2"]) == 0
+    assert cli_main(["evaluate", "--checkpoint", summary["checkpoint"], "--episodes", "2", "env.n_uavs=4"]) == 2
+    assert "runs only at the sizes it was trained at" in capsys.readouterr().err

@@ -1,0 +1,55 @@
+"""DQN, the paper's simplest baseline (Sec. 6.1): a parameter-shared MLP Q-network per agent group on the
+padded observation vector (:class:`~torchrl_hgat.transforms.PaddedObservation`), DQN targets, a hard
+target copy, epsilon-greedy exploration with the same protocol as HGAT-VB.
+
+The vector has one slot per entity of the world, so the network is built for the numbers of agents and
+entities it was trained at and cannot act at others (train it at each N, as the paper does)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.modules import MultiAgentMLP
+
+from ..config import option
+from ..transforms import PaddedObservation, padded_size
+from .hgat_vb import HGATVB, HGATVBConfig
+from .registry import register
+
+
+@dataclass
+class DQNConfig(HGATVBConfig):
+    """DQN baseline: shared MLP Q-network on each agent's zero-padded observation vector (paper Sec. 6.1);
+    the same DQN and epsilon fields as HGAT-VB."""
+
+    name: str = option("dqn", "algorithm name (set with algo=NAME)")
+    depth: int = option(2, "hidden layers of the MLP (width: model.hidden)", min=1)
+
+
+class PaddedQNet(TensorDictModule):
+    """``(a, "padded_obs")`` ``[*, n_a, D]`` -> ``(a, "action_value")`` ``[*, n_a, n_actions]`` through TorchRL's
+    ``MultiAgentMLP`` (``share_params=True``, ``centralized=False``)."""
+
+    def __init__(self, group: str, n_agents: int, n_inputs: int, n_actions: int, hidden: int, depth: int) -> None:
+        mlp = MultiAgentMLP(n_agent_inputs=n_inputs, n_agent_outputs=n_actions, n_agents=n_agents, centralized=False,
+                            share_params=True, depth=depth, num_cells=hidden, activation_class=nn.ReLU)
+        super().__init__(mlp, in_keys=[(group, "padded_obs")], out_keys=[(group, "action_value")])
+        self.group, self.n_actions = group, n_actions
+
+
+@register
+class DQN(HGATVB):
+    """HGAT-VB's policy, loss (:class:`RecurrentDQNLoss`: one-step TD targets, nothing recurrent here) and
+    ``HardUpdate``, on a :class:`PaddedQNet` per group; the env gets :class:`PaddedObservation`."""
+
+    config_class = DQNConfig
+
+    def make_network(self, env, group):
+        n_agents = env.full_observation_spec[(group, "state")].shape[-2]
+        n_actions = env.full_action_spec[(group, "action")].space.n
+        return PaddedQNet(group, n_agents, padded_size(env, group), n_actions, self.cfg.model.hidden, self.config.depth)
+
+    def make_env(self, nets, num_envs=None, seed=None):
+        env = super().make_env(nets, num_envs=num_envs, seed=seed)
+        return env.append_transform(PaddedObservation.from_env(env.base_env, self.cfg.model.normalize_states))
