@@ -52,10 +52,11 @@ TINY = ["algo=dqn", "env.num_envs=8", "env.episode_length=20", "model.hidden=32"
         "training.checkpoint_every=0", "training.eval_episodes=2", "training.logger=none"]
 
 
+@pytest.mark.parametrize("algo", ["dqn", "dgn"])
 @pytest.mark.parametrize("env", [["env.n_uavs=3", "env.n_pois=10", "env.area_size=60"],
                                  ["env=predator_prey", "env.n_predators=2", "env.n_prey=2", "env.area_size=40"]])
-def test_dqn_trains_on_both_envs_with_finite_changing_losses(tmp_path, env):
-    summary = train(parse_overrides(TINY + env + [f"training.out_dir={tmp_path}"]))
+def test_baselines_train_on_both_envs_with_finite_changing_losses(tmp_path, env, algo):
+    summary = train(parse_overrides(TINY + env + [f"algo={algo}", f"training.out_dir={tmp_path}"]))
     rows = [json.loads(line) for line in open(summary["history"])]
     losses = {k: [r[k] for r in rows if k in r] for k in rows[-1] if k.endswith("_loss_qvalue")}
     assert losses and all(len(v) == 4 and all(torch.isfinite(torch.tensor(v))) and len(set(v)) == 4
@@ -68,3 +69,23 @@ def test_dqn_runs_only_at_the_size_it_was_trained_at(tmp_path, capsys):
     assert cli_main(["evaluate", "--checkpoint", summary["checkpoint"], "--episodes", "2"]) == 0
     assert cli_main(["evaluate", "--checkpoint", summary["checkpoint"], "--episodes", "2", "env.n_uavs=4"]) == 2
     assert "runs only at the sizes it was trained at" in capsys.readouterr().err
+
+
+def test_dgn_ignores_agents_outside_its_communication_range():
+    from torchrl_hgat.algorithms.dgn import DGNQNet
+
+    torch.manual_seed(0)
+    net = DGNQNet("uav", n_inputs=6, n_actions=5, hidden=16, heads=4, depth=2)
+    x = torch.randn(2, 4, 6)
+    # agents 0 and 1 hear each other, agent 2 hears agent 3 and back; every agent hears itself
+    mask = torch.eye(4, dtype=torch.bool).expand(2, 4, 4).clone()
+    mask[:, 0, 1] = mask[:, 1, 0] = mask[:, 2, 3] = mask[:, 3, 2] = True
+    td = TensorDict({"uav": TensorDict({"padded_obs": x, "comm_mask": TensorDict({"uav": mask}, [2, 4])}, [2, 4])}, [2])
+    q = net(td.clone())["uav", "action_value"]
+    moved = td.clone()
+    moved["uav", "padded_obs"][:, 3] += 5.0  # agent 3 is outside agent 0's and 1's range (two hops too)
+    q2 = net(moved)["uav", "action_value"]
+    torch.testing.assert_close(q2[:, :2], q[:, :2])
+    assert not torch.allclose(q2[:, 2:], q[:, 2:])
+    td["uav", "comm_mask", "uav"][:] = False  # empty rows: finite, not NaN
+    assert torch.isfinite(net(td)["uav", "action_value"]).all()
