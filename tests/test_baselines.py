@@ -52,13 +52,13 @@ TINY = ["algo=dqn", "env.num_envs=8", "env.episode_length=20", "model.hidden=32"
         "training.checkpoint_every=0", "training.eval_episodes=2", "training.logger=none"]
 
 
-@pytest.mark.parametrize("algo", ["dqn", "dgn"])
+@pytest.mark.parametrize("algo", ["dqn", "dgn", "maddpg", "hama"])
 @pytest.mark.parametrize("env", [["env.n_uavs=3", "env.n_pois=10", "env.area_size=60"],
                                  ["env=predator_prey", "env.n_predators=2", "env.n_prey=2", "env.area_size=40"]])
 def test_baselines_train_on_both_envs_with_finite_changing_losses(tmp_path, env, algo):
     summary = train(parse_overrides(TINY + env + [f"algo={algo}", f"training.out_dir={tmp_path}"]))
     rows = [json.loads(line) for line in open(summary["history"])]
-    losses = {k: [r[k] for r in rows if k in r] for k in rows[-1] if k.endswith("_loss_qvalue")}
+    losses = {k: [r[k] for r in rows if k in r] for k in rows[-1] if k.endswith(("_loss_qvalue", "_loss_critic"))}
     assert losses and all(len(v) == 4 and all(torch.isfinite(torch.tensor(v))) and len(set(v)) == 4
                           for v in losses.values())
 
@@ -89,3 +89,54 @@ def test_dgn_ignores_agents_outside_its_communication_range():
     assert not torch.allclose(q2[:, 2:], q[:, 2:])
     td["uav", "comm_mask", "uav"][:] = False  # empty rows: finite, not NaN
     assert torch.isfinite(net(td)["uav", "action_value"]).all()
+
+
+def test_maddpg_actors_are_per_agent_and_its_critic_input_grows_with_n():
+    from torchrl_hgat.algorithms import get_algorithm
+
+    sizes = {}
+    for n in (3, 5):
+        cfg = parse_overrides(["algo=maddpg", f"env.n_uavs={n}", "env.n_pois=4", "model.hidden=16"])
+        net = get_algorithm(cfg).build_networks(cfg.env.make(num_envs=1))["uav"]
+        actor_weights = [p for name, p in net.actor.named_parameters() if name.endswith("weight")]
+        assert actor_weights[0].shape[0] == n  # one set of weights per agent (share_params=False)
+        critic_in = [p for name, p in net.critic.named_parameters() if name.endswith("weight")][0]
+        sizes[n] = critic_in.shape[-1]
+    # the centralised critic reads every agent's padded vector and one-hot action
+    assert sizes[3] == 3 * (4 + 2 * 4 + 4 * 2 + 5) and sizes[5] == 5 * (4 + 4 * 4 + 4 * 2 + 5)
+
+
+def test_maddpg_loss_terms_reach_only_their_networks():
+    from torchrl_hgat.algorithms import get_algorithm
+
+    cfg = parse_overrides(["algo=maddpg", "env.n_uavs=3", "env.n_pois=4", "model.hidden=16", "env.num_envs=4"])
+    algo = get_algorithm(cfg)
+    nets = algo.build_networks(cfg.env.make(num_envs=1))
+    env = algo.make_env(nets, seed=0)
+    with torch.no_grad():
+        data = env.rollout(3, algo.collection_policy(nets, 0.5), break_when_any_done=False).reshape(-1)
+    loss = algo.make_loss("uav", nets["uav"])
+    out = loss(data)
+    for name, own, other in (("loss_actor", loss.actor_network_params, loss.critic_network_params),
+                             ("loss_critic", loss.critic_network_params, loss.actor_network_params)):
+        own_grads = torch.autograd.grad(out[name], list(own.values(True, True)), retain_graph=True, allow_unused=True)
+        other_grads = torch.autograd.grad(out[name], list(other.values(True, True)), retain_graph=True,
+                                          allow_unused=True)
+        assert any(g is not None and g.abs().sum() > 0 for g in own_grads), name
+        assert all(g is None or (g == 0).all() for g in other_grads), name
+    assert torch.isfinite(torch.stack([out[k] for k in loss.out_keys])).all()
+
+
+def test_hama_ignores_the_communication_mask_and_runs_at_any_size():
+    from torchrl_hgat.algorithms import get_algorithm
+
+    cfg = parse_overrides(["algo=hama", "env.n_uavs=4", "env.n_pois=6", "model.hidden=16", "model.dtype=fp32"])
+    algo = get_algorithm(cfg)
+    nets = algo.build_networks(cfg.env.make(num_envs=1))
+    td = algo.make_env(nets, num_envs=2, seed=0).reset()
+    logits = nets["uav"].actor(td.clone())["uav", "logits"]
+    td["uav", "comm_mask", "uav"] = ~td["uav", "comm_mask", "uav"]
+    torch.testing.assert_close(nets["uav"].actor(td.clone())["uav", "logits"], logits)
+    bigger = get_algorithm(parse_overrides(["env.n_uavs=9"], base=cfg))
+    out = bigger.policy(nets, 0.0)(bigger.make_env(nets, num_envs=2, seed=1).reset())
+    assert out["uav", "action"].shape == (2, 9)
