@@ -6,6 +6,7 @@
     torchrl-hgat evaluate --baseline random|greedy --episodes K [--out FILE.json] [env.key=value ...]
     torchrl-hgat tournament --predators A.pt random heuristic --prey B.pt heuristic --episodes K [--out FILE.json]
     torchrl-hgat export CHECKPOINT OUT.pt        the policy alone (what evaluate and tournament need)
+    torchrl-hgat reproduce --frames F --seeds S --out DIR [--only METHOD ...]   every method, one report
 
 ``resume=PATH`` and ``logger=NAME`` are short for ``training.resume`` and ``training.logger``. Results are
 printed; ``--out`` also writes them. Errors end in one line naming the problem, with exit code 2.
@@ -141,12 +142,36 @@ def _export(args) -> int:
     return 0
 
 
+def _reproduce(args) -> int:
+    from .algorithms import ALGORITHMS
+    from .config import ConfigError
+    from .config import parse_overrides
+    from .reproduce import ABLATIONS, METHODS, reproduce
+
+    allowed = (*METHODS, *ABLATIONS)
+    bad = [m for m in args.only or [] if m not in allowed]
+    if bad:
+        raise ConfigError(f"--only takes methods of {allowed}, got {bad}")
+    missing = [m for m in METHODS if m not in ALGORITHMS]
+    if missing:
+        raise ConfigError(f"algorithms {missing} are not registered")
+    for name in ("frames", "seeds", "episodes"):
+        if getattr(args, name) < 1:
+            raise ConfigError(f"--{name} must be >= 1, got {getattr(args, name)}")
+    if args.workers < 0:
+        raise ConfigError(f"--workers must be >= 0, got {args.workers}")
+    parse_overrides(args.set or [])  # a bad --set item fails here, not in every run
+    args.command = _command()
+    print(f"wrote {reproduce(args)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .config import describe
 
     parser = argparse.ArgumentParser(prog="torchrl-hgat", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command", required=True, metavar="{train,evaluate,tournament,export}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="{train,evaluate,tournament,export,reproduce}")
     train = sub.add_parser("train", help="train an algorithm on a scenario (every config field: train --help)",
                            epilog=describe(), formatter_class=argparse.RawDescriptionHelpFormatter)
     train.add_argument("overrides", nargs="*", help="config overrides key=value (see below)")
@@ -177,6 +202,19 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("checkpoint", help="a checkpoint written by train")
     ex.add_argument("out", help="the policy file to write")
     ex.set_defaults(func=_export)
+
+    rep = sub.add_parser("reproduce", help="train every method at equal frames and seeds, evaluate, write a report")
+    rep.add_argument("--frames", type=int, required=True, help="frames per run (rounded up to whole batches)")
+    rep.add_argument("--seeds", type=int, default=3, help="seeds of the N = 20 runs (seed 0 elsewhere)")
+    rep.add_argument("--out", required=True, help="folder of the runs, evaluations and REPORT.md (reused)")
+    rep.add_argument("--only", nargs="+", help="methods to include (default: all, with the ablations)")
+    rep.add_argument("--episodes", type=int, default=200, help="evaluation episodes per case and per tournament pair")
+    rep.add_argument("--workers", type=int, default=2, help="runs at once (subprocesses, one thread each); 0: in this process")
+    rep.add_argument("--set", nargs="*", help="config overrides applied to every run, e.g. model.hidden=64")
+    rep.add_argument("--dtype", default="fp32", choices=("fp32", "bf16", "auto"), help="model.dtype of every run")
+    rep.add_argument("--bound", default="benchmarks/results/uav_placement_bound_grid.md",
+                     help="the placement-bound table to include, if the file exists")
+    rep.set_defaults(func=_reproduce)
     return parser
 
 

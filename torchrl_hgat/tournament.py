@@ -38,10 +38,11 @@ def parse_side(spec: str) -> tuple[str, str]:
 
 class Side:
     """One side's policy for ``group``: a checkpoint's network under its algorithm's acting policy (at
-    ``epsilon``) or a built-in. ``modules`` are the TensorDict modules whose recurrent state the env carries."""
+    ``epsilon``) or a built-in. ``modules`` are the TensorDict modules whose recurrent state the env carries,
+    ``transforms(base env)`` what else its network reads."""
 
     def __init__(self, source: str, group: str, env_cfg: PredatorPreyConfig, epsilon: float):
-        self.group, self.modules = group, []
+        self.group, self.modules, self.transforms = group, [], lambda base: []
         if source == "random":
             self.make = lambda: RandomPolicy(group, generator=torch.Generator().manual_seed(0))
         elif source == "heuristic":
@@ -57,12 +58,14 @@ class Side:
             for net in nets.values():
                 net.eval()
             self.modules = algorithm.env_modules(nets[group])
+            self.transforms = lambda base: algorithm.env_transforms(base, [group])
             self.make = lambda: algorithm.policy(nets, epsilon)
 
 
 def play(predator: Side, prey: Side, env_cfg: PredatorPreyConfig, episodes: int, seed: int) -> dict:
     """Score summary ``{"mean", "std", "n"}`` of ``episodes`` episodes of ``predator`` against ``prey``."""
-    summary = evaluate(lambda n, s: make_env(env_cfg, predator.modules + prey.modules, num_envs=n, seed=seed + s),
+    summary = evaluate(lambda n, s: make_env(env_cfg, predator.modules + prey.modules, num_envs=n, seed=seed + s,
+                                             extra_transforms=[predator.transforms, prey.transforms]),
                        lambda env: TensorDictSequential(predator.make(), prey.make()), episodes, seed=seed)
     return summary["score"]
 

@@ -56,9 +56,10 @@ class PaddedObservation(Transform):
                             for g, ls in (state_scale or {}).items()}
 
     @classmethod
-    def from_env(cls, env, normalize_states: bool = True) -> "PaddedObservation":
+    def from_env(cls, env, groups=None, normalize_states: bool = True) -> "PaddedObservation":
+        """For ``groups`` (all of ``env.group_map`` when None), read from the specs of ``env``."""
         spec = env.full_observation_spec
-        groups = list(env.group_map)
+        groups = list(env.group_map) if groups is None else list(groups)
         return cls(groups, {a: list(spec[(a, "obs_mask")].keys()) for a in groups},
                    env.state_scale() if normalize_states else None)
 

@@ -42,7 +42,7 @@ class Algorithm:
 
     Defaults that subclasses may override: :meth:`collection_policy` (the policy run while collecting:
     :meth:`policy`), :meth:`env_modules` (the TensorDict modules inside a network that run in the env, whose
-    recurrent state the env must carry), :meth:`train_parameters`, :meth:`process_batch` (n-step returns when
+    recurrent state the env must carry), :meth:`env_transforms` (what else the networks read), :meth:`train_parameters`, :meth:`process_batch` (n-step returns when
     the config has ``n_steps > 1``), :meth:`replay_buffer` and :meth:`epsilon_at`.
     """
 
@@ -84,10 +84,16 @@ class Algorithm:
         """The TensorDict modules of ``net`` that run in the env (their recurrent state is carried there)."""
         return [net]
 
+    def env_transforms(self, env, groups: list[str]) -> list:
+        """TorchRL transforms that compute what the networks of ``groups`` read beyond the env's own entries
+        and their recurrent state (e.g. a padded observation vector); ``env`` is the base env. None here."""
+        return []
+
     def make_env(self, nets: dict, num_envs: int | None = None, seed: int | None = None):
         """The configured env, ready for the policies of ``nets`` (:func:`~torchrl_hgat.environment.make_env`)."""
         modules = [m for net in nets.values() for m in self.env_modules(net)]
-        return make_env(self.cfg.env, modules, num_envs=num_envs, seed=seed, device=self.cfg.training.device)
+        return make_env(self.cfg.env, modules, num_envs=num_envs, seed=seed, device=self.cfg.training.device,
+                        extra_transforms=[lambda base: self.env_transforms(base, list(nets))])
 
     def train_parameters(self, loss: LossModule) -> list[nn.Parameter]:
         """What the group's optimiser trains: the loss's parameters that take gradients (not the targets)."""

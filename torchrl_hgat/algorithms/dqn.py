@@ -50,6 +50,5 @@ class DQN(HGATVB):
         n_actions = env.full_action_spec[(group, "action")].space.n
         return PaddedQNet(group, n_agents, padded_size(env, group), n_actions, self.cfg.model.hidden, self.config.depth)
 
-    def make_env(self, nets, num_envs=None, seed=None):
-        env = super().make_env(nets, num_envs=num_envs, seed=seed)
-        return env.append_transform(PaddedObservation.from_env(env.base_env, self.cfg.model.normalize_states))
+    def env_transforms(self, env, groups):
+        return [PaddedObservation.from_env(env, groups, self.cfg.model.normalize_states)]

@@ -19,7 +19,6 @@ from ..config import option
 from ..modules import HGATActor, HGATCore
 from .hgat_ac import ActorCritic
 from .maddpg import MADDPG, MADDPGConfig
-from .base import Algorithm
 from .registry import register
 
 
@@ -88,4 +87,5 @@ class HAMA(MADDPG):
                             scale)
         return ActorCritic(actor, critic)
 
-    make_env = Algorithm.make_env  # no padded vector
+    def env_transforms(self, env, groups):
+        return []  # no padded vector: the HGAT networks read the entity states and masks

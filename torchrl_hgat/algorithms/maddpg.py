@@ -83,9 +83,8 @@ class MADDPG(Algorithm):
     def make_network(self, env, group):
         return padded_actor_critic(env, group, self.cfg.model.hidden, self.config.depth, self.share_params)
 
-    def make_env(self, nets, num_envs=None, seed=None):
-        env = super().make_env(nets, num_envs=num_envs, seed=seed)
-        return env.append_transform(PaddedObservation.from_env(env.base_env, self.cfg.model.normalize_states))
+    def env_transforms(self, env, groups):
+        return [PaddedObservation.from_env(env, groups, self.cfg.model.normalize_states)]
 
     def env_modules(self, net):
         return [net.actor]

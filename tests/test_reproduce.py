@@ -1,0 +1,46 @@
+"""``torchrl-hgat reproduce`` on a tiny budget: every section of the report, and a second call trains nothing."""
+import pytest
+import torch
+
+from torchrl_hgat.cli import main as cli_main
+from torchrl_hgat.reproduce import plan
+
+TINY = ["env.num_envs=4", "env.n_pois=6", "env.area_size=40", "env.episode_length=10", "model.hidden=16",
+        "training.frames_per_batch=40", "training.warmup_frames=40", "training.updates_per_batch=1",
+        "training.batch_size=16", "training.checkpoint_every=0"]
+
+
+def test_plan_trains_baselines_at_each_n_and_hgat_at_20():
+    names = {r.name for r in plan(3)}
+    assert {f"uav_n20_hgat_vb_s{s}" for s in range(3)} <= names
+    assert {f"uav_n{n}_{m}_s0" for n in (10, 30, 40) for m in ("dgn", "dqn", "hama", "maddpg", "hgat_vb")} <= names
+    assert not any(name.startswith(("uav_n10_hgat_ac", "uav_n30_hgat_vb_no")) for name in names)
+    assert {f"pp_{m}_s0" for m in ("hgat_vb", "hgat_ac", "dgn", "dqn", "hama", "maddpg")} <= names
+    assert {"uav_n20_hgat_vb_no_h_s2", "uav_n20_hgat_vb_no_g_s0", "uav_n20_hgat_vb_no_c_s1", "drgn_n20_hgat_vb_s0"} <= names
+
+
+def test_reproduce_writes_every_section_and_reuses_finished_runs(tmp_path, capsys):
+    torch.set_num_threads(1)
+    bound = tmp_path / "bound.md"
+    bound.write_text("| N | setting | coverage |\n|---|---|---|\n| 20 | uniform 10 5 | 0.306 |\n")
+    argv = ["reproduce", "--frames", "80", "--seeds", "2", "--out", str(tmp_path / "rep"), "--episodes", "2",
+            "--workers", "0", "--only", "hgat_vb", "dqn", "hgat_vb_no_c", "--bound", str(bound), "--set", *TINY]
+    assert cli_main(argv) == 0
+    report = (tmp_path / "rep" / "REPORT.md").read_text()
+    for section in ("## Figure 5", "## Figure 6", "## Table A1", "## Table 3", "omniscient", "## Replay memory",
+                    "## Runs", "| DQN | 30 |", "| without C |", "uav_recon_drgn", "(0.591)"):
+        assert section in report, section
+    for png in ("fig5.png", "fig6.png", "tournament.png"):
+        assert (tmp_path / "rep" / png).stat().st_size > 10_000
+    first = capsys.readouterr().out
+    assert "training 16 of 16 runs" in first
+    stamps = {p: p.stat().st_mtime for p in (tmp_path / "rep").rglob("*.pt")}
+    assert cli_main(argv) == 0
+    again = capsys.readouterr().out
+    assert "training 0 of 16 runs" in again and "evaluating 0 " in again
+    assert stamps == {p: p.stat().st_mtime for p in (tmp_path / "rep").rglob("*.pt")}
+
+
+def test_reproduce_refuses_unknown_methods(capsys, tmp_path):
+    assert cli_main(["reproduce", "--frames", "80", "--out", str(tmp_path), "--only", "qmix"]) == 2
+    assert "--only takes methods of" in capsys.readouterr().err

@@ -1,0 +1,372 @@
+"""``torchrl-hgat reproduce``: every method of the paper's comparison at equal frames and seeds, one report.
+
+    torchrl-hgat reproduce --frames F --seeds S --out DIR [--only METHOD ...] [--episodes E] [--workers 2]
+                           [--set key=value ...]
+
+Plans the runs (below), trains those not finished in ``DIR/runs/`` (``--workers`` subprocesses at a time,
+one thread each; ``--workers 0`` runs everything in this process, one after the other; an interrupted run
+resumes from its checkpoint), evaluates them under the paper's protocol
+(epsilon = 0.3, and epsilon = 0 beside it), plays the predator–prey cross-play, and writes
+``DIR/REPORT.md`` with PNGs and ``DIR/report.json``. Everything finished is reused, so a report can be built
+over several sittings and a second call with the same arguments trains nothing.
+
+The runs (``uav`` = UAV recon, Table 1 rules; seeds ``0..S-1`` at N = 20, seed 0 elsewhere):
+
+- Figure 5: HGAT-VB and HGAT-AC trained at N = 20 and evaluated at N = 10, 20, 30, 40; the baselines
+  (DGN, DQN, HAMA, MADDPG) trained and evaluated at each N;
+- Figure 6: HGAT-VB trained at N = 10, 30, 40 beside the N = 20 policy transferred there;
+- Table A1: HGAT-VB without H (``model.obs_hgat=false``), without G (``model.gru=false``), without C
+  (``model.comm=false``) at N = 20; and HGAT-VB in the authors' earlier setting (``env=uav_recon_drgn``);
+- Table 3: every method on predator–prey, both sides learning, then every predator against every prey.
+
+Every run uses the same recipe: hidden 128, 32 worlds, 3,200 frames and 32 updates per batch, epsilon
+0.9 -> 0.3 over ``min(200K, F/2)`` frames, ``--dtype`` (fp32 by default, so figures do not depend on the CPU);
+``--set`` overrides any of it for every run (e.g. ``--set model.hidden=64``; an ``env.*`` item applies to the
+runs whose env has that field).
+"""
+from __future__ import annotations
+
+import json
+import os
+import shlex
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+METHODS = ("hgat_vb", "hgat_ac", "dgn", "dqn", "hama", "maddpg")
+LABELS = {"hgat_vb": "HGAT-VB", "hgat_ac": "HGAT-AC", "dgn": "DGN", "dqn": "DQN", "hama": "HAMA", "maddpg": "MADDPG",
+          "hgat_vb_no_h": "without H", "hgat_vb_no_g": "without G", "hgat_vb_no_c": "without C"}
+TRANSFERRED = ("hgat_vb", "hgat_ac")  # trained at N = 20 and transferred (the paper's Figure 5)
+ABLATIONS = {"hgat_vb_no_h": ["model.obs_hgat=false"], "hgat_vb_no_g": ["model.gru=false"],
+             "hgat_vb_no_c": ["model.comm=false"]}
+SIZES = (10, 20, 30, 40)
+EPSILONS = (0.3, 0.0)
+METRICS = ("coverage", "fairness", "energy")
+#: the paper's figures (Table A1 at N = 20; Table 3: predator row, prey column)
+PAPER_A1 = {"hgat_vb": (0.466, 0.784, 0.665), "hgat_vb_no_h": (0.103, 0.696, 0.710),
+            "hgat_vb_no_g": (0.349, 0.726, 0.730), "hgat_vb_no_c": (0.412, 0.749, 0.668)}
+PAPER_T3 = {("hgat_vb", "hgat_vb"): 0.331, ("hgat_vb", "dgn"): 0.535, ("hgat_vb", "dqn"): 0.591,
+            ("dgn", "hgat_vb"): 0.051, ("dgn", "dgn"): 0.271, ("dgn", "dqn"): 0.386,
+            ("dqn", "hgat_vb"): 0.014, ("dqn", "dgn"): 0.173, ("dqn", "dqn"): 0.120,
+            ("hgat_vb", "hama"): 0.787, ("hgat_vb", "maddpg"): 0.472, ("hama", "hgat_vb"): 0.051,
+            ("hama", "hama"): 0.351, ("hama", "maddpg"): 0.403, ("maddpg", "hgat_vb"): 0.038,
+            ("maddpg", "hama"): 0.239, ("maddpg", "maddpg"): 0.051}
+
+
+@dataclass
+class Run:
+    """One training run: ``name`` (its folder), the method (``algo=``), the env and its overrides."""
+
+    name: str
+    method: str
+    env: str
+    n: int
+    seed: int
+    overrides: list[str] = field(default_factory=list)
+
+    @property
+    def algo(self) -> str:
+        return "hgat_vb" if self.method in ABLATIONS else self.method
+
+
+def plan(seeds: int, only=None) -> list[Run]:
+    """Every run of the report (see the module docstring), restricted to the methods in ``only``."""
+    keep = set(only or [*METHODS, *ABLATIONS])
+    runs = []
+    for method in [*METHODS, *ABLATIONS]:
+        if method not in keep:
+            continue
+        extra = ABLATIONS.get(method, [])
+        runs += [Run(f"uav_n20_{method}_s{s}", method, "uav_recon", 20, s, extra) for s in range(seeds)]
+        if method in ABLATIONS:
+            continue
+        sizes = (10, 30, 40) if method not in TRANSFERRED or method == "hgat_vb" else ()
+        runs += [Run(f"uav_n{n}_{method}_s0", method, "uav_recon", n, 0) for n in sizes]
+        runs.append(Run(f"pp_{method}_s0", method, "predator_prey", 0, 0))
+    if "hgat_vb" in keep:
+        runs += [Run(f"drgn_n20_hgat_vb_s{s}", "hgat_vb", "uav_recon_drgn", 20, s) for s in range(seeds)]
+    return runs
+
+
+def overrides(run: Run, frames: int, dtype: str, out: Path, extra=()) -> list[str]:
+    """The ``torchrl-hgat train`` overrides of ``run`` (the recipe, then ``extra``; an ``env.*`` item of
+    ``extra`` applies to the runs whose env has that field)."""
+    from .config.env import ENVS
+
+    if run.env in ENVS:
+        fields = ENVS[run.env].__dataclass_fields__
+        extra = [o for o in extra if not o.startswith("env.") or o.split("=", 1)[0][4:] in fields]
+    env = [f"env={run.env}"] + ([f"env.n_uavs={run.n}"] if run.env != "predator_prey" else [])
+    return [*env, f"algo={run.algo}", *run.overrides, "model.hidden=128", f"model.dtype={dtype}", "env.num_envs=32",
+            "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.warmup_frames=3200",
+            f"algo.eps_decay_frames={max(3200, min(200_000, frames // 2))}", f"training.total_frames={frames}",
+            f"training.seed={run.seed}", "training.threads=1", "training.progress=false", "training.eval_episodes=0",
+            "training.checkpoint_every=10", "training.logger=none", *extra, f"training.out_dir={out / 'runs' / run.name}"]
+
+
+def _summary(path: Path) -> dict | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _launch(argv: list[str], log: Path, in_process: bool = False) -> None:
+    """``torchrl-hgat ARGV`` in a subprocess (one thread, output appended to ``log``) or in this process."""
+    log.parent.mkdir(parents=True, exist_ok=True)
+    if in_process:
+        from .cli import main
+
+        if main(argv) != 0:
+            raise RuntimeError(f"torchrl-hgat {' '.join(argv[:3])} ... failed")
+        return
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    with open(log, "a") as f:
+        proc = subprocess.run([sys.executable, "-m", "torchrl_hgat", *argv], stdout=f, stderr=subprocess.STDOUT, env=env)
+    if proc.returncode != 0:
+        raise RuntimeError(f"torchrl-hgat {' '.join(argv[:3])} ... failed (exit {proc.returncode}); see {log}")
+
+
+def train_runs(runs: list[Run], frames: int, dtype: str, out: Path, workers: int, extra=()) -> list[str]:
+    """Train the unfinished runs, ``workers`` at a time; returns the names trained now."""
+    def todo(run: Run) -> bool:
+        summary = _summary(out / "runs" / run.name / "summary.json")
+        return summary is None or summary["counters"]["frames"] < frames or summary.get("interrupted")
+
+    pending = [r for r in runs if todo(r)]
+
+    def one(run: Run) -> str:
+        folder = out / "runs" / run.name
+        argv = ["train", *overrides(run, frames, dtype, out, extra)]
+        if (folder / "checkpoint.pt").exists():  # an interrupted run: continue it
+            argv = ["train", f"resume={folder / 'checkpoint.pt'}", f"training.total_frames={frames}"]
+        start = time.time()
+        _launch(argv, folder / "train.log", in_process=workers == 0)
+        print(f"  trained {run.name} in {time.time() - start:.0f} s", flush=True)
+        return run.name
+
+    print(f"training {len(pending)} of {len(runs)} runs ({frames} frames each, {workers or 1} at a time)", flush=True)
+    with ThreadPoolExecutor(max(1, workers)) as pool:
+        return list(pool.map(one, pending))
+
+
+def eval_jobs(runs: list[Run], episodes: int, out: Path) -> list[tuple[Path, list[str]]]:
+    """``(json path, evaluate argv)`` of every UAV evaluation the report needs."""
+    jobs = []
+    for run in runs:
+        if run.env == "predator_prey":
+            continue
+        sizes = SIZES if run.method in TRANSFERRED and run.n == 20 and run.env == "uav_recon" else (run.n,)
+        for n in sizes:
+            for eps in EPSILONS:
+                path = out / "evals" / f"{run.name}_at{n}_eps{eps:g}.json"
+                jobs.append((path, ["evaluate", "--checkpoint", str(out / "runs" / run.name / "checkpoint.pt"),
+                                    "--episodes", str(episodes), "--epsilon", str(eps), "--out", str(path),
+                                    f"env.n_uavs={n}"]))
+    return jobs
+
+
+def run_evaluations(runs: list[Run], episodes: int, out: Path, workers: int) -> None:
+    pending = [(p, argv) for p, argv in eval_jobs(runs, episodes, out) if not p.exists()]
+    print(f"evaluating {len(pending)} policy/size/epsilon cases ({episodes} episodes each)", flush=True)
+    with ThreadPoolExecutor(max(1, workers)) as pool:
+        list(pool.map(lambda job: _launch(job[1], out / "evals" / "evaluate.log", workers == 0), pending))
+
+
+def run_tournament(runs: list[Run], episodes: int, out: Path, in_process: bool = False) -> dict | None:
+    sides = [f"{r.method}={out / 'runs' / r.name / 'checkpoint.pt'}" for r in runs if r.env == "predator_prey"]
+    if not sides:
+        return None
+    path = out / "tournament.json"
+    if not path.exists():
+        print(f"cross-play of {len(sides)} predator and prey policies ({episodes} episodes per pair)", flush=True)
+        _launch(["tournament", "--predators", *sides, "--prey", *sides, "--episodes", str(episodes),
+                 "--out", str(path)], out / "tournament.log", in_process)
+    return json.loads(path.read_text())
+
+
+def aggregate(runs: list[Run], out: Path) -> dict:
+    """``{(method, trained env, trained N, evaluated N, eps): {metric: {"mean", "std", "seeds", "episodes_std"}}}``
+    with key strings ``"method|env|trainedN|evalN|eps"``; mean and std over seeds of each run's mean."""
+    groups: dict[str, list[dict]] = {}
+    for run in runs:
+        if run.env == "predator_prey":
+            continue
+        for path, argv in eval_jobs([run], 0, out):
+            n, eps = int(argv[-1].split("=")[1]), float(argv[argv.index("--epsilon") + 1])
+            data = _summary(path)
+            if data is not None:
+                groups.setdefault(f"{run.method}|{run.env}|{run.n}|{n}|{eps:g}", []).append(data["metrics"])
+    table = {}
+    for key, results in groups.items():
+        table[key] = {}
+        for m in METRICS:
+            means = [r[m]["mean"] for r in results]
+            mu = sum(means) / len(means)
+            sd = (sum((x - mu) ** 2 for x in means) / len(means)) ** 0.5 if len(means) > 1 else results[0][m]["std"]
+            table[key][m] = {"mean": mu, "std": sd, "seeds": len(means), "episodes": results[0][m]["n"]}
+    return table
+
+
+def replay_bytes(n_uavs: int = 20) -> dict:
+    """Bytes per stored transition at ``n_uavs`` UAVs: HGAT's layout (entity states, boolean masks, GRU states)
+    against the padded vector of the baselines (DQN's buffer entries)."""
+    import torch
+
+    from .algorithms import get_algorithm
+    from .config import parse_overrides
+
+    out = {}
+    for algo in ("hgat_vb", "dqn"):
+        cfg = parse_overrides([f"algo={algo}", f"env.n_uavs={n_uavs}", "model.hidden=128", "model.dtype=fp32"])
+        a = get_algorithm(cfg)
+        nets = a.build_networks(cfg.env.make(num_envs=1))
+        env = a.make_env(nets, num_envs=2, seed=0)
+        with torch.no_grad():
+            data = env.rollout(2, a.collection_policy(nets, 0.3), break_when_any_done=False)
+        data = data.exclude(*[("uav", k) for k in a.scratch_keys], ("uav", "episode_reward"),
+                            ("next", "uav", "episode_reward"), "metrics", ("next", "metrics"), "collector")
+        if algo == "dqn":  # the baseline stores its padded vectors; the entity states ride along here but are not needed
+            data = data.exclude(("uav", "state"), ("poi", "state"), ("next", "uav", "state"), ("next", "poi", "state"),
+                                ("uav", "obs_mask"), ("next", "uav", "obs_mask"))
+        out[algo] = sum(v.element_size() * v[0, 0].numel() for v in data.values(True, True))
+    return {"n_uavs": n_uavs, "hgat_bytes": out["hgat_vb"], "padded_bytes": out["dqn"],
+            "padded_over_hgat": out["dqn"] / out["hgat_vb"]}
+
+
+def _cell(entry: dict | None, metric: str) -> str:
+    if entry is None:
+        return "–"
+    e = entry[metric]
+    return f"{e['mean']:.3f} ± {e['std']:.3f}"
+
+
+def _curve_figure(table: dict, methods: list[str], path: Path, title: str, trained_at: bool = False) -> Path:
+    """Coverage, fairness, energy against N (eps 0.3) for ``methods``; ``trained_at`` draws HGAT-VB trained
+    at each N beside the N = 20 policy transferred."""
+    from matplotlib.figure import Figure
+
+    from .plots import save_figure
+
+    fig = Figure(figsize=(13, 3.6))
+    axes = fig.subplots(1, 3)
+    lines = {}
+    for method in methods:
+        if method in TRANSFERRED:
+            lines[f"{LABELS[method]} (trained at 20)"] = [(n, table.get(f"{method}|uav_recon|20|{n}|0.3")) for n in SIZES]
+        if method not in TRANSFERRED or trained_at:
+            label = LABELS[method] + (" (trained at N)" if trained_at else "")
+            lines[label] = [(n, table.get(f"{method}|uav_recon|{n}|{n}|0.3")) for n in SIZES]
+    for ax, metric in zip(axes, METRICS):
+        for label, pts in lines.items():
+            pts = [(n, e[metric]) for n, e in pts if e is not None]
+            if pts:
+                ax.errorbar([n for n, _ in pts], [e["mean"] for _, e in pts], yerr=[e["std"] for _, e in pts],
+                            marker="o", capsize=3, label=label)
+        ax.set_title(metric)
+        ax.set_xlabel("number of UAVs N")
+        ax.set_xticks(SIZES)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def write_report(runs: list[Run], table: dict, tournament: dict | None, replay: dict, args, out: Path,
+                 bound_md: str | None) -> Path:
+    """``out/REPORT.md`` with ``fig5.png``, ``fig6.png``, ``tournament.png`` and ``report.json``."""
+    from .bookkeeping import versions
+
+    present = [m for m in METHODS if any(r.method == m for r in runs)]
+    frames = {r.name: (_summary(out / "runs" / r.name / "summary.json") or {}).get("counters", {}) for r in runs}
+    seconds = sum(c.get("train_seconds", 0.0) for c in frames.values())
+    lines = [f"# Reproduction report: {args.frames:,} frames per run, seeds 0..{args.seeds - 1} at N = 20 (seed 0 "
+             f"elsewhere), {args.episodes} evaluation episodes", "",
+             f"Command: `{args.command}`. {len(runs)} runs, {seconds / 3600:.2f} h of training in all "
+             f"({args.workers} at a time, one thread each); versions: {json.dumps(versions())}. Every entry is the mean ± "
+             "std over seeds of the runs' mean over the evaluation episodes (with one seed: ± the std over "
+             "episodes). Protocol: epsilon = 0.3 at test (the paper's); epsilon = 0 beside it. Each run's own "
+             "command is in `runs/NAME/summary.json`.", ""]
+    lines += ["## Figure 5: every method against N (UAV recon, eps = 0.3)", "",
+              "HGAT-VB and HGAT-AC trained at N = 20 and transferred; the baselines trained at each N.", "",
+              "![fig5](fig5.png)", "", "| method | N | coverage | fairness | energy | coverage (eps = 0) |",
+              "|---|---|---|---|---|---|"]
+    for m in present:
+        for n in SIZES:
+            trained = 20 if m in TRANSFERRED else n
+            e = table.get(f"{m}|uav_recon|{trained}|{n}|0.3")
+            if e is not None:
+                e0 = table.get(f"{m}|uav_recon|{trained}|{n}|0")
+                lines.append(f"| {LABELS[m]}{' (from 20)' if trained != n else ''} | {n} | "
+                             + " | ".join(_cell(e, k) for k in METRICS) + f" | {_cell(e0, 'coverage')} |")
+    _curve_figure(table, present, out / "fig5.png", "UAV recon, eps = 0.3: every method against N")
+    lines += ["", "## Figure 6: HGAT-VB transferred from N = 20 against trained at N", "", "![fig6](fig6.png)", "",
+              "| N | transferred from 20: coverage | trained at N: coverage |", "|---|---|---|"]
+    for n in SIZES:
+        lines.append(f"| {n} | {_cell(table.get(f'hgat_vb|uav_recon|20|{n}|0.3'), 'coverage')} | "
+                     f"{_cell(table.get(f'hgat_vb|uav_recon|{n}|{n}|0.3'), 'coverage')} |")
+    _curve_figure(table, ["hgat_vb"], out / "fig6.png", "HGAT-VB: transferred from N = 20 and trained at N",
+                  trained_at=True)
+    lines += ["", "## Table A1: ablation at N = 20 (eps = 0.3), next to the paper", "",
+              "| model | coverage | fairness | energy | paper (C / F / E) |", "|---|---|---|---|---|"]
+    for m in ("hgat_vb", *ABLATIONS):
+        e = table.get(f"{m}|uav_recon|20|20|0.3")
+        if e is not None:
+            lines.append(f"| {LABELS[m]} | " + " | ".join(_cell(e, k) for k in METRICS)
+                         + " | " + " / ".join(f"{v:.3f}" for v in PAPER_A1[m]) + " |")
+    e = table.get("hgat_vb|uav_recon_drgn|20|20|0.3")
+    if e is not None:
+        lines.append("| HGAT-VB, `env=uav_recon_drgn` | " + " | ".join(_cell(e, k) for k in METRICS)
+                     + " | " + " / ".join(f"{v:.3f}" for v in PAPER_A1["hgat_vb"]) + " |")
+    if tournament is not None:
+        from .plots import score_heatmap
+
+        score_heatmap(tournament, out / "tournament.png")
+        scores = tournament["scores"]
+        prey = list(next(iter(scores.values())))
+        lines += ["", "## Table 3: predator–prey cross-play (score S, predators in rows), the paper's figure in "
+                  "brackets", "", "![tournament](tournament.png)", "",
+                  "| predator \\ prey | " + " | ".join(LABELS[q] for q in prey) + " |", "|---" * (len(prey) + 1) + "|"]
+        for p, row in scores.items():
+            cells = [f"{row[q]['mean']:.3f} ± {row[q]['std']:.3f}" + (f" ({PAPER_T3[(p, q)]:.3f})" if (p, q) in PAPER_T3
+                                                                       else "") for q in prey]
+            lines.append(f"| {LABELS[p]} | " + " | ".join(cells) + " |")
+    if bound_md:
+        lines += ["", "## What the rules allow: an omniscient hold-the-best-placement controller (N = 20)", "",
+                  "From `benchmarks/uav_placement_bound.py --grid`:", "", bound_md.strip()]
+    lines += ["", "## Replay memory per transition (N = 20, n = 120)", "",
+              f"HGAT's layout (entity states, boolean masks, GRU states): {replay['hgat_bytes']:,} bytes; the "
+              f"baselines' padded vectors: {replay['padded_bytes']:,} bytes ({replay['padded_over_hgat']:.1f}x).", ""]
+    lines += ["## Runs", "", "| run | method | env | N | seed | frames | wall-clock (s) |", "|---|---|---|---|---|---|---|"]
+    for r in runs:
+        c = frames[r.name]
+        lines.append(f"| {r.name} | {LABELS[r.method]} | {r.env} | {r.n or '5v5'} | {r.seed} | {c.get('frames', '–')} | "
+                     f"{c.get('train_seconds', 0.0):.0f} |")
+    lines += ["", "Recipe of every run (`torchrl-hgat train` overrides, `RUN`, `ALGO`, `N` and `SEED` filled in): `"
+              + " ".join(overrides(Run("RUN", "ALGO", "ENV", 0, 0), args.frames, args.dtype, out, args.set or ()))
+              .replace("env=ENV env.n_uavs=0", "env=ENV env.n_uavs=N").replace("training.seed=0", "training.seed=SEED")
+              + "`", ""]
+    path = out / "REPORT.md"
+    path.write_text("\n".join(lines) + "\n")
+    (out / "report.json").write_text(json.dumps({"command": args.command, "frames": args.frames, "seeds": args.seeds,
+                                                 "episodes": args.episodes, "table": table, "tournament": tournament,
+                                                 "replay_bytes": replay, "runs": frames, "versions": versions()},
+                                                indent=2))
+    return path
+
+
+def reproduce(args) -> Path:
+    """Train, evaluate and report (``args``: frames, seeds, out, only, episodes, workers, dtype, bound, command)."""
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = plan(args.seeds, args.only)
+    train_runs(runs, args.frames, args.dtype, out, args.workers, args.set or ())
+    run_evaluations(runs, args.episodes, out, args.workers)
+    tournament = run_tournament(runs, args.episodes, out, args.workers == 0)
+    bound = Path(args.bound) if args.bound else None
+    bound_md = bound.read_text() if bound is not None and bound.exists() else None
+    return write_report(runs, aggregate(runs, out), tournament, replay_bytes(), args, out, bound_md)
