@@ -40,7 +40,8 @@ def main() -> None:
                     "met": 0.2 <= s <= 0.6})
     histories = {"UAV recon": read_history(RESULTS / "runs" / args.uav_runs[0] / "history.jsonl"),
                  "predator-prey": read_history(RESULTS / "runs" / args.pp_run / "history.jsonl")}
-    keys = sorted({k for rows in histories.values() for r in rows for k in r if k.endswith("_entropy")})
+    keys = sorted({k for rows in histories.values() for r in rows for k in r
+                   if k.endswith("_entropy") and "_loss_" not in k})
     for key in keys:
         for name, rows in histories.items():
             values = [r[key] for r in rows if key in r]

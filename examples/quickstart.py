@@ -1,6 +1,6 @@
 """The main job: a short HGAT-VB training on UAV recon, then an evaluation next to random and greedy policies.
 
-    python examples/quickstart.py [--frames 192000] [--out outputs/quickstart]
+    python examples/quickstart.py [--frames 320000] [--out outputs/quickstart]
 
 Trains for ``--frames`` frames (a frame = one world-step) on the paper's world (20 UAVs, 120 PoIs, T = 100)
 with a small fp32 network and a fixed seed, so the result is the same wherever it runs; only the time it
@@ -29,15 +29,15 @@ from torchrl_hgat.heuristics import GreedyCoveragePolicy, RandomPolicy
 from torchrl_hgat.plots import plot_metric_bars, plot_training, read_history, rollout_gif
 from torchrl_hgat.train import train
 
-# Measured with this script's defaults on an idle 2-core Intel Xeon (AVX512, no AMX), 2 torch threads:
-# training frames per second, and seconds for the evaluation and the GIF.
-REFERENCE_FRAMES_PER_SECOND = 1000
-REFERENCE_EVAL_SECONDS = 60
+# Measured with this script on a 2-core Intel Xeon (AVX512, no AMX), 2 torch threads, one other 1-thread job
+# running: training frames per second, and seconds for the start, the evaluation and the GIF.
+REFERENCE_FRAMES_PER_SECOND = 1400
+REFERENCE_EVAL_SECONDS = 20
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--frames", type=int, default=192_000, help="training frames (a multiple of 3200)")
+    parser.add_argument("--frames", type=int, default=320_000, help="training frames (a multiple of 3200)")
     parser.add_argument("--out", default="outputs/quickstart", help="output folder")
     parser.add_argument("--episodes", type=int, default=64, help="evaluation episodes per policy")
     args = parser.parse_args()

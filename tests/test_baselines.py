@@ -101,6 +101,7 @@ def test_maddpg_actors_are_per_agent_and_its_critic_input_grows_with_n():
         actor_weights = [p for name, p in net.actor.named_parameters() if name.endswith("weight")]
         assert actor_weights[0].shape[0] == n  # one set of weights per agent (share_params=False)
         critic_in = [p for name, p in net.critic.named_parameters() if name.endswith("weight")][0]
+        assert critic_in.dim() == 2  # the agents' critics share parameters
         sizes[n] = critic_in.shape[-1]
     # the centralised critic reads every agent's padded vector and one-hot action
     assert sizes[3] == 3 * (4 + 2 * 4 + 4 * 2 + 5) and sizes[5] == 5 * (4 + 4 * 4 + 4 * 2 + 5)

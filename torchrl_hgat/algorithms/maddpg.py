@@ -4,8 +4,9 @@ action of its group, discrete actions through straight-through Gumbel-softmax (:
 target updates; exploration with the epsilon-categorical protocol of HGAT-AC.
 
 Assumed where the paper is silent: the critic sees the actions of the agent's own group only (predator–prey:
-predators do not read the prey's actions), each agent's critic has its own parameters, two hidden layers of
-``model.hidden`` units (ReLU) in actor and critic. Both sizes grow with N: train it at each N."""
+predators do not read the prey's actions); the agents' critics share parameters (BenchMARL's default: a
+centralised critic per agent over N padded vectors would hold N x N x D weights, 83M at N = 40); two hidden
+layers of ``model.hidden`` units (ReLU) in actor and critic. Both input sizes grow with N: train it at each N."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -54,16 +55,17 @@ class ConcatMLP(nn.Module):
         return self.mlp(torch.cat(inputs, -1))
 
 
-def padded_actor_critic(env, group: str, hidden: int, depth: int, share_params: bool) -> ActorCritic:
-    """An actor ``(g, "padded_obs") -> (g, "logits")`` (decentralised) and a critic ``(g, "padded_obs"),
-    (g, "action_onehot") -> (g, "state_action_value")`` (centralised), both ``MultiAgentMLP``s."""
+def padded_actor_critic(env, group: str, hidden: int, depth: int, share_actor: bool) -> ActorCritic:
+    """An actor ``(g, "padded_obs") -> (g, "logits")`` (decentralised; one per agent unless ``share_actor``) and
+    a critic ``(g, "padded_obs"), (g, "action_onehot") -> (g, "state_action_value")`` (centralised, shared),
+    both ``MultiAgentMLP``s."""
     n_agents = env.full_observation_spec[(group, "state")].shape[-2]
     n_actions = env.full_action_spec[(group, "action")].space.n
     size = padded_size(env, group)
-    mlp = dict(n_agents=n_agents, share_params=share_params, depth=depth, num_cells=hidden, activation_class=nn.ReLU)
-    actor = TensorDictModule(MultiAgentMLP(size, n_actions, centralized=False, **mlp),
+    mlp = dict(n_agents=n_agents, depth=depth, num_cells=hidden, activation_class=nn.ReLU)
+    actor = TensorDictModule(MultiAgentMLP(size, n_actions, centralized=False, share_params=share_actor, **mlp),
                              in_keys=[(group, "padded_obs")], out_keys=[(group, "logits")])
-    critic = TensorDictModule(ConcatMLP(MultiAgentMLP(size + n_actions, 1, centralized=True, **mlp)),
+    critic = TensorDictModule(ConcatMLP(MultiAgentMLP(size + n_actions, 1, centralized=True, share_params=True, **mlp)),
                               in_keys=[(group, "padded_obs"), (group, "action_onehot")],
                               out_keys=[(group, "state_action_value")])
     actor.group = critic.group = group
@@ -73,15 +75,14 @@ def padded_actor_critic(env, group: str, hidden: int, depth: int, share_params: 
 
 @register
 class MADDPG(Algorithm):
-    """Per group: :func:`padded_actor_critic` (not shared); ``ProbabilisticActor`` + ``EGreedyModule``;
+    """Per group: :func:`padded_actor_critic` (actors not shared); ``ProbabilisticActor`` + ``EGreedyModule``;
     :class:`MADDPGLoss`; ``SoftUpdate(tau)``. The env gets :class:`PaddedObservation`."""
 
     config_class = MADDPGConfig
     scratch_keys = ("logits",)
-    share_params = False
 
     def make_network(self, env, group):
-        return padded_actor_critic(env, group, self.cfg.model.hidden, self.config.depth, self.share_params)
+        return padded_actor_critic(env, group, self.cfg.model.hidden, self.config.depth, share_actor=False)
 
     def env_transforms(self, env, groups):
         return [PaddedObservation.from_env(env, groups, self.cfg.model.normalize_states)]
