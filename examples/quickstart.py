@@ -3,8 +3,9 @@
     python examples/quickstart.py [--frames 320000] [--out outputs/quickstart]
 
 Trains for ``--frames`` frames (a frame = one world-step) on the paper's world (20 UAVs, 120 PoIs, T = 100)
-with a small fp32 network and a fixed seed, so the result is the same wherever it runs; only the time it
-takes varies. It then evaluates the policy over 64 seeded episodes under the paper's protocol (epsilon = 0.3)
+with a small fp32 network, a fixed seed and 2 torch threads (the thread count changes the order of float
+sums), so the result is the same wherever it runs on a CPU of the same kind (another instruction set may
+differ in the last digits); only the time it takes varies. It then evaluates the policy over 64 seeded episodes under the paper's protocol (epsilon = 0.3)
 and greedily (epsilon = 0), next to the random policy and the greedy coverage heuristic, and writes to
 ``--out``: ``results.json``, ``training.png``, ``evaluation.png`` and ``episode.gif`` (one greedy episode).
 A few minutes of CPU training beat the random policy's coverage; the paper's figures need far longer runs
@@ -47,7 +48,7 @@ def main() -> None:
 
     # 32 worlds x 100 timeslots per batch, 32 updates per batch; epsilon 0.9 -> 0.3 over the first 100K frames.
     cfg = parse_overrides([
-        "env.num_envs=32", "model.hidden=64", "model.dtype=fp32", "training.seed=0",
+        "env.num_envs=32", "model.hidden=64", "model.dtype=fp32", "training.seed=0", "training.threads=2",
         "training.frames_per_batch=3200", "training.updates_per_batch=32", f"training.total_frames={args.frames}",
         "training.warmup_frames=3200", "algo.eps_decay_frames=100000",
         f"training.out_dir={out / 'run'}", "training.checkpoint_every=0", "training.eval_episodes=0",
