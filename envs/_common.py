@@ -16,7 +16,7 @@ DT = 1.0
 def check_int(name: str, value, minimum: int) -> int:
     """Return ``value`` as an int, or raise ``ValueError`` naming ``name`` unless it is an int >= minimum."""
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+        raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
     return int(value)
 
 

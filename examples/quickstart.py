@@ -30,10 +30,10 @@ from torchrl_hgat.heuristics import GreedyCoveragePolicy, RandomPolicy
 from torchrl_hgat.plots import plot_metric_bars, plot_training, read_history, rollout_gif
 from torchrl_hgat.train import train
 
-# Measured with this script on a 2-core Intel Xeon (AVX512, no AMX), 2 torch threads, one other 1-thread job
-# running: training frames per second, and seconds for the start, the evaluation and the GIF.
-REFERENCE_FRAMES_PER_SECOND = 1400
-REFERENCE_EVAL_SECONDS = 20
+# Measured with this script on an idle 2-core Intel Xeon (AVX512, no AMX), 2 torch threads: training frames
+# per second, and seconds for the start, the evaluation and the GIF (benchmarks/results/quickstart.json).
+REFERENCE_FRAMES_PER_SECOND = 1800
+REFERENCE_EVAL_SECONDS = 15
 
 
 def main() -> None:

@@ -184,7 +184,7 @@ def test_bad_arguments_raise_value_error_naming_them(kwargs, name):
 @pytest.mark.parametrize("name", ["num_envs", "n_predators", "n_prey", "episode_length"])
 @pytest.mark.parametrize("value", [0, -2, 5.0, "5", False, None])
 def test_counts_must_be_ints_of_at_least_one(name, value):
-    with pytest.raises(ValueError, match=rf"^{name} must be an integer >= 1, got {re.escape(repr(value))}$"):
+    with pytest.raises(ValueError, match=rf"^{name} must be an int >= 1, got {re.escape(repr(value))}$"):
         PredatorPreyEnv(**{name: value})
 
 

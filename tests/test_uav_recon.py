@@ -230,7 +230,7 @@ def test_bad_arguments_raise_value_error_naming_them(kwargs, name):
 @pytest.mark.parametrize("name", ["num_envs", "n_uavs", "n_pois", "episode_length"])
 @pytest.mark.parametrize("value", [0, -3, 2.0, "4", True, None])
 def test_counts_must_be_ints_of_at_least_one(name, value):
-    with pytest.raises(ValueError, match=rf"^{name} must be an integer >= 1, got {re.escape(repr(value))}$"):
+    with pytest.raises(ValueError, match=rf"^{name} must be an int >= 1, got {re.escape(repr(value))}$"):
         UAVReconEnv(**{name: value})
 
 

@@ -29,7 +29,7 @@ class AgentMultiStep(nn.Module):
     def __init__(self, n_steps: int, gamma: float, groups) -> None:
         super().__init__()
         if int(n_steps) != n_steps or n_steps < 1:
-            raise ValueError(f"n_steps must be an integer >= 1, got {n_steps!r}")
+            raise ValueError(f"n_steps must be an int >= 1, got {n_steps!r}")
         if not 0.0 <= gamma <= 1.0:
             raise ValueError(f"gamma must be in [0, 1], got {gamma!r}")
         self.n_steps, self.gamma, self.groups = int(n_steps), float(gamma), list(groups)
