@@ -34,7 +34,7 @@ RESULTS = Path(__file__).parent / "results"
 
 
 class RawUAVRecon:
-    """B UAV-recon worlds (DESIGN.md §3) on plain tensors; ``step(action [B, N])`` returns reward ``[B, N]``.
+    """B UAV-recon worlds (docs/contract.md §5) on plain tensors; ``step(action [B, N])`` returns reward ``[B, N]``.
 
     After a step: ``pos``/``vel`` ``[B, N, 2]``, ``poi`` ``[B, n, 2]``, masks ``obs_uav``/``comm``
     ``[B, N, N]`` and ``obs_poi`` ``[B, N, n]``, metrics ``coverage``/``fairness``/``energy`` ``[B]``,
