@@ -6,6 +6,21 @@ from tensordict import TensorDictBase
 from torchrl.objectives.utils import ValueEstimators
 
 
+LOSS_FUNCTIONS = ("l2", "l1", "smooth_l1")
+
+
+def check_gamma(gamma) -> None:
+    if not 0.0 <= gamma <= 1.0:
+        raise ValueError(f"gamma must be in [0, 1], got {gamma!r}")
+
+
+def check_loss_args(gamma, loss_function: str) -> None:
+    """``ValueError`` naming a bad ``gamma`` (outside [0, 1]) or ``loss_function`` (not in LOSS_FUNCTIONS)."""
+    if loss_function not in LOSS_FUNCTIONS:
+        raise ValueError(f"loss_function must be one of {LOSS_FUNCTIONS}, got {loss_function!r}")
+    check_gamma(gamma)
+
+
 def td_target(tensordict: TensorDictBase, keys, gamma: float, next_value: torch.Tensor):
     """``(target, weight)``, both ``[*, n_a]``: ``y = r + gamma·(1 − d)·next_value`` and the agents' loss weights.
 
@@ -44,8 +59,7 @@ class TD0Target:
         if unknown:
             raise ValueError(f"make_value_estimator takes gamma only, got {sorted(unknown)}")
         if "gamma" in hyperparams:
-            if not 0.0 <= hyperparams["gamma"] <= 1.0:
-                raise ValueError(f"gamma must be in [0, 1], got {hyperparams['gamma']!r}")
+            check_gamma(hyperparams["gamma"])
             self.gamma = float(hyperparams["gamma"])
         self.value_type = ValueEstimators.TD0
         return self

@@ -10,8 +10,7 @@ from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 from torchrl.objectives.utils import distance_loss
 
-from ._agents import TD0Target, td_target
-from .dqn import LOSS_FUNCTIONS
+from ._agents import TD0Target, check_loss_args, td_target
 
 
 class HGATActorCriticLoss(TD0Target, LossModule):
@@ -98,10 +97,7 @@ class HGATActorCriticLoss(TD0Target, LossModule):
     def __init__(self, actor: TensorDictModuleBase, critic: TensorDictModuleBase, group: str | None = None, *,
                  gamma: float = 0.95, loss_function: str = "l2", entropy_coef: float = 0.0,
                  normalize_advantage: bool = False) -> None:
-        if loss_function not in LOSS_FUNCTIONS:
-            raise ValueError(f"loss_function must be one of {LOSS_FUNCTIONS}, got {loss_function!r}")
-        if not 0.0 <= gamma <= 1.0:
-            raise ValueError(f"gamma must be in [0, 1], got {gamma!r}")
+        check_loss_args(gamma, loss_function)
         if not entropy_coef >= 0.0:
             raise ValueError(f"entropy_coef must be >= 0, got {entropy_coef!r}")
         if group is None:

@@ -10,10 +10,7 @@ from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 from torchrl.objectives.utils import distance_loss
 
-from ._agents import TD0Target, td_target
-
-LOSS_FUNCTIONS = ("l2", "l1", "smooth_l1")
-
+from ._agents import TD0Target, check_loss_args, td_target
 
 class RecurrentDQNLoss(TD0Target, LossModule):
     """DQN per agent group, trained one step from the GRU state stored with each transition.
@@ -70,10 +67,7 @@ class RecurrentDQNLoss(TD0Target, LossModule):
 
     def __init__(self, value_network: TensorDictModuleBase, group: str | None = None, *, gamma: float = 0.95,
                  double_dqn: bool = False, loss_function: str = "l2") -> None:
-        if loss_function not in LOSS_FUNCTIONS:
-            raise ValueError(f"loss_function must be one of {LOSS_FUNCTIONS}, got {loss_function!r}")
-        if not 0.0 <= gamma <= 1.0:
-            raise ValueError(f"gamma must be in [0, 1], got {gamma!r}")
+        check_loss_args(gamma, loss_function)
         super().__init__()
         self.group = group if group is not None else value_network.group
         self.gamma, self.double_dqn, self.loss_function = float(gamma), bool(double_dqn), loss_function

@@ -12,8 +12,7 @@ from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 from torchrl.objectives.utils import distance_loss
 
-from ._agents import TD0Target, td_target
-from .dqn import LOSS_FUNCTIONS
+from ._agents import TD0Target, check_loss_args, td_target
 
 
 class MADDPGLoss(TD0Target, LossModule):
@@ -78,10 +77,7 @@ class MADDPGLoss(TD0Target, LossModule):
     def __init__(self, actor: TensorDictModuleBase, critic: TensorDictModuleBase, group: str | None = None, *,
                  gamma: float = 0.95, loss_function: str = "l2", tau_gumbel: float = 1.0,
                  logit_reg: float = 1e-3) -> None:
-        if loss_function not in LOSS_FUNCTIONS:
-            raise ValueError(f"loss_function must be one of {LOSS_FUNCTIONS}, got {loss_function!r}")
-        if not 0.0 <= gamma <= 1.0:
-            raise ValueError(f"gamma must be in [0, 1], got {gamma!r}")
+        check_loss_args(gamma, loss_function)
         if not tau_gumbel > 0:
             raise ValueError(f"tau_gumbel must be > 0, got {tau_gumbel!r}")
         super().__init__()
