@@ -82,7 +82,7 @@ def test_losses_equal_the_formulas():
     y = [1.0 + 0.5 * (LN2 / 2 + 1.0), -1.0 + 0.5 * (-4.0 / 3.0)]
     # Online: agent 0 logits (1, 2, 0), Q (1, 2, 3), a = 2; agent 1 logits (3, -1, 0), Q (3, -1, 2), a = 0.
     q_chosen = [3.0, 3.0]
-    (pi0, b0, h0), (pi1, b1, h1) = actor_terms([1.0, 2.0, 0.0], [1.0, 2.0, 3.0]), \
+    (_, b0, h0), (_, b1, h1) = actor_terms([1.0, 2.0, 0.0], [1.0, 2.0, 3.0]), \
         actor_terms([3.0, -1.0, 0.0], [3.0, -1.0, 2.0])
     # Baseline, eq. 17, written out for agent 0: b = (e·1 + e²·2 + 1·3) / (e + e² + 1).
     e = math.e

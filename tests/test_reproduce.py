@@ -1,5 +1,4 @@
 """``torchrl-hgat reproduce`` on a tiny budget: every section of the report, and a second call trains nothing."""
-import pytest
 import torch
 
 from torchrl_hgat.cli import main as cli_main
