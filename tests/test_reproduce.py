@@ -38,6 +38,15 @@ def test_reproduce_writes_every_section_and_reuses_finished_runs(tmp_path, capsy
     again = capsys.readouterr().out
     assert "training 0 of 16 runs" in again and "evaluating 0 " in again
     assert stamps == {p: p.stat().st_mtime for p in (tmp_path / "rep").rglob("*.pt")}
+    # a later sitting with more frames continues the runs and refreshes their evaluations
+    argv[argv.index("--frames") + 1] = "120"
+    stale = tmp_path / "rep" / "evals" / "uav_n20_dqn_s0_at20_eps0.3.json"
+    before = stale.read_text()
+    assert cli_main(argv) == 0
+    assert "training 16 of 16 runs" in capsys.readouterr().out
+    assert stale.read_text() != before
+    summary = (tmp_path / "rep" / "runs" / "uav_n20_dqn_s0" / "summary.json").read_text()
+    assert '"frames": 120' in summary
 
 
 def test_reproduce_refuses_unknown_methods(capsys, tmp_path):

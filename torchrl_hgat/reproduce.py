@@ -363,7 +363,12 @@ def reproduce(args) -> Path:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     runs = plan(args.seeds, args.only)
-    train_runs(runs, args.frames, args.dtype, out, args.workers, args.set or ())
+    trained = train_runs(runs, args.frames, args.dtype, out, args.workers, args.set or ())
+    for name in trained:  # a run trained further: its evaluations, and the cross-play if it plays there, are stale
+        for stale in (out / "evals").glob(f"{name}_at*.json"):
+            stale.unlink()
+        if name.startswith("pp_"):
+            (out / "tournament.json").unlink(missing_ok=True)
     run_evaluations(runs, args.episodes, out, args.workers)
     tournament = run_tournament(runs, args.episodes, out, args.workers == 0)
     bound = Path(args.bound) if args.bound else None
