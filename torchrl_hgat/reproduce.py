@@ -345,9 +345,15 @@ def write_report(runs: list[Run], table: dict, tournament: dict | None, replay: 
         c = frames[r.name]
         lines.append(f"| {r.name} | {LABELS[r.method]} | {r.env} | {r.n or '5v5'} | {r.seed} | {c.get('frames', '–')} | "
                      f"{c.get('train_seconds', 0.0):.0f} |")
-    lines += ["", "Recipe of every run (`torchrl-hgat train` overrides, `RUN`, `ALGO`, `N` and `SEED` filled in): `"
-              + " ".join(overrides(Run("RUN", "ALGO", "ENV", 0, 0), args.frames, args.dtype, out, args.set or ()))
-              .replace("env=ENV env.n_uavs=0", "env=ENV env.n_uavs=N").replace("training.seed=0", "training.seed=SEED")
+    recipe = " ".join(overrides(Run("RUN", "ALGO", "ENV", 0, 0), args.frames, args.dtype, out, args.set or ()))
+    first = _summary(out / "runs" / runs[0].name / "summary.json") if runs else None
+    if first is not None:  # runs continued over sittings keep the epsilon schedule of their first sitting
+        decay = first["config"]["algo"]["eps_decay_frames"]
+        recipe = recipe.replace(f"algo.eps_decay_frames={max(3200, min(200_000, args.frames // 2))}",
+                                f"algo.eps_decay_frames={decay}")
+    lines += ["", "Recipe of every run (`torchrl-hgat train` overrides, `RUN`, `ALGO`, `N` and `SEED` filled in; "
+              "a run continued over several sittings keeps the epsilon schedule of its first): `"
+              + recipe.replace("env=ENV env.n_uavs=0", "env=ENV env.n_uavs=N").replace("training.seed=0", "training.seed=SEED")
               + "`", ""]
     path = out / "REPORT.md"
     path.write_text("\n".join(lines) + "\n")
