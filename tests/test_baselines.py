@@ -141,3 +141,27 @@ def test_hama_ignores_the_communication_mask_and_runs_at_any_size():
     bigger = get_algorithm(parse_overrides(["env.n_uavs=9"], base=cfg))
     out = bigger.policy(nets, 0.0)(bigger.make_env(nets, num_envs=2, seed=1).reset())
     assert out["uav", "action"].shape == (2, 9)
+
+
+def test_dgn_temporal_relation_regulariser():
+    from torchrl_hgat.algorithms import get_algorithm
+
+    cfg = parse_overrides(["algo=dgn", "env.n_uavs=4", "env.n_pois=6", "env.area_size=30", "model.hidden=16",
+                           "env.num_envs=4", "algo.relation_coef=0.5"])
+    algo = get_algorithm(cfg)
+    nets = algo.build_networks(cfg.env.make(num_envs=1))
+    env = algo.make_env(nets, seed=0)
+    with torch.no_grad():
+        data = env.rollout(3, algo.collection_policy(nets, 0.5), break_when_any_done=False).reshape(-1)
+    loss = algo.make_loss("uav", nets["uav"])
+    out = loss(data)
+    assert out["loss_relation"].item() > 0 and out["loss_relation"].requires_grad
+    # the next observations equal to the current ones and the target equal to the online network: KL = 0
+    same = data.clone()
+    same["next"].update(data.select("uav").clone())
+    assert loss(same)["loss_relation"].item() == pytest.approx(0.0, abs=1e-6)
+    # off by default: 0, and DQN's loss unchanged
+    plain = get_algorithm(parse_overrides(["algo.relation_coef=0"], base=cfg)).make_loss("uav", nets["uav"])
+    out0 = plain(data)
+    assert out0["loss_relation"].item() == 0.0
+    torch.testing.assert_close(out0["loss_qvalue"], out["loss_qvalue"])
