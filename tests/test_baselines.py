@@ -107,16 +107,21 @@ def test_maddpg_actors_are_per_agent_and_its_critic_input_grows_with_n():
     assert sizes[3] == 3 * (4 + 2 * 4 + 4 * 2 + 5) and sizes[5] == 5 * (4 + 4 * 4 + 4 * 2 + 5)
 
 
-def test_maddpg_loss_terms_reach_only_their_networks():
+def replay_and_loss(overrides):
+    """``(algorithm, nets, 3 steps of 4 worlds as flat transitions, the uav loss)`` for ``overrides``."""
     from torchrl_hgat.algorithms import get_algorithm
 
-    cfg = parse_overrides(["algo=maddpg", "env.n_uavs=3", "env.n_pois=4", "model.hidden=16", "env.num_envs=4"])
+    cfg = parse_overrides([*overrides, "model.hidden=16", "env.num_envs=4"])
     algo = get_algorithm(cfg)
     nets = algo.build_networks(cfg.env.make(num_envs=1))
     env = algo.make_env(nets, seed=0)
     with torch.no_grad():
         data = env.rollout(3, algo.collection_policy(nets, 0.5), break_when_any_done=False).reshape(-1)
-    loss = algo.make_loss("uav", nets["uav"])
+    return algo, nets, data, algo.make_loss("uav", nets["uav"])
+
+
+def test_maddpg_loss_terms_reach_only_their_networks():
+    _, _, data, loss = replay_and_loss(["algo=maddpg", "env.n_uavs=3", "env.n_pois=4"])
     out = loss(data)
     for name, own, other in (("loss_actor", loss.actor_network_params, loss.critic_network_params),
                              ("loss_critic", loss.critic_network_params, loss.actor_network_params)):
@@ -146,14 +151,9 @@ def test_hama_ignores_the_communication_mask_and_runs_at_any_size():
 def test_dgn_temporal_relation_regulariser():
     from torchrl_hgat.algorithms import get_algorithm
 
-    cfg = parse_overrides(["algo=dgn", "env.n_uavs=4", "env.n_pois=6", "env.area_size=30", "model.hidden=16",
-                           "env.num_envs=4", "algo.relation_coef=0.5"])
-    algo = get_algorithm(cfg)
-    nets = algo.build_networks(cfg.env.make(num_envs=1))
-    env = algo.make_env(nets, seed=0)
-    with torch.no_grad():
-        data = env.rollout(3, algo.collection_policy(nets, 0.5), break_when_any_done=False).reshape(-1)
-    loss = algo.make_loss("uav", nets["uav"])
+    algo, nets, data, loss = replay_and_loss(["algo=dgn", "env.n_uavs=4", "env.n_pois=6", "env.area_size=30",
+                                              "algo.relation_coef=0.5"])
+    cfg = algo.cfg
     out = loss(data)
     assert out["loss_relation"].item() > 0 and out["loss_relation"].requires_grad
     # the next observations equal to the current ones and the target equal to the online network: KL = 0

@@ -152,27 +152,22 @@ def train_runs(runs: list[Run], frames: int, dtype: str, out: Path, workers: int
         return list(pool.map(one, pending))
 
 
-def eval_jobs(runs: list[Run], episodes: int, out: Path) -> list[tuple[Path, list[str]]]:
-    """``(json path, evaluate argv)`` of every UAV evaluation the report needs."""
-    jobs = []
-    for run in runs:
-        if run.env == "predator_prey":
-            continue
-        sizes = SIZES if run.method in TRANSFERRED and run.n == 20 and run.env == "uav_recon" else (run.n,)
-        for n in sizes:
-            for eps in EPSILONS:
-                path = out / "evals" / f"{run.name}_at{n}_eps{eps:g}.json"
-                jobs.append((path, ["evaluate", "--checkpoint", str(out / "runs" / run.name / "checkpoint.pt"),
-                                    "--episodes", str(episodes), "--epsilon", str(eps), "--out", str(path),
-                                    f"env.n_uavs={n}"]))
-    return jobs
+def eval_cases(run: Run, out: Path) -> list[tuple[int, float, Path]]:
+    """``(evaluated N, epsilon, json path)`` of every evaluation of ``run`` the report needs (none on
+    predator–prey: the cross-play evaluates those)."""
+    if run.env == "predator_prey":
+        return []
+    sizes = SIZES if run.method in TRANSFERRED and run.n == 20 and run.env == "uav_recon" else (run.n,)
+    return [(n, eps, out / "evals" / f"{run.name}_at{n}_eps{eps:g}.json") for n in sizes for eps in EPSILONS]
 
 
 def run_evaluations(runs: list[Run], episodes: int, out: Path, workers: int) -> None:
-    pending = [(p, argv) for p, argv in eval_jobs(runs, episodes, out) if not p.exists()]
+    pending = [["evaluate", "--checkpoint", str(out / "runs" / run.name / "checkpoint.pt"), "--episodes",
+                str(episodes), "--epsilon", str(eps), "--out", str(path), f"env.n_uavs={n}"]
+               for run in runs for n, eps, path in eval_cases(run, out) if not path.exists()]
     print(f"evaluating {len(pending)} policy/size/epsilon cases ({episodes} episodes each)", flush=True)
     with ThreadPoolExecutor(max(1, workers)) as pool:
-        list(pool.map(lambda job: _launch(job[1], out / "evals" / "evaluate.log", workers == 0), pending))
+        list(pool.map(lambda argv: _launch(argv, out / "evals" / "evaluate.log", workers == 0), pending))
 
 
 def run_tournament(runs: list[Run], episodes: int, out: Path, in_process: bool = False) -> dict | None:
@@ -192,10 +187,7 @@ def aggregate(runs: list[Run], out: Path) -> dict:
     with key strings ``"method|env|trainedN|evalN|eps"``; mean and std over seeds of each run's mean."""
     groups: dict[str, list[dict]] = {}
     for run in runs:
-        if run.env == "predator_prey":
-            continue
-        for path, argv in eval_jobs([run], 0, out):
-            n, eps = int(argv[-1].split("=")[1]), float(argv[argv.index("--epsilon") + 1])
+        for n, eps, path in eval_cases(run, out):
             data = _summary(path)
             if data is not None:
                 groups.setdefault(f"{run.method}|{run.env}|{run.n}|{n}|{eps:g}", []).append(data["metrics"])

@@ -11,6 +11,7 @@ and its config are registered together with :func:`register`. See README "Add an
 """
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from typing import ClassVar
 
 import torch
@@ -25,7 +26,7 @@ from ..environment import make_env
 from ..objectives import AgentMultiStep
 
 
-class Algorithm:
+class Algorithm(ABC):
     """Base class of the algorithms; subclasses set ``config_class`` and implement the four abstract builders.
 
     Args:
@@ -58,17 +59,21 @@ class Algorithm:
         self.cfg, self.config = cfg, cfg.algo
 
     # ------------------------------------------------------------------------------------- to implement
+    @abstractmethod
     def make_network(self, env, group: str) -> nn.Module:
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def policy(self, nets: dict, eps: float) -> TensorDictSequential:
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def make_loss(self, group: str, net: nn.Module) -> LossModule:
-        raise NotImplementedError
+        ...
 
+    @abstractmethod
     def make_target_updater(self, loss: LossModule) -> TargetNetUpdater | None:
-        raise NotImplementedError
+        ...
 
     # ------------------------------------------------------------------------------------------ defaults
     def build_networks(self, env, groups=None) -> dict[str, nn.Module]:

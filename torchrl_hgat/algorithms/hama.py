@@ -46,16 +46,17 @@ class HAMACritic(TensorDictModuleBase):
                              attn_impl=attn_impl)
         self.in_keys = [(g, "state") for g in self.groups] + [(group, "action_onehot")]
         self.out_keys = [(group, "state_action_value")]
-        self.scale = {g: tuple(torch.as_tensor(v, dtype=torch.float32) for v in ls) for g, ls in (state_scale or {}).items()}
-        for g, (loc, scale) in self.scale.items():  # not persistent: derived from the env
-            self.register_buffer(f"state_loc_{g}", loc, persistent=False)
-            self.register_buffer(f"state_scale_{g}", scale, persistent=False)
+        self.scaled_groups = [g for g in (state_scale or {}) if g in self.groups]
+        for g in self.scaled_groups:  # not persistent: derived from the env, so checkpoints stay env-free
+            loc, scale = state_scale[g]
+            self.register_buffer(f"state_loc_{g}", torch.as_tensor(loc, dtype=torch.float32), persistent=False)
+            self.register_buffer(f"state_scale_{g}", torch.as_tensor(scale, dtype=torch.float32), persistent=False)
 
     def forward(self, tensordict):
         states = {}
         for g in self.groups:
             s = tensordict.get((g, "state"))
-            if g in self.scale:
+            if g in self.scaled_groups:
                 s = (s - getattr(self, f"state_loc_{g}")) / getattr(self, f"state_scale_{g}")
             states[g] = s
         own = states[self.group]
