@@ -12,11 +12,16 @@ Schedule, in frames (a frame = one world-step, every agent of that world): colle
 returns), then ``training.updates_per_batch`` updates per group on minibatches of ``training.batch_size``
 transitions once ``training.warmup_frames`` are in; an on-policy algorithm's buffer holds only the batch
 just collected and is emptied after its updates. Epsilon follows ``algorithm.epsilon_at(frames)``.
+
+Collection runs in this process (``collector.backend=local``) or on Ray workers (``collector.backend=ray``,
+:func:`make_collector`); the updates always run here.
 """
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
+import logging
 import sys
 import time
 from dataclasses import dataclass
@@ -69,6 +74,80 @@ def check_schedule(cfg: Config) -> None:
                           f"({cfg.env.num_envs})")
     if str(t.device).startswith("cuda") and not torch.cuda.is_available():
         raise ConfigError(f"training.device={t.device} but CUDA is not available on this machine; use training.device=cpu")
+    c = cfg.collector
+    if c.backend == "ray":
+        if cfg.env.num_envs % c.num_workers:
+            raise ConfigError(f"env.num_envs ({cfg.env.num_envs}) must be a multiple of collector.num_workers "
+                              f"({c.num_workers}): each Ray worker simulates env.num_envs / num_workers worlds")
+        if t.device != "cpu":
+            raise ConfigError(f"collector.backend=ray collects on CPU workers: training.device must be cpu, "
+                              f"got {t.device!r}")
+        import_ray()
+
+
+def import_ray():
+    """The ``ray`` module, or a :class:`ConfigError` saying how to install it."""
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError('collector.backend=ray needs ray, an optional extra: pip install -e ".[ray]"') from None
+    return ray
+
+
+def _worker_env(env_fn, num_envs: int, seed: int, threads: int):
+    """A Ray worker's env, built in the worker: its torch threads and RNG (the policy's draws) set first."""
+    torch.set_num_threads(threads)
+    torch.manual_seed(seed)
+    return env_fn(num_envs=num_envs, seed=seed)
+
+
+def make_collector(cfg: Config, env_fn, policy, total_frames: int, seed: int):
+    """The configured collector of ``total_frames`` frames and a function that shuts it down.
+
+    ``env_fn(num_envs=..., seed=...)`` builds the env (picklable: Ray workers build theirs from it). Local: one
+    TorchRL ``Collector`` over ``env_fn(seed=seed)``. Ray: a sync ``RayCollector`` of ``collector.num_workers``
+    workers, worker ``i`` simulating ``env.num_envs / num_workers`` worlds seeded ``seed + i * 2**20``; each batch
+    takes ``frames_per_batch / num_workers`` frames from every worker, so it is ``[env.num_envs, time]`` as a local
+    one (worker ``i``'s worlds in the ``i``-th block of rows). Before every batch the workers receive the
+    driver's policy weights, buffers included: the epsilon that the loop sets (``set_epsilon``) goes with them.
+    The shutdown function also ends the Ray instance (or the connection to ``collector.ray_address``) when this
+    call started it.
+    """
+    t, c = cfg.training, cfg.collector
+    if c.backend == "local":
+        collector = Collector(env_fn(seed=seed), policy, frames_per_batch=t.frames_per_batch, total_frames=total_frames,
+                              auto_register_policy_transforms=False)  # the algorithm's make_env adds what its policy needs
+        return collector, collector.shutdown
+    ray = import_ray()
+    from torchrl.collectors.distributed import RayCollector
+
+    started = not ray.is_initialized()
+    if started:
+        quiet = dict(include_dashboard=False, logging_level=logging.ERROR, log_to_driver=False)
+        if c.ray_address:
+            ray.init(address=c.ray_address, **quiet)
+        else:
+            ray.init(num_cpus=c.num_workers * c.worker_threads, **quiet)
+    try:
+        envs = [functools.partial(_worker_env, env_fn, cfg.env.num_envs // c.num_workers, seed + (i << 20),
+                                  c.worker_threads) for i in range(c.num_workers)]
+        collector = RayCollector(envs, policy, frames_per_batch=t.frames_per_batch, total_frames=total_frames,
+                                 sync=True, num_collectors=c.num_workers, update_after_each_batch=True,
+                                 remote_configs={"num_cpus": c.worker_threads},
+                                 collector_kwargs={"auto_register_policy_transforms": False},
+                                 postproc=lambda td: td.reshape(-1, td.shape[-1]))  # [workers, worlds, T] -> [worlds, T]
+        collector.update_policy_weights_(policy)
+    except BaseException:
+        if started:
+            ray.shutdown()
+        raise
+
+    def shutdown():
+        collector.shutdown()
+        if started:
+            ray.shutdown()
+
+    return collector, shutdown
 
 
 def resume_config(path) -> Config:
@@ -82,7 +161,7 @@ def _check_resume(cfg: Config, state: dict) -> None:
     if "losses" not in state:
         raise ConfigError(f"{cfg.training.resume!r} holds a policy only (torchrl-hgat export): it cannot resume training")
     changed = []
-    for section in ("env", "algo", "model", "training"):
+    for section in ("env", "algo", "model", "training"):  # the collector section may change
         old, new = getattr(trained, section), getattr(cfg, section)
         if type(old) is not type(new):
             changed.append(f"{section}={new.name} (checkpoint: {section}={old.name})")
@@ -93,7 +172,8 @@ def _check_resume(cfg: Config, state: dict) -> None:
     if changed:
         raise ConfigError("cannot change on resume: " + ", ".join(changed) + "; a resumed run continues the "
                           "checkpoint's networks, optimiser and schedule, so only training."
-                          + "|".join(sorted(k for _, k in RESUMABLE - {("training", "resume")})) + " may change")
+                          + "|".join(sorted(k for _, k in RESUMABLE - {("training", "resume")}))
+                          + " and collector.* may change")
 
 
 def update(learners: dict[str, Learner], buffer, reward_scale: float = 1.0, grad_clip: float = 0.0) -> dict:
@@ -164,10 +244,7 @@ def _train(cfg: Config) -> dict:
         raise ConfigError(f"training.total_frames ({t.total_frames}) is already reached by the checkpoint "
                           f"({counters['frames']} frames): raise it to continue")
 
-    env = algorithm.make_env(nets, seed=t.seed + counters["iterations"])
     policy = algorithm.collection_policy(nets, algorithm.epsilon_at(counters["frames"]))
-    collector = Collector(env, policy, frames_per_batch=t.frames_per_batch, total_frames=remaining,
-                          auto_register_policy_transforms=False)  # the algorithm's make_env adds what its policy needs
     buffer = algorithm.replay_buffer()
     scratch = [(g, k) for g in groups for k in (*algorithm.scratch_keys, "episode_reward")]
     scratch += [("next", g, "episode_reward") for g in groups] + [("next", "metrics"), "metrics", "collector"]
@@ -183,6 +260,8 @@ def _train(cfg: Config) -> dict:
             "optimizers": {g: ln.optimizer.state_dict() for g, ln in learners.items()},
             "rng": rng_state(), "logger": log.logger_state(), "versions": versions()})
 
+    collector, shutdown_collector = make_collector(cfg, functools.partial(algorithm.make_env, nets), policy, remaining,
+                                                   seed=t.seed + counters["iterations"])
     start = time.time() - counters["train_seconds"]
     stop = GracefulStop()
     try:
@@ -220,7 +299,7 @@ def _train(cfg: Config) -> dict:
                 break
     finally:
         stop.restore()
-        collector.shutdown()
+        shutdown_collector()
         log.close()
     summary = {"checkpoint": str(checkpoint()), "history": str(log.history_path), "counters": counters,
                "interrupted": bool(stop), "versions": versions(), "config": to_dict(cfg)}

@@ -1,6 +1,7 @@
 """Configuration: one dataclass per component, combined into :class:`Config` and overridden by ``key=value``.
 
-Components (one file each): ``env`` (:mod:`.env`), ``model`` (:mod:`.model`), ``training`` (:mod:`.training`);
+Components (one file each): ``env`` (:mod:`.env`), ``model`` (:mod:`.model`), ``training`` (:mod:`.training`),
+``collector`` (:mod:`.collector`);
 each algorithm's config dataclass lives in its own file beside the algorithm (``torchrl_hgat/algorithms/``)
 and is found through the registry (:data:`torchrl_hgat.algorithms.ALGORITHMS`). ``env=NAME`` and ``algo=NAME`` pick the variant; every other override is
 ``component.field=value`` (e.g. ``env.n_uavs=30 training.total_frames=200000 model.dtype=bf16``).
@@ -14,11 +15,16 @@ from dataclasses import dataclass, field
 from typing import Any, get_type_hints
 
 from ._field import option
+from .collector import CollectorConfig
 from .env import ENVS, UAVReconConfig
 from .model import ModelConfig
 from .training import TrainingConfig
 
-__all__ = ["Config", "ConfigError", "algo_configs", "check", "option", "parse_overrides", "describe", "to_dict", "from_dict"]
+__all__ = ["Config", "ConfigError", "SECTIONS", "algo_configs", "check", "option", "parse_overrides", "describe", "to_dict",
+           "from_dict"]
+
+#: the components of a :class:`Config`, in order
+SECTIONS = ("env", "algo", "model", "training", "collector")
 
 
 class ConfigError(ValueError):
@@ -39,12 +45,13 @@ def _default_algo():
 
 @dataclass
 class Config:
-    """A whole run: the env, the algorithm, the network and the training schedule."""
+    """A whole run: the env, the algorithm, the network, the training schedule and the collection backend."""
 
     env: Any = field(default_factory=UAVReconConfig)
     algo: Any = field(default_factory=_default_algo)
     model: ModelConfig = field(default_factory=ModelConfig)
     training: TrainingConfig = field(default_factory=TrainingConfig)
+    collector: CollectorConfig = field(default_factory=CollectorConfig)
 
 
 def _coerce(text: str, typ, key: str):
@@ -73,7 +80,7 @@ def _coerce(text: str, typ, key: str):
 def check(cfg: Config) -> None:
     """Raise :class:`ConfigError` naming the full key of any value outside its field's ``choices``, ``min``
     (inclusive) or ``gt`` (exclusive) bound."""
-    for name in ("env", "algo", "model", "training"):
+    for name in SECTIONS:
         component = getattr(cfg, name)
         for f in dataclasses.fields(component):
             value, meta = getattr(component, f.name), f.metadata
@@ -113,11 +120,11 @@ def parse_overrides(overrides: list[str], base: Config | None = None) -> Config:
         if key in ("env", "algo"):
             continue
         if key.count(".") != 1:
-            raise ConfigError(f"unknown config key {key!r}: use component.field with component in "
-                              f"('env', 'algo', 'model', 'training')")
+            raise ConfigError(f"unknown config key {key!r}: use component.field with component in {SECTIONS}")
         section, name = key.split(".")
-        if section not in ("env", "algo", "model", "training"):
-            raise ConfigError(f"unknown config section {section!r} in {key!r}: allowed 'env', 'algo', 'model', 'training'")
+        if section not in SECTIONS:
+            raise ConfigError(f"unknown config section {section!r} in {key!r}: allowed "
+                              + ", ".join(map(repr, SECTIONS)))
         component = getattr(cfg, section)
         if name == "name" and section in ("env", "algo"):
             raise ConfigError(f"{key} cannot be set: choose the variant with {section}=NAME")
@@ -132,14 +139,15 @@ def parse_overrides(overrides: list[str], base: Config | None = None) -> Config:
 
 def to_dict(cfg: Config) -> dict:
     """Plain dict of the config, with the variant names under ``env.name`` / ``algo.name``."""
-    return {name: dataclasses.asdict(getattr(cfg, name)) for name in ("env", "algo", "model", "training")}
+    return {name: dataclasses.asdict(getattr(cfg, name)) for name in SECTIONS}
 
 
 def from_dict(data: dict) -> Config:
-    """Inverse of :func:`to_dict`."""
+    """Inverse of :func:`to_dict`; a dict without a ``collector`` section (older checkpoints) gets its defaults."""
     env = ENVS[data["env"]["name"]](**data["env"])
     algo = algo_configs()[data["algo"]["name"]](**data["algo"])
-    return Config(env=env, algo=algo, model=ModelConfig(**data["model"]), training=TrainingConfig(**data["training"]))
+    return Config(env=env, algo=algo, model=ModelConfig(**data["model"]), training=TrainingConfig(**data["training"]),
+                  collector=CollectorConfig(**data.get("collector", {})))
 
 
 def describe() -> str:
@@ -147,7 +155,7 @@ def describe() -> str:
     algos = algo_configs()
     lines = ["Variants: env=" + "|".join(ENVS) + "   algo=" + "|".join(algos)]
     sections = [("env", cls) for cls in ENVS.values()] + [("algo", cls) for cls in algos.values()]
-    sections += [("model", ModelConfig), ("training", TrainingConfig)]
+    sections += [("model", ModelConfig), ("training", TrainingConfig), ("collector", CollectorConfig)]
     for section, cls in sections:
         lines.append(f"\n[{section}] {cls.__name__}: {cls.__doc__.strip().splitlines()[0]}")
         for f in dataclasses.fields(cls):
