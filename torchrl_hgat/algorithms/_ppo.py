@@ -1,0 +1,152 @@
+"""What MAPPO and IPPO share: the config, a parameter-shared ``MultiAgentMLP`` actor (categorical over the
+actions) and critic per agent group, TorchRL's ``MAPPOLoss``/``IPPOLoss`` and ``MultiAgentGAE``.
+
+On-policy: the loop stores the batch just collected and empties it after the batch's updates. The
+advantages need the batch in time order, so :meth:`PPO.process_batch` computes GAE on the collector batch
+``[worlds, time]`` (with the critic of that moment, as TorchRL's sota ``mappo_ippo.py``) before the loop
+flattens it into the buffer; the losses then read the stored ``(a, "advantage")`` and ``(a, "value_target")``.
+``training.updates_per_batch`` minibatches of ``training.batch_size`` transitions are drawn without
+replacement: ``epochs = updates_per_batch * batch_size / frames_per_batch``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import torch
+from tensordict.nn import InteractionType, TensorDictModule, TensorDictSequential
+from torchrl.modules import ProbabilisticActor
+from torchrl.objectives import ValueEstimators
+
+from ..config import option
+from ..modules import eps_categorical_policy
+from ._marl import agent_done, agent_mlp, flat_obs, flat_obs_transforms, group_sizes
+from .base import Algorithm
+from .hgat_ac import ActorCritic
+
+
+@dataclass
+class PPOConfig:
+    """The PPO fields of ``mappo`` and ``ippo``; defaults from TorchRL's sota ``multiagent/mappo_ippo.yaml``
+    except where a help text says otherwise.
+
+    The schedule is the loop's, shared by every method here: the recipe's ``lr`` 5e-5, 45 epochs of 4,096-frame
+    minibatches over 60,000-frame batches and gradient-norm clip 40 map to ``training.lr``,
+    ``training.updates_per_batch``, ``training.batch_size``, ``training.frames_per_batch`` and
+    ``training.grad_clip`` (set them there: e.g. ``training.updates_per_batch=250 training.batch_size=512``
+    with the default 3,200-frame batches is that recipe's 40 epochs)."""
+
+    gamma: float = option(0.95, "discount factor (the paper's, as every method here; sota recipe: 0.9)")
+    lmbda: float = option(0.9, "GAE lambda")
+    clip_epsilon: float = option(0.2, "PPO ratio clip", gt=0)
+    entropy_coef: float = option(0.01, "entropy bonus weight (MAPPOLoss's default, Yu et al. 2022; the sota recipe's "
+                                       "0 is for continuous actions)", min=0)
+    critic_coef: float = option(1.0, "critic loss weight", min=0)
+    loss_critic_type: str = option("smooth_l1", "critic loss", choices=("l2", "l1", "smooth_l1"))
+    normalize_advantage: bool = option(True, "standardise advantages per agent over each minibatch (MAPPOLoss's "
+                                             "default; the sota recipe: False): rewards here differ in scale by "
+                                             "env and N")
+    depth: int = option(2, "hidden layers of the actor and critic MLPs (width: model.hidden, Tanh)", min=1)
+
+
+class ScalarDiagnostics:
+    """Mixin for a PPO loss: its per-agent diagnostics (``ESS`` ``[n_a]``, ``explained_variance`` ``[n_a, 1]``)
+    averaged over the agents, so that every output is a scalar."""
+
+    def forward(self, tensordict):
+        return super().forward(tensordict).apply(lambda v: v.mean() if v.ndim else v)
+
+
+def categorical_sampler(actor: TensorDictModule) -> ProbabilisticActor:
+    """``a ~ Categorical((g, "logits"))`` into ``(g, "action")`` ``[*, n_a]`` with its log-probability
+    ``(g, "action_log_prob")`` (what the PPO ratio needs), for the actor of group ``actor.group``."""
+    g = actor.group
+    return ProbabilisticActor(actor, in_keys={"logits": (g, "logits")}, out_keys=[(g, "action")],
+                              distribution_class=torch.distributions.Categorical, return_log_prob=True,
+                              default_interaction_type=InteractionType.RANDOM)
+
+
+class PPO(Algorithm):
+    """Per group: :class:`ActorCritic` of two ``MultiAgentMLP``\\s on the flat observation
+    (:func:`~torchrl_hgat.algorithms._marl.flat_obs`): actor ``-> (g, "logits")`` ``[*, n_a, n_actions]``, critic
+    ``-> (g, "state_value")`` ``[*, n_a, 1]`` (centralised when ``centralised_critic``); ``loss_class`` with
+    ``MultiAgentGAE``; no target network. Collection samples pi; evaluation is epsilon-categorical (as HGAT-AC)."""
+
+    on_policy = True
+    scratch_keys = ("logits",)
+    centralised_critic: ClassVar[bool]
+    loss_class: ClassVar[type]
+
+    def __init__(self, cfg) -> None:
+        super().__init__(cfg)
+        self.losses = {}  # group -> its loss, whose critic process_batch runs
+
+    def make_network(self, env, group):
+        obs, size = flat_obs(env, group)
+        n_agents, n_actions = group_sizes(env, group)
+        width = dict(n_agents=n_agents, hidden=self.cfg.model.hidden, depth=self.config.depth)
+        actor = TensorDictModule(agent_mlp(size, n_actions, centralized=False, **width), in_keys=[(group, obs)],
+                                 out_keys=[(group, "logits")])
+        critic = TensorDictModule(agent_mlp(size, 1, centralized=self.centralised_critic, **width),
+                                  in_keys=[(group, obs)], out_keys=[(group, "state_value")])
+        actor.group = critic.group = group
+        actor.out_name, actor.n_actions = "logits", n_actions
+        return ActorCritic(actor, critic)
+
+    def env_transforms(self, env, groups):
+        return flat_obs_transforms(env, groups, self.cfg.model.normalize_states)
+
+    def env_modules(self, net):
+        return [net.actor]
+
+    def policy(self, nets, eps):
+        return TensorDictSequential(*[eps_categorical_policy(net.actor, eps_init=eps) for net in nets.values()])
+
+    def collection_policy(self, nets, eps):
+        return TensorDictSequential(*[categorical_sampler(net.actor) for net in nets.values()])
+
+    def make_loss(self, group, net):
+        a = self.config
+        loss = self.loss_class(categorical_sampler(net.actor), net.critic, clip_epsilon=a.clip_epsilon,
+                               entropy_coeff=a.entropy_coef, critic_coeff=a.critic_coef,
+                               loss_critic_type=a.loss_critic_type, normalize_advantage=a.normalize_advantage)
+        loss.set_keys(action=(group, "action"), sample_log_prob=(group, "action_log_prob"),
+                      value=(group, "state_value"), advantage=(group, "advantage"),
+                      value_target=(group, "value_target"), reward=(group, "reward"), done=(group, "done"),
+                      terminated=(group, "terminated"))
+        loss.make_value_estimator(ValueEstimators.MAGAE, gamma=a.gamma, lmbda=a.lmbda)
+        loss.loss_mask_key = (group, "alive")  # dead prey take no part in the loss; no mask where absent
+        self.losses[group] = loss
+        return loss
+
+    def make_target_updater(self, loss):
+        return None
+
+    def process_batch(self, batch, groups):
+        """A collector batch ``[worlds, time]`` -> the same with per-agent done flags (:func:`agent_done`) and
+        each group's GAE ``(g, "advantage")``, ``(g, "value_target")`` ``[worlds, time, n_a, 1]`` from its
+        critic now, on rewards times ``training.reward_scale``."""
+        missing = [g for g in groups if g not in self.losses]
+        if missing:
+            raise RuntimeError(f"process_batch needs the losses of groups {missing}: call make_loss first")
+        batch = agent_done(batch, groups)
+        scale = self.cfg.training.reward_scale
+        for g in groups:
+            loss, td = self.losses[g], batch.clone(False)
+            if scale != 1.0:
+                td.set(("next", g, "reward"), td.get(("next", g, "reward")) * scale)
+            with torch.no_grad():
+                loss.value_estimator(td, params=loss.critic_network_params,
+                                     target_params=loss.target_critic_network_params)
+            for key in ("advantage", "value_target"):
+                batch.set((g, key), td.get((g, key)))
+        return batch
+
+    def epsilon_at(self, frames):
+        """0: collection samples pi itself (the PPO ratio needs its log-probabilities)."""
+        return 0.0
+
+    def check(self):
+        for key in ("gamma", "lmbda"):
+            if not 0.0 <= getattr(self.config, key) <= 1.0:
+                raise ValueError(f"algo.{key} must lie in [0, 1], got {getattr(self.config, key)}")

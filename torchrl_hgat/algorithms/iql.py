@@ -1,0 +1,102 @@
+"""IQL: independent Q-learning with a parameter-shared ``MultiAgentMLP`` Q-network per agent group on the flat
+observation (:func:`~torchrl_hgat.algorithms._marl.flat_obs`), TorchRL's ``DQNLoss`` on per-agent rewards and
+done flags (as TorchRL's sota ``multiagent/iql.py``), a hard target copy and the epsilon-greedy protocol of
+HGAT-VB and DQN."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.modules import QValueModule
+from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
+
+from ..config import option
+from ..modules import egreedy_policy
+from ._marl import agent_done, agent_mlp, flat_obs, flat_obs_transforms, group_sizes
+from .base import Algorithm
+from .registry import register
+
+
+@dataclass
+class IQLConfig:
+    """IQL: shared MLP Q-network on each agent's own observation, TorchRL's DQNLoss, epsilon-greedy (TorchRL
+    sota multiagent iql recipe; target and epsilon protocol of HGAT-VB/DQN; schedule from training.*)."""
+
+    name: str = option("iql", "algorithm name (set with algo=NAME)")
+    gamma: float = option(0.95, "discount factor (the paper's, as every method here; sota recipe: 0.9)")
+    double_dqn: bool = option(False, "pick the next action with the online network")
+    loss_function: str = option("l2", "TD loss", choices=("l2", "l1", "smooth_l1"))
+    target_update_interval: int = option(5, "copy the online network to the target every this many updates (as "
+                                            "algo=dqn; the sota recipe soft-updates with tau 0.005)", min=1)
+    depth: int = option(2, "hidden layers of the Q-network MLP (width: model.hidden, Tanh)", min=1)
+    eps_init: float = option(0.9, "exploration epsilon at the start (as HGAT-VB; sota recipe: 0.3)")
+    eps_end: float = option(0.3, "exploration epsilon after annealing (paper: 0.3; sota recipe: 0)")
+    eps_hold_frames: int = option(0, "frames at eps_init before annealing starts")
+    eps_decay_frames: int = option(100_000, "frames over which epsilon goes linearly from eps_init to eps_end")
+
+
+class FlatQNet(TensorDictModule):
+    """``(a, obs)`` ``[*, n_a, D]`` -> ``(a, "action_value")`` ``[*, n_a, n_actions]``: a shared decentralised
+    ``MultiAgentMLP``; ``obs`` is ``"observation"`` or ``"padded_obs"`` (:func:`flat_obs`)."""
+
+    def __init__(self, env, group: str, hidden: int, depth: int) -> None:
+        obs, size = flat_obs(env, group)
+        n_agents, n_actions = group_sizes(env, group)
+        super().__init__(agent_mlp(size, n_actions, n_agents, False, hidden, depth), in_keys=[(group, obs)],
+                         out_keys=[(group, "action_value")])
+        self.group, self.n_actions = group, n_actions
+
+
+def greedy_q(qnet: FlatQNet) -> TensorDictSequential:
+    """``qnet -> QValueModule``: also writes the greedy ``(a, "action")`` and ``(a, "chosen_action_value")``
+    ``[*, n_a, 1]`` (the value network TorchRL's Q losses evaluate on the next state)."""
+    a = qnet.group
+    return TensorDictSequential(qnet, QValueModule(action_space="categorical", action_value_key=(a, "action_value"),
+                                                   out_keys=[(a, "action"), (a, "action_value"),
+                                                             (a, "chosen_action_value")]))
+
+
+class GroupDQNLoss(DQNLoss):
+    """TorchRL's ``DQNLoss`` with its ``loss`` output named ``loss_qvalue`` (the loop sums the ``loss_*``)."""
+
+    out_keys = ["loss_qvalue"]
+
+    def forward(self, tensordict):
+        return TensorDict(loss_qvalue=super().forward(tensordict)["loss"])
+
+
+@register
+class IQL(Algorithm):
+    """Per group: :class:`FlatQNet` -> ``QValueModule`` -> ``EGreedyModule``; :class:`GroupDQNLoss` (TD(0),
+    target network) on ``(a, "reward")`` and the per-agent done flags of :func:`agent_done`; ``HardUpdate``."""
+
+    config_class = IQLConfig
+    scratch_keys = ("action_value", "chosen_action_value")
+
+    def make_network(self, env, group):
+        return FlatQNet(env, group, self.cfg.model.hidden, self.config.depth)
+
+    def env_transforms(self, env, groups):
+        return flat_obs_transforms(env, groups, self.cfg.model.normalize_states)
+
+    def policy(self, nets, eps):
+        return TensorDictSequential(*[egreedy_policy(net, eps_init=eps) for net in nets.values()])
+
+    def make_loss(self, group, net):
+        a = self.config
+        loss = GroupDQNLoss(greedy_q(net), action_space="categorical", delay_value=True, double_dqn=a.double_dqn,
+                            loss_function=a.loss_function)
+        loss.set_keys(action_value=(group, "action_value"), action=(group, "action"),
+                      value=(group, "chosen_action_value"), reward=(group, "reward"), done=(group, "done"),
+                      terminated=(group, "terminated"), priority=(group, "td_error"))
+        loss.make_value_estimator(ValueEstimators.TD0, gamma=a.gamma)
+        loss.loss_mask_key = (group, "alive")  # dead prey take no part in the loss; no mask where absent
+        return loss
+
+    def make_target_updater(self, loss):
+        return HardUpdate(loss, value_network_update_interval=self.config.target_update_interval)
+
+    def process_batch(self, batch, groups):
+        """Per-agent done flags (:func:`agent_done`)."""
+        return agent_done(batch, groups)
