@@ -27,6 +27,9 @@ class UAVReconConfig:
     eta2: float = option(0.1, "weight of the shared reward", min=0)
     episode_length: int = option(100, "T, timeslots per episode", min=1)
     poi_distribution: str = option("uniform", "PoI layout", choices=("uniform", "clustered"))
+    masks: str = option("auto", "dense: emit the obs/comm masks; none: emit none (the networks rebuild neighbour "
+                                "lists from the states; thousands of UAVs); auto: dense while N*(N+n) <= 2^18",
+                        choices=("auto", "dense", "none"))
 
     def make(self, num_envs: int | None = None, seed: int | None = None, device="cpu"):
         """The :class:`~torchrl_hgat.envs.UAVReconEnv` this config describes."""
@@ -75,4 +78,39 @@ class UAVReconDRGNConfig(UAVReconConfig):
     poi_distribution: str = option("clustered", "PoI layout", choices=("uniform", "clustered"))
 
 
-ENVS = {"uav_recon": UAVReconConfig, "uav_recon_drgn": UAVReconDRGNConfig, "predator_prey": PredatorPreyConfig}
+@dataclass
+class VmasConfig:
+    """A VMAS scenario (discovery or simple_tag) in the entity layout, through VmasEntityEnv (needs vmas)."""
+
+    name: str = option("vmas", "scenario name (set with env=NAME)")
+    scenario: str = option("discovery", "the VMAS scenario", choices=("discovery", "simple_tag"))
+    num_envs: int = option(32, "parallel worlds collected at once (a frame = one world-step)", min=1)
+    n_agents: int = option(5, "discovery: number of agents (VMAS n_agents)", min=1)
+    n_targets: int = option(7, "discovery: number of targets (VMAS n_targets)", min=1)
+    targets_respawn: bool = option(False, "discovery: a covered target reappears elsewhere (VMAS's default); "
+                                          "false: it leaves, and the episode ends once every target was covered")
+    num_adversaries: int = option(3, "simple_tag: number of adversaries, the chasers (VMAS num_adversaries)", min=1)
+    num_good: int = option(1, "simple_tag: number of good agents, the chased (VMAS num_good_agents)", min=1)
+    n_landmarks: int = option(2, "simple_tag: number of landmarks, static obstacles (VMAS num_landmarks)", min=1)
+    obs_range: float = option(0.0, "agents observe entities closer than this; 0: the scenario's "
+                                   "(discovery: its lidar range, 0.35; simple_tag: everything, as VMAS observes)", min=0)
+    comm_range: float = option(0.0, "agents hear companions closer than this; 0: the scenario's "
+                                     "(discovery: its comms range = lidar range, 0.35; simple_tag: everyone)", min=0)
+    max_steps: int = option(100, "episode length in steps (truncation)", min=1)
+
+    def make(self, num_envs: int | None = None, seed: int | None = None, device="cpu"):
+        """The :class:`~torchrl_hgat.envs.VmasEntityEnv` this config describes (the other scenario's fields unused)."""
+        from torchrl_hgat.envs import VmasEntityEnv
+
+        if self.scenario == "discovery":
+            kwargs = dict(n_agents=self.n_agents, n_targets=self.n_targets, targets_respawn=self.targets_respawn)
+        else:
+            kwargs = dict(num_adversaries=self.num_adversaries, num_good_agents=self.num_good,
+                          num_landmarks=self.n_landmarks)
+        return VmasEntityEnv(self.scenario, num_envs=num_envs or self.num_envs, obs_range=self.obs_range or None,
+                             comm_range=self.comm_range or None, max_steps=self.max_steps, device=device, seed=seed,
+                             **kwargs)
+
+
+ENVS = {"uav_recon": UAVReconConfig, "uav_recon_drgn": UAVReconDRGNConfig, "predator_prey": PredatorPreyConfig,
+        "vmas": VmasConfig}

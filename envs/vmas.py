@@ -1,0 +1,205 @@
+"""VMAS scenarios in the layout of docs/contract.md §2: ``VmasEntityEnv``, a TorchRL ``VmasEnv`` that adds
+group-keyed entity states, observation/communication masks and metrics to VMAS's own outputs.
+
+Scenarios (``SCENARIOS``):
+
+- ``discovery``: agent group ``agent`` (VMAS ``n_agents``), entity group ``target`` (``n_targets``). Default
+  observation and communication range: the scenario's ``lidar_range`` (VMAS: 0.35, also its ``_comms_range``).
+  With ``targets_respawn=False`` a covered target leaves the world as VMAS moves it (far outside) and is then
+  observed by nobody; the episode terminates when every target has been covered (VMAS's ``done``).
+  Metric ``("metrics","covered")``: coverings so far / ``n_targets`` (the fraction of targets found when they
+  do not respawn; with respawning targets every covering counts, so it may exceed 1).
+- ``simple_tag``: agent groups ``adversary`` (``num_adversaries``) and ``agent`` (``num_good_agents``),
+  entity group ``landmark`` (``num_landmarks``). VMAS gives every agent the positions of all entities, so the
+  default ranges are infinite (everyone observes and hears everyone). Metric ``("metrics","catches")``:
+  adversary–agent collisions per step so far (pairs closer than the sum of their radii after the step; with
+  VMAS's ``respawn_at_catch=True`` a caught agent has already moved away and is not counted).
+
+Actions: our 5 (``envs.ACTION_DIRECTIONS``: +x, −x, +y, −y, none) map onto VMAS's discrete action set
+(``discrete_action_nvec = [3, 3]`` flattened to 9 as ``3·i_x + i_y``, index 0 stay, 1 −u, 2 +u) as
+:data:`VMAS_ACTIONS`; VMAS then applies ``±u_range·u_multiplier`` as a force on that axis.
+
+States are VMAS's world frame as it is (``agent.state.pos``, ``.vel``; positions in ``[-semidim, semidim]``),
+read from ``env._env.world`` after every step. Ranges are strict (distance ``<`` range, centre to centre);
+every agent observes and hears itself; an agent observes the entities of every group (agent groups included)
+within ``obs_range`` and hears the agents of its own group within ``comm_range``.
+The episode is truncated after ``max_steps`` steps (VMAS runs without its own horizon, so that its ``done``
+is termination only). VMAS's per-agent ``(g, "observation")`` and ``(g, "info")`` stay as TorchRL's
+``VmasEnv`` writes them. Worlds that end are reset with VMAS's ``reset_at``, one world at a time (VMAS's
+scenarios reset a single index).
+"""
+from __future__ import annotations
+
+import math
+import re
+
+import torch
+from tensordict import TensorDict
+from torchrl.data import Binary, Categorical, Composite, Unbounded
+from torchrl.envs.libs.vmas import VmasEnv
+
+from . import _common as C
+
+SCENARIOS = ("discovery", "simple_tag")
+#: VMAS flat discrete action of each of our 5 actions (+x, -x, +y, -y, none).
+VMAS_ACTIONS = (6, 3, 2, 1, 0)
+METRICS = {"discovery": ("covered",), "simple_tag": ("catches",)}
+
+
+def _group_name(name: str) -> str:
+    """``"agent_3"`` -> ``"agent"``, ``"landmark 0"`` -> ``"landmark"`` (VMAS's ``<name>_<int>`` convention)."""
+    return re.sub(r"[ _]?\d+$", "", name) or name
+
+
+class VmasEntityEnv(VmasEnv):
+    """A VMAS scenario over ``num_envs`` worlds emitting the entity layout of docs/contract.md §2.
+
+    Keys (B worlds; agent groups a, entity groups g = agent groups + static groups): ``(a, "state")``
+    ``[B, n_a, 4]`` (x, y, vx, vy), ``(g, "state")`` ``[B, n_g, 2]`` (x, y) for static groups,
+    ``(a, "obs_mask", g)`` ``[B, n_a, n_g]``, ``(a, "comm_mask", a)`` ``[B, n_a, n_a]``,
+    ``("metrics", m)`` ``[B, 1]``, VMAS's ``(a, "observation")`` ``[B, n_a, d]`` and ``(a, "info")``;
+    actions ``(a, "action")`` int64 ``[B, n_a]`` in 0..4; rewards ``(a, "reward")`` ``[B, n_a, 1]`` (VMAS's);
+    root ``done/terminated/truncated`` ``[B, 1]``.
+
+    Args:
+        scenario: one of :data:`SCENARIOS`.
+        num_envs: B, worlds stepped together.
+        obs_range, comm_range: ranges of the masks; None -> the scenario's (module docstring).
+        max_steps: episode length (truncation).
+        device, seed: VMAS's device and seed (None: drawn from torch's global RNG).
+        **scenario_kwargs: passed to the VMAS scenario (e.g. ``n_agents``, ``n_targets``, ``num_adversaries``).
+    """
+
+    def __init__(self, scenario: str, num_envs: int = 32, obs_range: float | None = None,
+                 comm_range: float | None = None, max_steps: int = 100, device="cpu", seed: int | None = None,
+                 **scenario_kwargs):
+        if scenario not in SCENARIOS:
+            raise ValueError(f"scenario must be one of {SCENARIOS}, got {scenario!r}")
+        num_envs = C.check_int("num_envs", num_envs, 1)
+        self.episode_length = self.max_steps = C.check_int("max_steps", max_steps, 1)
+        self._ranges = {"obs_range": None if obs_range is None else C.check_positive("obs_range", obs_range),
+                        "comm_range": None if comm_range is None else C.check_positive("comm_range", comm_range)}
+        if seed is None:
+            seed = int(torch.randint(0, 2**31 - 1, (1,)).item())
+        super().__init__(scenario, num_envs=num_envs, continuous_actions=False, categorical_actions=True,
+                         max_steps=None, seed=seed, device=C.check_device(device), **scenario_kwargs)
+        self._vmas_actions = torch.tensor(VMAS_ACTIONS, device=self.device)
+        self._count = torch.zeros(num_envs, device=self.device)  # coverings / catches so far in the episode
+
+    # ------------------------------------------------------------------------------------------ specs
+    def _get_default_group_map(self, agent_names: list[str]) -> dict[str, list[str]]:
+        """Agent groups by VMAS name prefix: ``{"agent": [...]}``; ``{"adversary": [...], "agent": [...]}``."""
+        groups: dict[str, list[str]] = {}
+        for name in agent_names:
+            groups.setdefault(_group_name(name), []).append(name)
+        return groups
+
+    def _make_specs(self, env) -> None:
+        scenario = env.scenario
+        default = getattr(scenario, "_lidar_range", math.inf)  # discovery: lidar; simple_tag: sees everything
+        self.obs_range = self._ranges["obs_range"] or default
+        self.comm_range = self._ranges["comm_range"] or getattr(scenario, "_comms_range", default)
+        super()._make_specs(env)
+        world = env.world
+        self._agents = {a: [self.agents[self.agent_names_to_indices_map[n]] for n in names]
+                        for a, names in self.group_map.items()}
+        self._statics: dict[str, list] = {}
+        for landmark in world.landmarks:
+            self._statics.setdefault(_group_name(landmark.name), []).append(landmark)
+        sizes = {g: len(v) for g, v in (*self._agents.items(), *self._statics.items())}
+        obs = self.full_observation_spec_unbatched.clone()
+        act = self.full_action_spec_unbatched.clone()
+        for a, n in ((a, sizes[a]) for a in self._agents):
+            obs[a, "state"] = Unbounded(shape=(n, 4), dtype=torch.float32, device=self.device)
+            obs[a, "obs_mask"] = Composite({g: Binary(shape=(n, m), dtype=torch.bool, device=self.device)
+                                            for g, m in sizes.items()}, shape=(n,), device=self.device)
+            obs[a, "comm_mask"] = Composite({a: Binary(shape=(n, n), dtype=torch.bool, device=self.device)},
+                                            shape=(n,), device=self.device)
+            act[a, "action"] = Categorical(C.N_ACTIONS, shape=(n,), dtype=torch.int64, device=self.device)
+        for g in self._statics:
+            obs[g] = Composite(state=Unbounded(shape=(sizes[g], 2), dtype=torch.float32, device=self.device),
+                               shape=(sizes[g],), device=self.device)
+        obs["metrics"] = Composite({m: Unbounded(shape=(1,), device=self.device) for m in METRICS[self.scenario_name]},
+                                   device=self.device)
+        flag = Categorical(2, shape=(1,), dtype=torch.bool, device=self.device)
+        self.full_observation_spec_unbatched = obs
+        self.full_action_spec_unbatched = act
+        self.full_done_spec_unbatched = Composite(done=flag, terminated=flag.clone(), truncated=flag.clone(),
+                                                  device=self.device)
+
+    @property
+    def entity_groups(self) -> list[str]:
+        """Every entity group: the agent groups, then the static ones (``target``; ``landmark``)."""
+        return [*self._agents, *self._statics]
+
+    def state_scale(self) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """``{group: (loc, scale)}`` mapping states to about [-1, 1]: the world's semidims and the agents'
+        ``max_speed`` (1 where VMAS sets none)."""
+        world = self._env.world
+        sx, sy = float(world.x_semidim or 1.0), float(world.y_semidim or 1.0)
+        out = {}
+        for a, agents in self._agents.items():
+            v = max(float(agent.max_speed or 1.0) for agent in agents)
+            out[a] = (torch.zeros(4), torch.tensor([sx, sy, v, v]))
+        for g in self._statics:
+            out[g] = (torch.zeros(2), torch.tensor([sx, sy]))
+        return out
+
+    # ----------------------------------------------------------------------------------- reset, step
+    def _reset(self, tensordict=None, **kwargs) -> TensorDict:
+        out = super()._reset(tensordict, **kwargs)
+        self._count[C.reset_mask(tensordict, self.batch_size, self.device)] = 0.0
+        out.set("truncated", torch.zeros_like(out.get("done")))
+        return self._add_layout(out)
+
+    def _step(self, tensordict) -> TensorDict:
+        actions = TensorDict({a: {"action": self._vmas_actions[C.check_actions((a, "action"),
+                                                                                tensordict.get((a, "action")))]}
+                              for a in self._agents}, batch_size=self.batch_size, device=self.device)
+        out = super()._step(actions)
+        self._count += self._events()
+        terminated = out.get("done")
+        truncated = (self._env.steps >= self.max_steps).unsqueeze(-1) & ~terminated
+        out.update({"done": terminated | truncated, "terminated": terminated.clone(), "truncated": truncated})
+        return self._add_layout(out)
+
+    def _events(self) -> torch.Tensor:
+        """``[B]`` this step's targets covered (discovery) or adversary–agent collisions (simple_tag)."""
+        scenario = self._env.scenario
+        if self.scenario_name == "discovery":
+            return scenario.covered_targets.sum(-1).float()
+        adversary, agent = self._agents["adversary"], self._agents["agent"]
+        radius = (torch.tensor([a.shape.radius for a in adversary], device=self.device).unsqueeze(-1)
+                  + torch.tensor([a.shape.radius for a in agent], device=self.device))  # [P, Q]
+        dist2 = C.squared_distance(self._positions(adversary), self._positions(agent))
+        return (dist2 < radius.square()).sum((-1, -2)).float()
+
+    def _positions(self, entities) -> torch.Tensor:
+        return torch.stack([e.state.pos for e in entities], dim=1)
+
+    def _add_layout(self, out: TensorDict) -> TensorDict:
+        """Write states, masks and metrics of every world into ``out`` (VMAS's outputs) and return it."""
+        B = self.num_envs
+        pos = {g: self._positions(ents) for g, ents in (*self._agents.items(), *self._statics.items())}
+        visible = {g: torch.ones(B, p.shape[1], dtype=torch.bool, device=self.device) for g, p in pos.items()}
+        left = getattr(self._env.scenario, "all_time_covered_targets", None)  # discovery: covered, moved away
+        if left is not None and not self._env.scenario.targets_respawn:
+            visible["target"] = ~left
+        for a, agents in self._agents.items():
+            n = len(agents)
+            vel = torch.stack([agent.state.vel for agent in agents], dim=1)
+            out.set((a, "state"), torch.cat([pos[a], vel], dim=-1))
+            out.set((a, "obs_mask"), TensorDict(
+                {g: (C.squared_distance(pos[a], p) < self.obs_range ** 2) & visible[g].unsqueeze(1)
+                 for g, p in pos.items()}, batch_size=(B, n)))
+            out.set((a, "comm_mask"), TensorDict({a: C.squared_distance(pos[a], pos[a]) < self.comm_range ** 2},
+                                                 batch_size=(B, n)))
+        for g in self._statics:
+            out.set(g, TensorDict({"state": pos[g].clone()}, batch_size=(B, pos[g].shape[1])))
+        name = METRICS[self.scenario_name][0]
+        if self.scenario_name == "discovery":
+            value = self._count / len(self._statics["target"])
+        else:
+            value = self._count / self._env.steps.clamp_min(1)
+        out.set("metrics", TensorDict({name: value.unsqueeze(-1)}, batch_size=(B,)))
+        return out
