@@ -12,11 +12,18 @@ timeslots. Each timeslot, every UAV picks one of 5 accelerations (+x, −x, +y, 
 5. Masks from the new positions: a UAV observes UAVs and PoIs at distance ``< obs_range`` and hears UAVs at
    distance ``< comm_range`` (itself included).
 
+``masks="none"`` (for thousands of UAVs) emits no masks and finds the covering pairs with a cell list
+(:mod:`~torchrl_hgat.envs.neighbours`), so no ``[B, N, n]`` tensor is ever built: the rules are the same and
+the networks rebuild the masks' neighbour lists from the states with :class:`UAVNeighbours`, the same rule.
+
 Running metrics over timeslots 1..t (eq. 4–6), with ``c_j`` the timeslots PoI j was covered:
 coverage ``Σc_j / (n·t)``, Jain fairness ``(Σc_j)² / (n·Σc_j²)`` (0 when all ``c_j = 0``), energy = mean ``E_i``.
 The episode is truncated after ``episode_length`` timeslots.
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 from tensordict import TensorDict
@@ -24,9 +31,32 @@ from torchrl.data import Composite
 from torchrl.envs import EnvBase
 
 from . import _common as C
+from .neighbours import Edges, radius_edges
 
 POI_DISTRIBUTIONS = ("uniform", "clustered")
 METRICS = ("coverage", "fairness", "energy")
+MASK_MODES = ("auto", "dense", "none")
+AUTO_DENSE_MAX = 2 ** 18
+"""``masks="auto"`` emits dense masks while ``N·(N + n)`` is at most this (benchmarks/scaling.py), none above."""
+
+
+@dataclass(frozen=True)
+class UAVNeighbours:
+    """Rule 5 as neighbour lists: ``rule({("uav","state"): [B,N,4], ("poi","state"): [B,n,2]}) -> {mask key: Edges}``.
+
+    The edges are exactly the True entries of the env's dense masks for the same states (same distance rule).
+    """
+
+    obs_range: float
+    comm_range: float
+    in_keys: ClassVar[tuple] = (("uav", "state"), ("poi", "state"))
+    mask_keys: ClassVar[tuple] = (("uav", "obs_mask", "uav"), ("uav", "obs_mask", "poi"), ("uav", "comm_mask", "uav"))
+
+    def __call__(self, tensors) -> dict[tuple, Edges]:
+        uav, poi = tensors[("uav", "state")][..., :2], tensors[("poi", "state")]
+        return {("uav", "obs_mask", "uav"): radius_edges(uav, uav, self.obs_range),
+                ("uav", "obs_mask", "poi"): radius_edges(uav, poi, self.obs_range),
+                ("uav", "comm_mask", "uav"): radius_edges(uav, uav, self.comm_range)}
 
 
 class UAVReconEnv(EnvBase):
@@ -48,8 +78,8 @@ class UAVReconEnv(EnvBase):
                  recon_range: float = 10.0, obs_range: float = 15.0, comm_range: float = 30.0,
                  max_speed: float = 10.0, acc: float = 5.0, hover_energy: float = 0.5,
                  move_energy: float = 0.5, penalty: float = 1.0, eta1: float = 1.0, eta2: float = 0.1,
-                 episode_length: int = 100, poi_distribution: str = "uniform", seed: int | None = None,
-                 device="cpu"):
+                 episode_length: int = 100, poi_distribution: str = "uniform", masks: str = "auto",
+                 seed: int | None = None, device="cpu"):
         self.num_envs = C.check_int("num_envs", num_envs, 1)
         self.n_uavs = C.check_int("n_uavs", n_uavs, 1)
         self.n_pois = C.check_int("n_pois", n_pois, 1)
@@ -63,6 +93,11 @@ class UAVReconEnv(EnvBase):
         if poi_distribution not in POI_DISTRIBUTIONS:
             raise ValueError(f"poi_distribution must be one of {POI_DISTRIBUTIONS}, got {poi_distribution!r}")
         self.poi_distribution = poi_distribution
+        if masks not in MASK_MODES:
+            raise ValueError(f"masks must be one of {MASK_MODES}, got {masks!r}")
+        if masks == "auto":
+            masks = "dense" if self.n_uavs * (self.n_uavs + self.n_pois) <= AUTO_DENSE_MAX else "none"
+        self.masks = masks
         super().__init__(batch_size=torch.Size([self.num_envs]), device=C.check_device(device))
         self._directions = torch.tensor(C.ACTION_DIRECTIONS, device=self.device)
         self._make_specs()
@@ -80,6 +115,10 @@ class UAVReconEnv(EnvBase):
         """TorchRL's group map: the agent group ``uav`` and its agents' names."""
         return {"uav": [f"uav_{i}" for i in range(self.n_uavs)]}
 
+    def neighbour_rule(self) -> UAVNeighbours:
+        """The mask rule as neighbour lists (what a network reads when ``masks="none"``)."""
+        return UAVNeighbours(self.obs_range, self.comm_range)
+
     def state_scale(self) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
         """``{group: (loc, scale)}`` that map each group's state to about [-1, 1] (centre, half side, max speed)."""
         half = self.area_size / 2
@@ -88,11 +127,11 @@ class UAVReconEnv(EnvBase):
 
     def _make_specs(self) -> None:
         B, N, n, dev = self.num_envs, self.n_uavs, self.n_pois, self.device
+        masks = {} if self.masks == "none" else dict(
+            obs_mask=C.group_spec(B, N, dev, uav=C.mask_spec(B, N, N, dev), poi=C.mask_spec(B, N, n, dev)),
+            comm_mask=C.group_spec(B, N, dev, uav=C.mask_spec(B, N, N, dev)))
         self.observation_spec = Composite(
-            uav=C.group_spec(B, N, dev, state=C.state_spec(B, N, 4, dev),
-                             obs_mask=C.group_spec(B, N, dev, uav=C.mask_spec(B, N, N, dev),
-                                                   poi=C.mask_spec(B, N, n, dev)),
-                             comm_mask=C.group_spec(B, N, dev, uav=C.mask_spec(B, N, N, dev))),
+            uav=C.group_spec(B, N, dev, state=C.state_spec(B, N, 4, dev), **masks),
             poi=C.group_spec(B, n, dev, state=C.state_spec(B, n, 2, dev)),
             metrics=C.metrics_spec(B, METRICS, dev),
             shape=(B,), device=dev)
@@ -143,8 +182,8 @@ class UAVReconEnv(EnvBase):
         self._t[idx] = 0
         self._visits[idx] = 0.0
         self._energy_sum[idx] = 0.0
-        uav_poi = C.squared_distance(self._uav[..., :2], self._poi)
-        self._covered = (uav_poi < self.recon_range ** 2).any(1)
+        k, _, _, uav_poi = self._coverage()
+        self._covered = k > 0
         out = self._observation(uav_poi)
         flag = torch.zeros(B, 1, dtype=torch.bool, device=self.device)
         out.update({"done": flag, "terminated": flag.clone(), "truncated": flag.clone()})
@@ -154,16 +193,12 @@ class UAVReconEnv(EnvBase):
     def _step(self, tensordict) -> TensorDict:
         action = C.check_actions(("uav", "action"), tensordict.get(("uav", "action")))
         self._uav, hit_wall = C.move(self._uav, action, self.acc, self.max_speed, self.area_size, self._directions)
-        uav_poi = C.squared_distance(self._uav[..., :2], self._poi)  # [B, N, n]
-        covers = uav_poi < self.recon_range ** 2
-        k = covers.sum(1, keepdim=True, dtype=torch.int32)  # [B, 1, n] UAVs covering each PoI
-        n_indv = (covers & (k == 1)).sum(-1, dtype=torch.int32).float()
+        k, n_indv, r_shared, uav_poi = self._coverage()
         r_indv = torch.where(n_indv > 0, n_indv, torch.full_like(n_indv, -1.0))
-        r_shared = (covers & (k >= 2)).float().div(k.clamp_min(1)).sum(-1)
         energy = self.hover_energy + self._uav[..., 2:].norm(dim=-1) / self.max_speed * self.move_energy
         reward = (self.eta1 * r_indv + self.eta2 * r_shared) / energy - self.penalty * hit_wall.float()
 
-        self._covered = k.squeeze(1) > 0
+        self._covered = k > 0
         self._visits += self._covered.float()
         self._energy_sum += energy.mean(-1)
         self._t += 1
@@ -173,21 +208,43 @@ class UAVReconEnv(EnvBase):
                     "terminated": torch.zeros_like(truncated), "truncated": truncated})
         return out
 
-    def _observation(self, uav_poi: torch.Tensor) -> TensorDict:
-        """States, masks and running metrics of every world, from ``uav_poi`` ``[B,N,n]`` squared distances."""
+    def _coverage(self):
+        """Rule 2: ``k`` int ``[B, n]`` UAVs covering each PoI, ``n_indv`` ``[B, N]`` PoIs each UAV covers alone,
+        ``r_shared`` ``[B, N]``, and the ``[B, N, n]`` squared distances (None when ``masks="none"``)."""
         B, N, n = self.num_envs, self.n_uavs, self.n_pois
-        uav_uav = C.squared_distance(self._uav[..., :2], self._uav[..., :2])
+        if self.masks == "dense":
+            uav_poi = C.squared_distance(self._uav[..., :2], self._poi)  # [B, N, n]
+            covers = uav_poi < self.recon_range ** 2
+            k = covers.sum(1, keepdim=True, dtype=torch.int32)  # [B, 1, n]
+            n_indv = (covers & (k == 1)).sum(-1, dtype=torch.int32).float()
+            r_shared = (covers & (k >= 2)).float().div(k.clamp_min(1)).sum(-1)
+            return k.squeeze(1), n_indv, r_shared, uav_poi
+        covers = radius_edges(self._uav[..., :2], self._poi, self.recon_range)
+        uav, poi = covers.flat(N, n)
+        k = torch.zeros(B * n, dtype=torch.int32, device=self.device).index_add_(
+            0, poi, torch.ones_like(poi, dtype=torch.int32))
+        k_pair = k[poi]
+        n_indv = torch.zeros(B * N, device=self.device).index_add_(0, uav, (k_pair == 1).float())
+        shared = torch.where(k_pair >= 2, 1.0 / k_pair.clamp_min(1).float(), 0.0)
+        r_shared = torch.zeros(B * N, device=self.device).index_add_(0, uav, shared)
+        return k.view(B, n), n_indv.view(B, N), r_shared.view(B, N), None
+
+    def _observation(self, uav_poi: torch.Tensor | None) -> TensorDict:
+        """States, masks (``masks="dense"``) and running metrics of every world, from ``uav_poi`` ``[B,N,n]``
+        squared distances."""
+        B, N, n = self.num_envs, self.n_uavs, self.n_pois
         t = self._t.clamp_min(1).float()
         total = self._visits.sum(-1)
         square = self._visits.square().sum(-1)
         fairness = torch.where(square > 0, total.square() / (n * square.clamp_min(1e-12)), torch.zeros_like(total))
+        uav = TensorDict({"state": self._uav.clone()}, batch_size=(B, N))
+        if self.masks == "dense":
+            uav_uav = C.squared_distance(self._uav[..., :2], self._uav[..., :2])
+            uav["obs_mask"] = TensorDict({"uav": uav_uav < self.obs_range ** 2, "poi": uav_poi < self.obs_range ** 2},
+                                         batch_size=(B, N))
+            uav["comm_mask"] = TensorDict({"uav": uav_uav < self.comm_range ** 2}, batch_size=(B, N))
         return TensorDict({
-            "uav": TensorDict({
-                "state": self._uav.clone(),
-                "obs_mask": TensorDict({"uav": uav_uav < self.obs_range ** 2, "poi": uav_poi < self.obs_range ** 2},
-                                       batch_size=(B, N)),
-                "comm_mask": TensorDict({"uav": uav_uav < self.comm_range ** 2}, batch_size=(B, N)),
-            }, batch_size=(B, N)),
+            "uav": uav,
             "poi": TensorDict({"state": self._poi.clone()}, batch_size=(B, n)),
             "metrics": TensorDict({"coverage": (total / (n * t)).unsqueeze(-1),
                                    "fairness": fairness.unsqueeze(-1),

@@ -117,6 +117,9 @@ class GreedyCoveragePolicy(TensorDictModuleBase):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         g, t = self.group, self.target_group
+        if (g, "obs_mask", t) not in tensordict.keys(True):
+            raise ValueError("the greedy heuristic reads the dense masks: run the env with masks='dense' "
+                             "(env.masks=dense)")
         state = tensordict.get((g, "state"))
         pos, vel = state[..., :2], state[..., 2:4]                          # [B, N, 2]
         poi = tensordict.get((t, "state"))[..., :2]                         # [B, n, 2]

@@ -26,6 +26,9 @@ class ModelConfig:
                                 "on this CPU (or on a CUDA device with bf16), else fp32",
                         choices=("auto", "fp32", "bf16"))
     attn_impl: str = option("auto", "masked attention kernel: auto picks the faster for the dtype", choices=("auto", "manual", "sdpa"))
+    attention: str = option("auto", "dense: masked attention on [N, n] masks; sparse: segment softmax over neighbour "
+                                    "lists (thousands of agents); auto: dense where the env emits masks, sparse where "
+                                    "it emits none (env.masks)", choices=("auto", "dense", "sparse"))
     normalize_states: bool = option(True, "the network scales entity states to about [-1, 1] (env.state_scale())")
 
     def kwargs(self, device: str = "cpu") -> dict:

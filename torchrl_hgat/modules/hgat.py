@@ -12,6 +12,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from ..envs.neighbours import Edges
+
 ATTN_IMPLS = ("auto", "manual", "sdpa")
 
 
@@ -47,6 +49,24 @@ def attention_weights(q: torch.Tensor, k: torch.Tensor, mask: torch.Tensor) -> t
     m = mask.unsqueeze(-3)
     scores = scores.masked_fill(~m, torch.finfo(scores.dtype).min)
     return torch.softmax(scores, dim=-1) * m
+
+
+def edge_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, recv: torch.Tensor, send: torch.Tensor
+                   ) -> torch.Tensor:
+    """Scaled dot-product attention over an edge list: segment softmax and scatter-sum, no dense mask.
+
+    q ``[R, h, d]`` (the receivers of every world, flattened), k and v ``[S, h, d]`` (the senders), recv and send
+    int64 ``[E]``: receiver ``recv[e]`` attends to sender ``send[e]``. Returns ``[R, h, d]``; a receiver with no
+    edge gets zeros, as an all-False row of :func:`masked_attention`.
+    """
+    R, h = q.shape[0], q.shape[1]
+    scores = (q[recv] * k[send]).sum(-1).float() * (1.0 / math.sqrt(q.shape[-1]))  # [E, h]
+    index = recv.unsqueeze(-1).expand(-1, h)
+    top = scores.new_full((R, h), float("-inf")).scatter_reduce(0, index, scores.detach(), "amax")
+    weight = (scores - top[recv]).exp()
+    weight = weight / weight.new_zeros(R, h).index_add(0, recv, weight)[recv]
+    out = (weight.unsqueeze(-1) * v[send].float()).to(v.dtype)
+    return v.new_zeros(R, h, v.shape[-1]).index_add(0, recv, out)
 
 
 def observed_only(senders: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -114,19 +134,32 @@ class HGATLayer(nn.Module):
         self,
         query: torch.Tensor,
         senders: Mapping[str, torch.Tensor],
-        masks: Mapping[str, torch.Tensor],
+        masks: Mapping[str, torch.Tensor | Edges],
         return_weights: bool = False,
     ):
-        """query ``[B, n_a, Dq]``, senders ``{l: [B, n_l, D_l]}``, masks ``{l: bool [B, n_a, n_l]}``.
+        """query ``[B, n_a, Dq]``, senders ``{l: [B, n_l, D_l]}``, masks ``{l: bool [B, n_a, n_l] | Edges}``.
 
+        A mask given as :class:`~torchrl_hgat.envs.neighbours.Edges` (the True entries as ``(world, recv, send)``)
+        runs :func:`edge_attention` instead of the dense kernel: same result, no ``[B, n_a, n_l]`` tensor.
         Returns ``[B, n_a, H]``, and with ``return_weights`` also ``{l: [B, h, n_a, n_l]}``
-        (computed with the hand-written attention).
+        (computed with the hand-written attention; dense masks only).
         """
         queries = self.query(query).chunk(len(self.groups), dim=-1)
         outs, weights = [], {}
         for g, q in zip(self.groups, queries):
             mask = masks[g]
             k, v = self.key_value[g](senders[g]).chunk(2, dim=-1)
+            if isinstance(mask, Edges):
+                if return_weights:
+                    raise ValueError("attention weights need dense masks (model.attention=dense)")
+                batch, n_a, n_l = q.shape[:-2], q.shape[-2], k.shape[-2]
+                recv, send = mask.flat(n_a, n_l)
+                split = (self.heads, -1)
+                o = edge_attention(q.reshape(-1, *q.shape[-1:]).unflatten(-1, split),
+                                   k.reshape(-1, k.shape[-1]).unflatten(-1, split),
+                                   v.reshape(-1, v.shape[-1]).unflatten(-1, split), recv, send)
+                outs.append(o.flatten(-2).reshape(*batch, n_a, -1))
+                continue
             q, k, v = self._split_heads(q), self._split_heads(k), self._split_heads(v)
             if return_weights:
                 w = attention_weights(q, k, mask)

@@ -21,9 +21,11 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
+from ..envs.neighbours import Edges, edges_to_mask, mask_to_edges
 from .hgat import ATTN_IMPLS, CommunicationHGAT, GroupEncoders, ObservationHGAT, RecurrentUnit, observed_only
 
 DTYPES = {"fp32": None, "bf16": torch.bfloat16}
+ATTENTIONS = ("auto", "dense", "sparse")
 
 
 class HGATCore(nn.Module):
@@ -74,7 +76,7 @@ class HGATCore(nn.Module):
         if not return_attention:  # skip the entities of other groups that nobody observes
             states, obs_masks = dict(states), dict(obs_masks)
             for g in self.obs_groups:
-                if g != self.group:
+                if g != self.group and not isinstance(obs_masks[g], Edges):
                     states[g], obs_masks[g] = observed_only(states[g], obs_masks[g])
         emb = self.encoders(states)
         attention = {}
@@ -123,17 +125,26 @@ class _HGATModule(TensorDictModuleBase):
         dtype: str = "fp32",
         attn_impl: str = "auto",
         state_scale: Mapping[str, tuple] | None = None,
+        attention: str = "auto",
+        neighbours=None,
     ) -> None:
         if dtype not in DTYPES:
             raise ValueError(f"dtype must be one of {tuple(DTYPES)}, got {dtype!r}")
         if attn_impl not in ATTN_IMPLS:
             raise ValueError(f"attn_impl must be one of {ATTN_IMPLS}, got {attn_impl!r}")
+        if attention not in ATTENTIONS:
+            raise ValueError(f"attention must be one of {ATTENTIONS}, got {attention!r}")
         core = HGATCore(group, state_dims, obs_groups, n_actions, hidden, heads, n_hops, obs_hgat, comm, gru,
                         attn_impl)
+        mask_keys = [(group, "obs_mask", g) for g in core.obs_groups] + ([(group, "comm_mask", group)] if comm else [])
         in_keys = [(g, "state") for g in core.entity_groups]
-        in_keys += [(group, "obs_mask", g) for g in core.obs_groups]
-        if comm:
-            in_keys.append((group, "comm_mask", group))
+        if neighbours is None:  # the masks come with the data
+            in_keys += mask_keys
+        else:  # rebuilt from the states by the env's rule
+            missing = [k for k in mask_keys if k not in neighbours.mask_keys]
+            if missing:
+                raise ValueError(f"the neighbour rule {neighbours!r} gives no {missing}")
+            in_keys += [k for k in neighbours.in_keys if k not in in_keys]
         out_keys = [(group, self.out_name)]
         if gru:
             in_keys += [(group, hidden_key), "is_init"]
@@ -143,6 +154,8 @@ class _HGATModule(TensorDictModuleBase):
         self.core = core
         self.group, self.n_actions, self.hidden, self.hidden_key = group, n_actions, hidden, hidden_key
         self.dtype = dtype
+        self.neighbours, self.mask_keys = neighbours, mask_keys
+        self.sparse = attention == "sparse" or (attention == "auto" and neighbours is not None)
         self.scaled_groups = [g for g in (state_scale or {}) if g in core.entity_groups]
         for g in self.scaled_groups:  # not persistent: derived from the env, so checkpoints stay env-free
             loc, scale = state_scale[g]
@@ -154,13 +167,22 @@ class _HGATModule(TensorDictModuleBase):
         """Build for agent group ``group`` from the env's specs (group names, state sizes, n_actions).
 
         ``normalize_states=True`` maps each state to about [-1, 1] with ``env.state_scale()``
-        (``{g: (loc, scale)}``) before the encoders.
+        (``{g: (loc, scale)}``) before the encoders. An env that emits no masks (``masks="none"``) must have
+        ``neighbour_rule()``: the network then rebuilds its neighbour lists from the states with it.
         """
         if group not in env.group_map:
             raise ValueError(f"{group!r} is not an agent group of the env: {list(env.group_map)}")
         obs_spec = env.full_observation_spec
-        obs_groups = list(obs_spec[(group, "obs_mask")].keys())
-        comm_groups = list(obs_spec[(group, "comm_mask")].keys())
+        if (group, "obs_mask") in obs_spec.keys(True):
+            obs_groups = list(obs_spec[(group, "obs_mask")].keys())
+            comm_groups = list(obs_spec[(group, "comm_mask")].keys())
+        elif hasattr(env, "neighbour_rule"):
+            config["neighbours"] = env.neighbour_rule()
+            keys = config["neighbours"].mask_keys
+            obs_groups = [k[2] for k in keys if k[:2] == (group, "obs_mask")]
+            comm_groups = [k[2] for k in keys if k[:2] == (group, "comm_mask")]
+        else:
+            raise ValueError(f"the env emits no masks of group {group!r} and has no neighbour_rule()")
         if comm_groups != [group]:
             raise ValueError(f"only communication inside the group is supported, got comm groups {comm_groups}")
         state_dims = {g: obs_spec[(g, "state")].shape[-1] for g in [group, *obs_groups]}
@@ -184,8 +206,9 @@ class _HGATModule(TensorDictModuleBase):
         states = {g: td.get((g, "state")) for g in self.core.entity_groups}
         for g in self.scaled_groups:
             states[g] = (states[g] - getattr(self, f"state_loc_{g}")) / getattr(self, f"state_scale_{g}")
-        obs_masks = {g: td.get((a, "obs_mask", g)) for g in self.core.obs_groups}
-        comm_mask = td.get((a, "comm_mask", a)) if self.core.comm is not None else None
+        masks = self._masks(td)
+        obs_masks = {g: masks[(a, "obs_mask", g)] for g in self.core.obs_groups}
+        comm_mask = masks[(a, "comm_mask", a)] if self.core.comm is not None else None
         h = None
         if self.gru:
             h = td.get((a, self.hidden_key), None)
@@ -193,6 +216,25 @@ class _HGATModule(TensorDictModuleBase):
             if h is not None and is_init is not None:
                 h = h.masked_fill(is_init.unsqueeze(-1), 0.0)
         return states, obs_masks, comm_mask, h
+
+    def _masks(self, td: TensorDictBase) -> dict:
+        """``{mask key: bool [*, n_a, n_g]}`` (dense attention) or ``{mask key: Edges}`` over the flattened batch
+        (sparse), read from ``td`` or rebuilt from its states by the env's neighbour rule."""
+        if self.neighbours is None:
+            masks = {k: td.get(k) for k in self.mask_keys}
+            if self.sparse:
+                masks = {k: mask_to_edges(m.reshape(-1, *m.shape[-2:])) for k, m in masks.items()}
+            return masks
+        worlds = td.get((self.group, "state")).shape[:-2]  # the leading dims: one world each
+        tensors = {k: td.get(k).reshape(-1, *td.get(k).shape[len(worlds):]) for k in self.neighbours.in_keys}
+        edges = self.neighbours(tensors)
+        if self.sparse:
+            return {k: edges[k] for k in self.mask_keys}
+        masks = {}
+        for k in self.mask_keys:  # dense attention on rebuilt masks (small worlds)
+            n_a, n_g = tensors[(k[0], "state")].shape[-2], tensors[(k[2], "state")].shape[-2]
+            masks[k] = edges_to_mask(edges[k], worlds.numel(), n_a, n_g).reshape(*worlds, n_a, n_g)
+        return masks
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         with self._autocast():

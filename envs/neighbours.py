@@ -1,0 +1,85 @@
+"""Neighbour lists from positions, without an N × M matrix: a cell list in plain torch (docs/contract.md §3's rule).
+
+An edge list is a :class:`Edges` ``(world, recv, send)`` of int64 ``[E]`` tensors: receiver ``recv`` of world
+``world`` is within range of sender ``send`` (indices inside their groups). :func:`radius_edges` finds them from
+positions; :func:`edges_to_mask` and :func:`mask_to_edges` convert to and from the dense boolean masks.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+
+_OFFSETS = torch.tensor([(dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1)])
+
+
+class Edges(NamedTuple):
+    """``(world, recv, send)`` int64 ``[E]`` each, sorted by world then receiver."""
+
+    world: torch.Tensor
+    recv: torch.Tensor
+    send: torch.Tensor
+
+    def __len__(self) -> int:  # the number of edges, not of fields
+        return self.world.numel()
+
+    def flat(self, n_recv: int, n_send: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Receiver and sender indices in the batch-flattened ``[B·n_recv]`` / ``[B·n_send]`` rows."""
+        return self.world * n_recv + self.recv, self.world * n_send + self.send
+
+    def keep(self, selected: torch.Tensor) -> Edges:
+        """The edges where bool ``selected [E]`` is True."""
+        return Edges(self.world[selected], self.recv[selected], self.send[selected])
+
+
+def radius_edges(recv_pos: torch.Tensor, send_pos: torch.Tensor, radius: float) -> Edges:
+    """Every pair with ``|recv_i - send_j| < radius`` (strict, as the envs' masks) in each world.
+
+    recv_pos ``[B, n, 2]``, send_pos ``[B, m, 2]`` (any real coordinates). Senders are binned into square cells of
+    side ``radius``; a receiver is compared only with the senders of the 3 × 3 cells around its own, so the work is
+    O(n + m + candidates) with no ``[B, n, m]`` temporary. Distances use the envs' rule
+    (:func:`~torchrl_hgat.envs.squared_distance`: ``dx² + dy²`` in the positions' dtype), so the edges are exactly
+    the True entries of the dense mask.
+    """
+    B, n, m = recv_pos.shape[0], recv_pos.shape[-2], send_pos.shape[-2]
+    device = recv_pos.device
+    if n == 0 or m == 0 or B == 0:
+        empty = torch.zeros(0, dtype=torch.long, device=device)
+        return Edges(empty, empty, empty)
+    lo = torch.minimum(recv_pos.reshape(-1, 2).amin(0), send_pos.reshape(-1, 2).amin(0))
+    cell_r = ((recv_pos - lo) / radius).floor().long() + 1  # cells 1..G-2, so the 3 × 3 block stays inside
+    cell_s = ((send_pos - lo) / radius).floor().long() + 1
+    side = int(torch.maximum(cell_r.amax(), cell_s.amax())) + 2
+    worlds = torch.arange(B, device=device)
+    key_s = (worlds.view(B, 1) * side + cell_s[..., 0]) * side + cell_s[..., 1]  # [B, m]
+    sorted_keys, order = key_s.reshape(-1).sort()
+    offsets = _OFFSETS.to(device)
+    neighbour_cells = cell_r.unsqueeze(-2) + offsets  # [B, n, 9, 2]
+    key_r = (worlds.view(B, 1, 1) * side + neighbour_cells[..., 0]) * side + neighbour_cells[..., 1]
+    start = torch.searchsorted(sorted_keys, key_r.reshape(-1))
+    count = torch.searchsorted(sorted_keys, key_r.reshape(-1), right=True) - start  # [B·n·9]
+    total = int(count.sum())
+    pair_cell = torch.repeat_interleave(torch.arange(count.numel(), device=device), count, output_size=total)
+    first = torch.cumsum(count, 0) - count
+    slot = start[pair_cell] + torch.arange(total, device=device) - first[pair_cell]
+    flat_send = order[slot]  # in [0, B·m)
+    flat_recv = pair_cell // 9  # in [0, B·n)
+    world = flat_recv // n
+    recv, send = flat_recv % n, flat_send % m
+    a, b = recv_pos[world, recv], send_pos[world, send]
+    dx, dy = a[:, 0] - b[:, 0], a[:, 1] - b[:, 1]
+    edges = Edges(world, recv, send).keep(dx * dx + dy * dy < radius * radius)
+    return edges
+
+
+def mask_to_edges(mask: torch.Tensor) -> Edges:
+    """The True entries of a bool mask ``[B, n, m]`` as edges (sorted by world, receiver, sender)."""
+    world, recv, send = mask.nonzero(as_tuple=True)
+    return Edges(world, recv, send)
+
+
+def edges_to_mask(edges: Edges, batch: int, n: int, m: int) -> torch.Tensor:
+    """The dense bool mask ``[batch, n, m]`` of ``edges``."""
+    mask = torch.zeros(batch, n, m, dtype=torch.bool, device=edges.world.device)
+    mask[edges.world, edges.recv, edges.send] = True
+    return mask
