@@ -107,6 +107,10 @@ class VmasEntityEnv(VmasEnv):
         for landmark in world.landmarks:
             self._statics.setdefault(_group_name(landmark.name), []).append(landmark)
         sizes = {g: len(v) for g, v in (*self._agents.items(), *self._statics.items())}
+        if self.scenario_name == "simple_tag":  # [P, Q] distance of an adversary-agent collision (VMAS's rule)
+            radius = {a: torch.tensor([e.shape.radius for e in self._agents[a]], device=self.device)
+                      for a in ("adversary", "agent")}
+            self._catch_radius = radius["adversary"].unsqueeze(-1) + radius["agent"]
         obs = self.full_observation_spec_unbatched.clone()
         act = self.full_action_spec_unbatched.clone()
         for a, n in ((a, sizes[a]) for a in self._agents):
@@ -168,11 +172,8 @@ class VmasEntityEnv(VmasEnv):
         scenario = self._env.scenario
         if self.scenario_name == "discovery":
             return scenario.covered_targets.sum(-1).float()
-        adversary, agent = self._agents["adversary"], self._agents["agent"]
-        radius = (torch.tensor([a.shape.radius for a in adversary], device=self.device).unsqueeze(-1)
-                  + torch.tensor([a.shape.radius for a in agent], device=self.device))  # [P, Q]
-        dist2 = C.squared_distance(self._positions(adversary), self._positions(agent))
-        return (dist2 < radius.square()).sum((-1, -2)).float()
+        dist2 = C.squared_distance(self._positions(self._agents["adversary"]), self._positions(self._agents["agent"]))
+        return (dist2 < self._catch_radius.square()).sum((-1, -2)).float()
 
     def _positions(self, entities) -> torch.Tensor:
         return torch.stack([e.state.pos for e in entities], dim=1)

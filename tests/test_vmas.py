@@ -40,7 +40,7 @@ def world_positions(env):
 def test_specs_keys_and_shapes(scenario, kwargs, groups, sizes):
     env = VmasEntityEnv(scenario, num_envs=5, seed=0, max_steps=6, **kwargs)
     check_env_specs(env)
-    assert list(env.group_map) == list(groups)
+    assert list(env.group_map) == list(groups) and env.entity_groups == list(sizes)
     assert {a: len(v) for a, v in env.group_map.items()} == {a: sizes[a] for a in groups}
     td = env.rollout(8, break_when_any_done=False)  # crosses a truncation and VMAS's reset
     nxt = td["next"]
