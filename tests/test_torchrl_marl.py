@@ -1,6 +1,7 @@
 """TorchRL's multi-agent baselines (algo=mappo|ippo|iql|qmix): they build, act and learn on UAV recon,
 predator–prey and VMAS through the loop; GAE, QMIX's mixing and loss, and IQL's per-agent targets equal hand
-computations on hand-set batches; the CLI trains one; a checkpoint refuses another N with the reason."""
+computations on hand-set batches; the CLI trains one; a checkpoint refuses another N with the reason; MAPPO
+learns on a tiny world."""
 import json
 import math
 import subprocess
@@ -14,6 +15,8 @@ from torchrl_hgat.algorithms import get_algorithm
 from torchrl_hgat.checkpoint import load_checkpoint, load_networks
 from torchrl_hgat.cli import main as cli_main
 from torchrl_hgat.config import parse_overrides
+from torchrl_hgat.evaluation import evaluate
+from torchrl_hgat.heuristics import RandomPolicy
 from torchrl_hgat.train import train
 from torchrl_hgat.transforms import padded_size
 
@@ -73,8 +76,9 @@ def test_trains_acts_and_refuses_another_n(tmp_path, capsys, algo, env):
         for policy in (algorithm.policy(nets, 0.3), algorithm.collection_policy(nets, algorithm.epsilon_at(0))):
             td = policy(menv.reset())
             for g in groups:
-                n_agents, n_actions = menv.full_action_spec[(g, "action")].shape[-1], menv.full_action_spec[(g, "action")].space.n
-                assert td[g, "action"].shape == (4, n_agents) and 0 <= td[g, "action"].min() <= td[g, "action"].max() < n_actions
+                spec = menv.full_action_spec[(g, "action")]
+                assert td[g, "action"].shape == (4, spec.shape[-1])
+                assert 0 <= td[g, "action"].min() <= td[g, "action"].max() < spec.space.n
                 assert (g, obs) in td.keys(True)
     # the checkpoint at another N: a clear refusal, unless the inputs do not depend on N
     other, transfers = OTHER_N[env]
@@ -175,7 +179,8 @@ def test_qmix_mixes_and_learns_with_a_hand_set_mixer():
     batch = TensorDict({"uav": {"padded_obs": torch.randn(2, 2, d), "action": torch.tensor([[0, 3], [1, 1]])},
                         "next": {"uav": {"padded_obs": torch.randn(2, 2, d),
                                          "reward": torch.tensor([[[1.0], [3.0]], [[2.0], [2.0]]])},
-                                 "done": torch.tensor([[False], [True]]), "terminated": torch.tensor([[False], [True]])}},
+                                 "done": torch.tensor([[False], [True]]),
+                                 "terminated": torch.tensor([[False], [True]])}},
                        [2])
     for team_reward, rewards in (("mean", (2.0, 2.0)), ("sum", (4.0, 4.0))):
         algo.config.team_reward = team_reward
@@ -195,7 +200,8 @@ def test_iql_targets_end_where_a_prey_dies_and_skip_the_dead():
     d = padded_size(env, "prey")
     batch = TensorDict({"prey": {"padded_obs": torch.randn(1, 3, d), "action": torch.tensor([[1, 2, 0]]),
                                  "alive": torch.tensor([[True, True, False]])},
-                        "next": {"prey": {"padded_obs": torch.randn(1, 3, d), "alive": torch.tensor([[True, False, False]]),
+                        "next": {"prey": {"padded_obs": torch.randn(1, 3, d),
+                                          "alive": torch.tensor([[True, False, False]]),
                                           "reward": torch.tensor([[[0.5], [-10.0], [0.0]]])},
                                  "done": torch.tensor([[False]]), "terminated": torch.tensor([[False]])}}, [1])
     out = loss(algo.process_batch(batch, ["prey"]))
@@ -209,3 +215,16 @@ def test_the_cli_trains_mappo(tmp_path):
     assert run.returncode == 0, run.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["config"]["algo"]["name"] == "mappo" and summary["counters"]["updates"] == 3
+
+
+def test_mappo_beats_the_uniform_policy_on_a_tiny_world(tmp_path):
+    """9,600 frames at 3 UAVs, 10 updates of 64 per 160-frame batch (4 epochs): about twice uniform's coverage."""
+    cfg = parse_overrides(TINY + ENVS["uav_recon"] + ["algo=mappo", "training.total_frames=9600",
+                                                      "training.updates_per_batch=10", f"training.out_dir={tmp_path}"])
+    algo = get_algorithm(cfg)
+    nets = load_networks(load_checkpoint(train(cfg)["checkpoint"]), cfg.env.make(num_envs=1))
+    learned = evaluate(lambda n, c: algo.make_env(nets, num_envs=n, seed=100 + c), lambda env: algo.policy(nets, 0.0),
+                       episodes=64)
+    uniform = evaluate(lambda n, c: cfg.env.make(num_envs=n, seed=100 + c),
+                       lambda env: RandomPolicy("uav", generator=torch.Generator().manual_seed(0)), episodes=64)
+    assert learned["coverage"]["mean"] > 1.5 * uniform["coverage"]["mean"]

@@ -3,8 +3,10 @@ observation they read, their parameter-shared ``MultiAgentMLP`` and per-agent do
 
 The flat observation of group ``a`` is ``(a, "observation")`` ``[*, n_a, D]`` where the env has one (VMAS
 tasks), else the padded vector ``(a, "padded_obs")`` of :class:`~torchrl_hgat.transforms.PaddedObservation`
-(UAV recon, predator–prey). Either way ``D`` and the networks' input sizes are those of the env they were
-built on: a checkpoint runs only at the sizes it was trained at (``load_networks`` says so at another N).
+(UAV recon, predator–prey). The networks are built for the env's N and ``D``: the padded vector grows with
+the numbers of agents and entities, and so do a centralised critic's and QMIX's mixer's inputs, so such a
+checkpoint runs only at the sizes it was trained at (``load_networks`` refuses another N with that reason); a
+decentralised network (``ippo``, ``iql``) on a VMAS observation of fixed size runs at any N.
 """
 from __future__ import annotations
 
@@ -36,7 +38,8 @@ def flat_obs_transforms(env, groups, normalize_states: bool) -> list:
     return [PaddedObservation.from_env(env, padded, normalize_states)] if padded else []
 
 
-def agent_mlp(n_inputs: int, n_outputs: int, n_agents: int, centralized: bool, hidden: int, depth: int) -> MultiAgentMLP:
+def agent_mlp(n_inputs: int, n_outputs: int, n_agents: int, centralized: bool, hidden: int,
+              depth: int) -> MultiAgentMLP:
     """``[*, n_agents, n_inputs] -> [*, n_agents, n_outputs]``: TorchRL's ``MultiAgentMLP`` with shared parameters,
     ``depth`` hidden layers of ``hidden`` Tanh units (TorchRL's sota multiagent recipes); ``centralized`` reads
     every agent's input."""

@@ -16,8 +16,9 @@ from .registry import register
 
 @dataclass
 class IPPOConfig(PPOConfig):
-    """IPPO: shared MLP actor and critic on each agent's own observation, clipped PPO + GAE (TorchRL sota
-    mappo_ippo recipe with centralised_critic=False; schedule from training.*)."""
+    """IPPO: shared MLP actor and critic on each agent's own observation, clipped PPO + GAE.
+
+    TorchRL's sota mappo_ippo recipe with centralised_critic=False; the schedule comes from training.*."""
 
     name: str = option("ippo", "algorithm name (set with algo=NAME)")
 

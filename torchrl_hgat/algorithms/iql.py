@@ -20,8 +20,10 @@ from .registry import register
 
 @dataclass
 class IQLConfig:
-    """IQL: shared MLP Q-network on each agent's own observation, TorchRL's DQNLoss, epsilon-greedy (TorchRL
-    sota multiagent iql recipe; target and epsilon protocol of HGAT-VB/DQN; schedule from training.*)."""
+    """IQL: shared MLP Q-network on each agent's own observation, TorchRL's DQNLoss, epsilon-greedy.
+
+    TorchRL's sota multiagent iql recipe, with the target and epsilon protocol of HGAT-VB/DQN; the schedule
+    (recipe: lr 5e-5, 45 epochs of 4,096-transition minibatches per 60,000 frames) comes from training.*."""
 
     name: str = option("iql", "algorithm name (set with algo=NAME)")
     gamma: float = option(0.95, "discount factor (the paper's, as every method here; sota recipe: 0.9)")

@@ -16,8 +16,9 @@ from .registry import register
 
 @dataclass
 class MAPPOConfig(PPOConfig):
-    """MAPPO: shared MLP actor, centralised MLP critic over the group's observations, clipped PPO + GAE
-    (TorchRL sota mappo_ippo recipe; schedule from training.*)."""
+    """MAPPO: shared MLP actor, centralised MLP critic over the group's observations, clipped PPO + GAE.
+
+    TorchRL's sota mappo_ippo recipe; the schedule comes from training.* (PPOConfig)."""
 
     name: str = option("mappo", "algorithm name (set with algo=NAME)")
 

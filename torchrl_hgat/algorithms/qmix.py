@@ -29,8 +29,10 @@ from .registry import register
 
 @dataclass
 class QMIXConfig(IQLConfig):
-    """QMIX: shared MLP Q-network, QMixer over the group's agents on a global state, TorchRL's QMixerLoss on
-    the team reward, epsilon-greedy (TorchRL sota multiagent qmix_vdn recipe; schedule from training.*)."""
+    """QMIX: shared MLP Q-network, QMixer on a global state, QMixerLoss on the team reward, epsilon-greedy.
+
+    TorchRL's sota multiagent qmix_vdn recipe, with IQL's target and epsilon protocol; the schedule comes
+    from training.*."""
 
     name: str = option("qmix", "algorithm name (set with algo=NAME)")
     mixing_embed_dim: int = option(32, "width of the mixing network", min=1)
@@ -73,7 +75,8 @@ class TeamQMixerLoss(QMixerLoss):
     def forward(self, tensordict):
         td = tensordict.clone(False)
         reward = td.get(("next", self.group, "reward"))  # [*, n_a, 1]
-        td.set(("next", *team_key(self.group, "reward")), reward.mean(-2) if self.team_reward == "mean" else reward.sum(-2))
+        team = reward.mean(-2) if self.team_reward == "mean" else reward.sum(-2)
+        td.set(("next", *team_key(self.group, "reward")), team)
         return TensorDict(loss_qvalue=super().forward(td)["loss"])
 
 
