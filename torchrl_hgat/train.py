@@ -126,8 +126,8 @@ def make_collector(cfg: Config, env_fn, policy, total_frames: int, seed: int):
         quiet = dict(include_dashboard=False, logging_level=logging.ERROR, log_to_driver=False)
         if c.ray_address:
             ray.init(address=c.ray_address, **quiet)
-        else:
-            ray.init(num_cpus=c.num_workers * c.worker_threads, **quiet)
+        else:  # a new instance, never one found on the machine
+            ray.init(address="local", num_cpus=c.num_workers * c.worker_threads, **quiet)
     try:
         envs = [functools.partial(_worker_env, env_fn, cfg.env.num_envs // c.num_workers, seed + (i << 20),
                                   c.worker_threads) for i in range(c.num_workers)]
