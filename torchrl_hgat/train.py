@@ -79,7 +79,7 @@ def check_schedule(cfg: Config) -> None:
         if cfg.env.num_envs % c.num_workers:
             raise ConfigError(f"env.num_envs ({cfg.env.num_envs}) must be a multiple of collector.num_workers "
                               f"({c.num_workers}): each Ray worker simulates env.num_envs / num_workers worlds")
-        if t.device != "cpu":
+        if torch.device(t.device).type != "cpu":
             raise ConfigError(f"collector.backend=ray collects on CPU workers: training.device must be cpu, "
                               f"got {t.device!r}")
         import_ray()
@@ -111,7 +111,7 @@ def make_collector(cfg: Config, env_fn, policy, total_frames: int, seed: int):
     one (worker ``i``'s worlds in the ``i``-th block of rows). Before every batch the workers receive the
     driver's policy weights, buffers included: the epsilon that the loop sets (``set_epsilon``) goes with them.
     The shutdown function also ends the Ray instance (or the connection to ``collector.ray_address``) when this
-    call started it.
+    call started it; a Ray already initialised in this process is used as it is.
     """
     t, c = cfg.training, cfg.collector
     if c.backend == "local":
