@@ -55,9 +55,14 @@ def radius_edges(recv_pos: torch.Tensor, send_pos: torch.Tensor, radius: float) 
     sorted_keys, order = key_s.reshape(-1).sort()
     offsets = _OFFSETS.to(device)
     neighbour_cells = cell_r.unsqueeze(-2) + offsets  # [B, n, 9, 2]
-    key_r = (worlds.view(B, 1, 1) * side + neighbour_cells[..., 0]) * side + neighbour_cells[..., 1]
-    start = torch.searchsorted(sorted_keys, key_r.reshape(-1))
-    count = torch.searchsorted(sorted_keys, key_r.reshape(-1), right=True) - start  # [B·n·9]
+    key_r = ((worlds.view(B, 1, 1) * side + neighbour_cells[..., 0]) * side + neighbour_cells[..., 1]).reshape(-1)
+    n_cells = B * side * side
+    if n_cells <= 16 * B * (n + m):  # a table of every cell's first sender and count
+        per_cell = torch.bincount(sorted_keys, minlength=n_cells)
+        start, count = (torch.cumsum(per_cell, 0) - per_cell)[key_r], per_cell[key_r]  # [B·n·9]
+    else:  # cells far outnumber the entities (a small radius in a wide world): binary search instead
+        start = torch.searchsorted(sorted_keys, key_r)
+        count = torch.searchsorted(sorted_keys, key_r, right=True) - start
     total = int(count.sum())
     pair_cell = torch.repeat_interleave(torch.arange(count.numel(), device=device), count, output_size=total)
     first = torch.cumsum(count, 0) - count

@@ -180,3 +180,13 @@ def test_training_on_a_world_without_masks_gives_the_losses_of_stored_masks(algo
     assert losses["none"].keys() == losses["dense"].keys()
     for k in losses["dense"]:
         torch.testing.assert_close(losses["none"][k], losses["dense"][k], atol=1e-5, rtol=1e-5, msg=k)
+
+
+def test_radius_edges_in_a_wide_world_with_a_small_radius():
+    """Far more cells than entities (the binary-search branch): still exactly the dense mask."""
+    gen = torch.Generator().manual_seed(7)
+    a = torch.rand(2, 40, 2, generator=gen) * 1000.0
+    b = torch.cat([a + torch.rand(2, 40, 2, generator=gen) * 2.0, torch.rand(2, 25, 2, generator=gen) * 1000.0], 1)
+    edges = radius_edges(a, b, 2.0)
+    assert len(edges) >= 40
+    assert torch.equal(edges_to_mask(edges, 2, 40, 65), squared_distance(a, b) < 4.0)

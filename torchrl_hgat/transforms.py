@@ -60,6 +60,10 @@ class PaddedObservation(Transform):
         """For ``groups`` (all of ``env.group_map`` when None), read from the specs of ``env``."""
         spec = env.full_observation_spec
         groups = list(env.group_map) if groups is None else list(groups)
+        for a in groups:
+            if (a, "obs_mask") not in spec.keys(True):
+                raise ValueError(f"the padded vector reads the env's masks, and the env emits none for group {a!r}: "
+                                 "run it with env.masks=dense (its size grows as N·(N + n) per agent)")
         return cls(groups, {a: list(spec[(a, "obs_mask")].keys()) for a in groups},
                    env.state_scale() if normalize_states else None)
 

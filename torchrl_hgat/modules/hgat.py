@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
@@ -67,6 +68,24 @@ def edge_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, recv: torc
     weight = weight / weight.new_zeros(R, h).index_add(0, recv, weight)[recv]
     out = (weight.unsqueeze(-1) * v[send].float()).to(v.dtype)
     return v.new_zeros(R, h, v.shape[-1]).index_add(0, recv, out)
+
+
+class FlatEdges(NamedTuple):
+    """Edges as indices into the batch-flattened receivers ``recv [E]`` and a flat list of senders ``send [E]``."""
+
+    recv: torch.Tensor
+    send: torch.Tensor
+
+
+def observed_senders(senders: torch.Tensor, edges: Edges, n_recv: int) -> tuple[torch.Tensor, FlatEdges]:
+    """The sparse counterpart of :func:`observed_only`: keep only the senders some edge reaches.
+
+    senders ``[B, n_l, D]``, ``edges`` over them -> ``[S, D]`` (S distinct senders of all worlds) and the edges
+    re-indexed to that list (receivers flattened with ``n_recv`` per world).
+    """
+    recv, send = edges.flat(n_recv, senders.shape[-2])
+    kept, send = torch.unique(send, return_inverse=True)
+    return senders.reshape(-1, senders.shape[-1])[kept], FlatEdges(recv, send)
 
 
 def observed_only(senders: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -134,13 +153,14 @@ class HGATLayer(nn.Module):
         self,
         query: torch.Tensor,
         senders: Mapping[str, torch.Tensor],
-        masks: Mapping[str, torch.Tensor | Edges],
+        masks: Mapping[str, torch.Tensor | Edges | FlatEdges],
         return_weights: bool = False,
     ):
         """query ``[B, n_a, Dq]``, senders ``{l: [B, n_l, D_l]}``, masks ``{l: bool [B, n_a, n_l] | Edges}``.
 
         A mask given as :class:`~torchrl_hgat.envs.neighbours.Edges` (the True entries as ``(world, recv, send)``)
-        runs :func:`edge_attention` instead of the dense kernel: same result, no ``[B, n_a, n_l]`` tensor.
+        runs :func:`edge_attention` instead of the dense kernel: same result, no ``[B, n_a, n_l]`` tensor; given as
+        :class:`FlatEdges`, its senders are a flat ``[S, D_l]`` list (:func:`observed_senders`).
         Returns ``[B, n_a, H]``, and with ``return_weights`` also ``{l: [B, h, n_a, n_l]}``
         (computed with the hand-written attention; dense masks only).
         """
@@ -149,11 +169,11 @@ class HGATLayer(nn.Module):
         for g, q in zip(self.groups, queries):
             mask = masks[g]
             k, v = self.key_value[g](senders[g]).chunk(2, dim=-1)
-            if isinstance(mask, Edges):
+            if isinstance(mask, (Edges, FlatEdges)):
                 if return_weights:
                     raise ValueError("attention weights need dense masks (model.attention=dense)")
-                batch, n_a, n_l = q.shape[:-2], q.shape[-2], k.shape[-2]
-                recv, send = mask.flat(n_a, n_l)
+                batch, n_a = q.shape[:-2], q.shape[-2]
+                recv, send = mask.flat(n_a, k.shape[-2]) if isinstance(mask, Edges) else mask
                 split = (self.heads, -1)
                 o = edge_attention(q.reshape(-1, *q.shape[-1:]).unflatten(-1, split),
                                    k.reshape(-1, k.shape[-1]).unflatten(-1, split),

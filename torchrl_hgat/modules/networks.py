@@ -22,7 +22,8 @@ from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
 from ..envs.neighbours import Edges, edges_to_mask, mask_to_edges
-from .hgat import ATTN_IMPLS, CommunicationHGAT, GroupEncoders, ObservationHGAT, RecurrentUnit, observed_only
+from .hgat import (ATTN_IMPLS, CommunicationHGAT, GroupEncoders, ObservationHGAT, RecurrentUnit, observed_only,
+                   observed_senders)
 
 DTYPES = {"fp32": None, "bf16": torch.bfloat16}
 ATTENTIONS = ("auto", "dense", "sparse")
@@ -75,8 +76,13 @@ class HGATCore(nn.Module):
     def forward(self, states, obs_masks, comm_mask, h=None, return_attention: bool = False):
         if not return_attention:  # skip the entities of other groups that nobody observes
             states, obs_masks = dict(states), dict(obs_masks)
+            n_a = states[self.group].shape[-2]
             for g in self.obs_groups:
-                if g != self.group and not isinstance(obs_masks[g], Edges):
+                if g == self.group:
+                    continue
+                if isinstance(obs_masks[g], Edges):
+                    states[g], obs_masks[g] = observed_senders(states[g], obs_masks[g], n_a)
+                else:
                     states[g], obs_masks[g] = observed_only(states[g], obs_masks[g])
         emb = self.encoders(states)
         attention = {}
