@@ -37,7 +37,7 @@ def epsilons(policy) -> list[float]:
 
 
 @needs_ray
-@pytest.mark.timeout(90)
+@pytest.mark.timeout(300)  # a hang guard: Ray starts in ~15 s idle, several times that on a loaded machine
 def test_two_workers_fill_the_buffer_and_act_with_the_latest_weights(tmp_path, monkeypatch):
     import ray
 
@@ -99,7 +99,7 @@ def test_two_workers_fill_the_buffer_and_act_with_the_latest_weights(tmp_path, m
 
 
 @needs_ray
-@pytest.mark.timeout(90)
+@pytest.mark.timeout(300)  # a hang guard: Ray starts in ~15 s idle, several times that on a loaded machine
 def test_sigterm_stops_with_a_checkpoint_and_shuts_ray_down_then_resumes_locally(tmp_path, monkeypatch):
     import ray
 

@@ -19,9 +19,11 @@ Collection runs in this process (``collector.backend=local``) or on Ray workers 
 from __future__ import annotations
 
 import dataclasses
+import datetime
 import functools
 import json
 import logging
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -86,7 +88,13 @@ def check_schedule(cfg: Config) -> None:
 
 
 def import_ray():
-    """The ``ray`` module, or a :class:`ConfigError` saying how to install it."""
+    """The ``ray`` module, or a :class:`ConfigError` saying how to install it.
+
+    Ray's auto-connect is turned off (``RAY_ENABLE_AUTO_CONNECT=0``, read when ray is first imported): this
+    package starts Ray explicitly, and a collector collected after ``ray.shutdown()`` would otherwise start or
+    wait for an instance from its ``__del__``.
+    """
+    os.environ.setdefault("RAY_ENABLE_AUTO_CONNECT", "0")
     try:
         import ray
     except ImportError:
@@ -128,6 +136,11 @@ def make_collector(cfg: Config, env_fn, policy, total_frames: int, seed: int):
             ray.init(address=c.ray_address, **quiet)
         else:  # a new instance, never one found on the machine
             ray.init(address="local", num_cpus=c.num_workers * c.worker_threads, **quiet)
+    # TorchRL's Ray weight sync waits 60 s for the workers to join its gloo group; starting a worker (importing
+    # torch, building the env) takes longer than that on a loaded machine
+    from torchrl.weight_update import _ray as ray_weight_sync
+
+    ray_weight_sync._DIST_TIMEOUT = max(ray_weight_sync._DIST_TIMEOUT, datetime.timedelta(minutes=10))
     try:
         envs = [functools.partial(_worker_env, env_fn, cfg.env.num_envs // c.num_workers, seed + (i << 20),
                                   c.worker_threads) for i in range(c.num_workers)]
