@@ -22,8 +22,8 @@ UAV recon: ``self`` [4], ``uav`` [N, 4], ``poi`` [n, 2], ``obs_mask_uav`` [N], `
 ``obs_mask_predator`` [P], ``obs_mask_prey`` [Q], and ``comm_mask_predator`` [P] or ``comm_mask_prey`` [Q].
 States are ``(x, y, vx, vy)`` (PoIs ``(x, y)``) in world units: positions bounded by ``[0, area_size]``,
 velocities unbounded. Masks are Box ``bool`` (MultiBinary would reach TorchRL as int8). The mask rows are
-those the native env emits: UAV recon under ``masks="none"`` emits none, and then the observation holds the
-states only. The agents' observations of one step share their state arrays (no per-agent copy).
+those the native env emits: ``UAVReconParallelEnv`` asks for ``masks="dense"`` unless given ``masks="none"``,
+under which the observation holds the states only. The agents' observations of one step share their state arrays (no per-agent copy).
 
 Actions: ``Discrete(5)`` per agent (docs/contract.md §1); every agent of ``agents`` must act.
 Rewards: the native per-agent reward as a float. The episode ends for every agent at once: all
@@ -176,10 +176,17 @@ class _NativeParallelEnv(ParallelEnv):
 
 
 class UAVReconParallelEnv(_NativeParallelEnv):
-    """UAV recon as a PettingZoo ``ParallelEnv`` over one world; keyword arguments are :class:`UAVReconEnv`'s."""
+    """UAV recon as a PettingZoo ``ParallelEnv`` over one world; keyword arguments are :class:`UAVReconEnv`'s.
+
+    ``masks`` defaults to ``"dense"`` here (the native default ``"auto"`` drops the mask rows above a few hundred
+    UAVs); pass ``masks="none"`` for observations of the states only.
+    """
 
     native_cls = UAVReconEnv
     metadata = {"name": "uav_recon_v0", "render_modes": ["rgb_array"], "is_parallelizable": True}
+
+    def __init__(self, render_mode: str | None = None, masks: str = "dense", **env_kwargs):
+        super().__init__(render_mode, masks=masks, **env_kwargs)
 
 
 class PredatorPreyParallelEnv(_NativeParallelEnv):
