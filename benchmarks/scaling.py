@@ -14,7 +14,8 @@ For N in --sizes at the paper's density (area 200·sqrt(N/20), 6 PoIs per UAV, a
 segment-softmax attention (env.masks=none). Dense is skipped where its masks alone would pass --dense-max-gb.
 
 Then the quality of transfer at scale: coverage (eps = 0.3 and 0) of an N = 20 HGAT-VB checkpoint at larger N,
-next to random and the greedy heuristic (greedy needs O(N²·n) memory: skipped above N = 300).
+next to random and the greedy heuristic (greedy needs O(N²·n) memory: skipped above N = 300); fewer episodes at
+larger N (64 at N = 20, one at N = 10,000, where an episode is a million agent-decisions).
 
 ``python benchmarks/scaling.py [--sizes 20 100 300 1000 3000 10000] [--threads 1] [--checkpoint PT]
 [--out benchmarks/results/scaling]`` writes OUT.json and OUT.png.
@@ -24,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import platform
 import statistics
 import subprocess
@@ -111,7 +113,7 @@ def quality(checkpoint: str, sizes, episodes_at_20: int, threads: int) -> list[d
     """Coverage of ``checkpoint`` (trained at N = 20), random and greedy at each size (CLI evaluate, seeded)."""
     rows = []
     for n_uavs in sizes:
-        episodes = max(2, episodes_at_20 * 20 // n_uavs)
+        episodes = max(1, min(episodes_at_20, episodes_at_20 * 40 // n_uavs))  # 64, 25, 8, 2, 1 at 20 .. 10000
         runs = [("hgat_vb (trained at 20)", ["--checkpoint", checkpoint], "0.3"),
                 ("hgat_vb (trained at 20)", ["--checkpoint", checkpoint], "0"), ("random", ["--baseline", "random"], "0")]
         if n_uavs <= 300:
@@ -161,7 +163,7 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=10, help="timed acting steps per cell")
     p.add_argument("--dense-max-gb", type=float, default=1.0)
     p.add_argument("--checkpoint", default="benchmarks/results/checkpoints/hgat_vb_uav_n20.pt")
-    p.add_argument("--quality-sizes", type=int, nargs="*", default=[20, 100, 300, 1000])
+    p.add_argument("--quality-sizes", type=int, nargs="*", default=[20, 100, 300, 1000, 10000])
     p.add_argument("--quality-episodes", type=int, default=64, help="episodes at N = 20 (fewer at larger N)")
     p.add_argument("--out", default="benchmarks/results/scaling")
     p.add_argument("--cell", nargs=2, metavar=("N", "PATH"), help=argparse.SUPPRESS)
@@ -172,6 +174,7 @@ def main() -> None:
 
     from torchrl_hgat.bookkeeping import versions
 
+    load_start = os.getloadavg()
     cells = []
     for n_uavs in args.sizes:
         for path in ("dense", "sparse"):
@@ -187,13 +190,25 @@ def main() -> None:
             print(f"N={n_uavs:>5} {path:<6} decision {r['decision_us_per_agent']:8.1f} µs/agent  update "
                   f"{r['update_us_per_agent_sample']:8.1f} µs/agent-sample  peak {r['peak_rss_mb']:7.0f} MB  replay "
                   f"{r['replay_bytes_per_transition'] / 1e3:9.1f} kB/transition", flush=True)
-    base = {c["path"]: c for c in cells if c["n_uavs"] == min(args.sizes) and "skipped" not in c}
+    # the baseline: what env.masks=auto / model.attention=auto run at the smallest N (dense up to 2^18 pairs)
+    smallest = min(args.sizes)
+    auto = "dense" if smallest * 7 * smallest <= 2 ** 18 else "sparse"
+    base = next(c for c in cells if c["n_uavs"] == smallest and c["path"] == auto)
     for c in cells:
-        if "skipped" not in c and c["path"] in base:
+        if "skipped" not in c:
             for key in ("decision_us_per_agent", "update_us_per_agent_sample"):
-                c[key.replace("_us_", "_ratio_to_smallest_")] = c[key] / base[c["path"]][key]
+                c[key.replace("_us_", "_ratio_to_auto_at_smallest_")] = c[key] / base[key]
+    sparse = {c["n_uavs"]: c for c in cells if c["path"] == "sparse" and "skipped" not in c}
+    targets = {f"sparse decision at N={n} / {auto} at N={smallest} <= {limit}":
+               {"ratio": sparse[n]["decision_ratio_to_auto_at_smallest_per_agent"],
+                "met": sparse[n]["decision_ratio_to_auto_at_smallest_per_agent"] <= limit}
+               for n, limit in ((3000, 2.0), (10000, 3.0)) if n in sparse}
+    for name, t in targets.items():
+        print(f"target {name}: {t['ratio']:.2f} ({'met' if t['met'] else 'missed'})")
     result = {"command": "python " + " ".join(sys.argv), "machine": platform.processor() or platform.machine(),
-              "versions": versions(), "hidden": HIDDEN, "cells": cells,
+              "cores": os.cpu_count(), "load_average_at_start_and_end": [load_start[0], os.getloadavg()[0]],
+              "versions": versions(), "hidden": HIDDEN, "baseline": f"{auto} at N={smallest}", "targets": targets,
+              "cells": cells,
               "quality": quality(args.checkpoint, args.quality_sizes, args.quality_episodes, args.threads)
               if args.quality_sizes else []}
     out = Path(args.out)
