@@ -141,19 +141,40 @@ def plot(result: dict, path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter, ScalarFormatter
 
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
-    for key, ax, label in (("decision_us_per_agent", axes[0], "decision (env step + forward), µs per agent"),
-                           ("update_us_per_agent_sample", axes[1], "DQN update, µs per agent-sample"),
-                           ("peak_rss_mb", axes[2], "peak memory, MB")):
+    panels = (("decision_us_per_agent", "decision (env step + forward), µs per agent"),
+              ("update_us_per_agent_sample", "DQN update, µs per agent-sample"),
+              ("peak_rss_mb", "peak memory, MB"), ("replay_bytes_per_transition", "replay bytes per transition"))
+    fig, axes = plt.subplots(1, 5, figsize=(24, 4.4))
+    sizes = sorted({c["n_uavs"] for c in result["cells"]})
+    for (key, label), ax in zip(panels, axes):
         for path_name, style in (("dense", "o--"), ("sparse", "s-")):
             rows = [r for r in result["cells"] if r["path"] == path_name and key in r]
             ax.plot([r["n_uavs"] for r in rows], [r[key] for r in rows], style, label=path_name)
-        ax.set_xscale("log"), ax.set_yscale("log"), ax.set_xlabel("N (UAVs; 6N PoIs, constant density)")
-        ax.set_title(label, fontsize=10), ax.legend(), ax.grid(alpha=0.3)
-    fig.suptitle(f"HGAT-VB hidden {HIDDEN}, fp32, {result['cells'][0]['threads']} thread(s)")
+        ax.set_title(label, fontsize=10)
+    quality = result["quality"]
+    for name, eps, style in (("hgat_vb (trained at 20)", 0.3, "s-"), ("hgat_vb (trained at 20)", 0.0, "s:"),
+                             ("greedy", 0.0, "^--"), ("random", 0.0, "x--")):
+        rows = [q for q in quality if q["policy"] == name and q["epsilon"] == eps]
+        if rows:
+            axes[4].errorbar([q["n_uavs"] for q in rows], [q["coverage_mean"] for q in rows],
+                             [q["coverage_std"] for q in rows], fmt=style, capsize=3, label=f"{name}, eps={eps:g}")
+    axes[4].set_title("coverage at N (constant density)", fontsize=10)
+    for i, ax in enumerate(axes):
+        ax.set_xscale("log")
+        if i < 4:
+            ax.set_yscale("log")
+        ax.set_xticks(sizes)
+        ax.xaxis.set_major_formatter(ScalarFormatter())
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.set_xlabel("N (UAVs; 6N PoIs)")
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    threads = next(c["threads"] for c in result["cells"] if "threads" in c)
+    fig.suptitle(f"HGAT-VB hidden {result['hidden']}, fp32, {threads} thread(s): dense masks vs the sparse path")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
 
 
 def main() -> None:
