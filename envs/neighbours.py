@@ -73,8 +73,7 @@ def radius_edges(recv_pos: torch.Tensor, send_pos: torch.Tensor, radius: float) 
     recv, send = flat_recv % n, flat_send % m
     a, b = recv_pos[world, recv], send_pos[world, send]
     dx, dy = a[:, 0] - b[:, 0], a[:, 1] - b[:, 1]
-    edges = Edges(world, recv, send).keep(dx * dx + dy * dy < radius * radius)
-    return edges
+    return Edges(world, recv, send).keep(dx * dx + dy * dy < radius * radius)
 
 
 def mask_to_edges(mask: torch.Tensor) -> Edges:

@@ -1,7 +1,6 @@
 """The PettingZoo ParallelEnvs (envs/pettingzoo_envs.py): PettingZoo's API test, the native env's exact
 rewards, masks, states and metrics for the same seed and actions (directly and through TorchRL's
 PettingZooWrapper), seeding, rendering and argument errors."""
-import inspect
 import warnings
 
 import numpy as np
@@ -153,8 +152,6 @@ def test_torchrl_wrapper_reproduces_native_env(pz_cls, native_cls, kw):
     check_env_specs(wrapped)  # the Dict observations became a nested Composite that the wrapper fills
 
 
-@pytest.mark.skipif("masks" not in inspect.signature(UAVReconEnv.__init__).parameters,
-                    reason="UAVReconEnv has no masks argument")
 def test_no_masks_mode_gives_states_only():
     env = UAVReconParallelEnv(n_uavs=3, n_pois=5, masks="none", episode_length=4)
     parallel_api_test(env, num_cycles=8)

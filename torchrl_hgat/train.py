@@ -91,7 +91,7 @@ def import_ray():
     """The ``ray`` module, or a :class:`ConfigError` saying how to install it.
 
     Ray's auto-connect is turned off (``RAY_ENABLE_AUTO_CONNECT=0``, read when ray is first imported): this
-    package starts Ray explicitly, and a collector collected after ``ray.shutdown()`` would otherwise start or
+    package starts Ray explicitly, and a collector garbage-collected after ``ray.shutdown()`` would otherwise start or
     wait for an instance from its ``__del__``.
     """
     os.environ.setdefault("RAY_ENABLE_AUTO_CONNECT", "0")
