@@ -555,16 +555,17 @@ def markdown(table: dict, goals: dict, meta: dict, seconds: dict | None = None) 
         metric_cols = list(task.metrics)
         lines += [f"**{task_name}** (N = {n}, group `{task.group}`)", "",
                   "| method | return | " + " | ".join(metric_cols) + f" | return at 2N = {2 * n} | transfer ratio | "
-                  "train s / run |", "|---" * (5 + len(metric_cols)) + "|"]
+                  f"{metric_cols[0]} at 2N | train s / run |", "|---" * (6 + len(metric_cols)) + "|"]
         for method, e in rows.items():
             if e["at_2n"] is not None:
-                t = _fmt(e["at_2n"])
+                t, t_metric = _fmt(e["at_2n"]), _fmt(e["at_2n"], metric_cols[0])
                 a, b = e["at_n"]["return"]["mean"] if e["at_n"] else None, e["at_2n"]["return"]["mean"]
                 ratio = f"{b / a:.2f}" if a and a > 0 else "–"
             else:
                 t, ratio = ("cannot run" if e["cannot_run"] else "–"), "–"
+                t_metric = t
             lines.append(f"| {LABELS[method]} | {_fmt(e['at_n'])} | "
-                         + " | ".join(_fmt(e["at_n"], m) for m in metric_cols) + f" | {t} | {ratio} | "
+                         + " | ".join(_fmt(e["at_n"], m) for m in metric_cols) + f" | {t} | {ratio} | {t_metric} | "
                          + (f"{seconds[(task_name, method)]:.0f}" if (task_name, method) in seconds else "–") + " |")
         blocked = [LABELS[m] for m, e in rows.items() if e["cannot_run"]]
         if blocked:

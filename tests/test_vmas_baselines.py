@@ -60,8 +60,8 @@ def test_table_and_targets_on_hand_set_evaluations():
     meta = {"frames": 640, "seeds": 3, "episodes": 64, "epsilon": 0.0, "command": "CMD",
             "machine": {"cores": 2, "cpu": "cpu"}, "wall_clock_hours": 0.5}
     md = vb.markdown(table, goals, meta, {("discovery", "mappo"): 12.4})
-    assert "| HGAT-VB | 2.000 ± 1.000 | 0.500 ± 0.000 | 1.600 ± 0.000 | 0.80 | – |" in md
-    assert "| MAPPO | 3.000 ± 0.500 | 0.600 ± 0.000 | cannot run | – | 12 |" in md
+    assert "| HGAT-VB | 2.000 ± 1.000 | 0.500 ± 0.000 | 1.600 ± 0.000 | 0.80 | 0.700 ± 0.000 | – |" in md
+    assert "| MAPPO | 3.000 ± 0.500 | 0.600 ± 0.000 | cannot run | – | cannot run | 12 |" in md
     assert "Cannot run at 2N (MAPPO)" in md and "torch.Size([128, 16])" in md
     assert "HGAT the best on UAV recon (return): **not met**" in md
     assert "best baseline's 95% CI or better: met" in md
