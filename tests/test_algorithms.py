@@ -147,3 +147,22 @@ def test_the_loop_and_its_users_never_name_an_algorithm():
         text = (root / name).read_text()
         for word in ("hgat_vb", "hgat_ac", "HGATVB", "HGATAC", "ActorCritic", "HGATQNet", "HGATActor"):
             assert word not in text, f"{name} names {word}"
+
+
+@pytest.mark.parametrize("name", ["dqn", "dgn", "hama", "maddpg", "mappo", "ippo", "iql", "qmix"])
+def test_fp32_only_algorithms_refuse_bf16_and_build_fp32_networks_under_auto(name, tmp_path, monkeypatch):
+    with pytest.raises(ValueError, match=rf"model.dtype=bf16: algo={name} runs in fp32 only.*model.dtype=fp32 or auto"):
+        train(parse_overrides([f"algo={name}", *TINY, "model.dtype=bf16", "training.total_frames=160",
+                               f"training.out_dir={tmp_path}"]))
+    monkeypatch.setattr("torchrl_hgat.config.model.resolve_dtype", lambda dtype, device="cpu": "bf16")
+    algorithm = get_algorithm(parse_overrides([f"algo={name}", "model.dtype=auto"]))
+    assert not algorithm.bf16 and algorithm.model_kwargs()["dtype"] == "fp32"
+
+
+def test_hgat_algorithms_take_the_resolved_dtype(monkeypatch):
+    monkeypatch.setattr("torchrl_hgat.config.model.resolve_dtype", lambda dtype, device="cpu": "bf16")
+    for name in ("hgat_vb", "hgat_ac"):
+        algorithm = get_algorithm(parse_overrides([f"algo={name}", "model.dtype=auto"]))
+        assert algorithm.bf16 and algorithm.model_kwargs()["dtype"] == "bf16"
+        nets = algorithm.build_networks(parse_overrides(["env.n_uavs=3", "env.n_pois=5"]).env.make(num_envs=1))
+        assert all(m.dtype == "bf16" for m in nets["uav"].modules() if hasattr(m, "_autocast"))

@@ -228,6 +228,7 @@ def _train(cfg: Config) -> dict:
     check_schedule(cfg)
     algorithm = get_algorithm(cfg)
     algorithm.check()
+    algorithm.check_dtype()
     t = cfg.training
     if t.total_frames % t.frames_per_batch:
         rounded = -(-t.total_frames // t.frames_per_batch) * t.frames_per_batch
@@ -237,7 +238,8 @@ def _train(cfg: Config) -> dict:
     if t.threads:
         torch.set_num_threads(t.threads)
     if cfg.model.dtype == "auto":
-        print(describe_dtype_choice(cfg.model.dtype, t.device), file=sys.stderr)
+        print(describe_dtype_choice(cfg.model.dtype, t.device) if algorithm.bf16 else
+              f"model.dtype=auto -> fp32 (algo={cfg.algo.name} runs in fp32 only)", file=sys.stderr)
     seed_everything(t.seed)
     out_dir = Path(t.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -51,6 +51,8 @@ class Algorithm(ABC):
     on_policy: ClassVar[bool] = False  # True: train on the batch just collected, then discard it
     #: entries the policy writes for acting only, dropped before transitions are stored
     scratch_keys: ClassVar[tuple[str, ...]] = ()
+    #: whether the networks run in bf16 under ``model.dtype=bf16`` (else they run in fp32 only)
+    bf16: ClassVar[bool] = False
 
     def __init__(self, cfg) -> None:
         if not isinstance(cfg.algo, self.config_class):
@@ -99,6 +101,17 @@ class Algorithm(ABC):
         modules = [m for net in nets.values() for m in self.env_modules(net)]
         return make_env(self.cfg.env, modules, num_envs=num_envs, seed=seed, device=self.cfg.training.device,
                         extra_transforms=[lambda base: self.env_transforms(base, list(nets))])
+
+    def model_kwargs(self) -> dict:
+        """``cfg.model``'s network keyword arguments, ``dtype`` resolved (fp32 unless the algorithm runs bf16)."""
+        kwargs = self.cfg.model.kwargs(self.cfg.training.device)
+        return kwargs if self.bf16 else {**kwargs, "dtype": "fp32"}
+
+    def check_dtype(self) -> None:
+        """Raise ``ValueError`` for ``model.dtype=bf16`` on an algorithm whose networks run in fp32 only."""
+        if self.cfg.model.dtype == "bf16" and not self.bf16:
+            raise ValueError(f"model.dtype=bf16: algo={self.config.name} runs in fp32 only (bf16 autocast exists "
+                             f"for the HGAT networks of hgat_vb and hgat_ac); set model.dtype=fp32 or auto")
 
     def train_parameters(self, loss: LossModule) -> list[nn.Parameter]:
         """What the group's optimiser trains: the loss's parameters that take gradients (not the targets)."""

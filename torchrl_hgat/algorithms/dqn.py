@@ -44,6 +44,7 @@ class DQN(HGATVB):
     ``HardUpdate``, on a :class:`PaddedQNet` per group; the env gets :class:`PaddedObservation`."""
 
     config_class = DQNConfig
+    bf16 = False  # TorchRL's MultiAgentMLP, no compute dtype
 
     def make_network(self, env, group):
         n_agents = env.full_observation_spec[(group, "state")].shape[-2]

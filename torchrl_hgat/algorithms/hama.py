@@ -78,7 +78,7 @@ class HAMA(MADDPG):
     config_class = HAMAConfig
 
     def make_network(self, env, group):
-        m = self.cfg.model.kwargs(self.cfg.training.device)
+        m = self.model_kwargs()  # fp32: the critic has no bf16 path
         actor = HGATActor.from_env(env, group=group, **{**m, "comm": False, "gru": False})
         spec = env.full_observation_spec
         groups = list(dict.fromkeys([group, *spec[(group, "obs_mask")].keys()]))

@@ -50,9 +50,10 @@ class HGATAC(Algorithm):
 
     config_class = HGATACConfig
     scratch_keys = ("logits", "action_value")
+    bf16 = True
 
     def make_network(self, env, group):
-        kwargs = self.cfg.model.kwargs(self.cfg.training.device)
+        kwargs = self.model_kwargs()
         return ActorCritic(HGATActor.from_env(env, group=group, hidden_key="actor_hidden", **kwargs),
                            HGATCritic.from_env(env, group=group, hidden_key="critic_hidden", **kwargs))
 

@@ -37,9 +37,10 @@ class HGATVB(Algorithm):
 
     config_class = HGATVBConfig
     scratch_keys = ("action_value", "chosen_action_value")
+    bf16 = True
 
     def make_network(self, env, group):
-        return HGATQNet.from_env(env, group=group, **self.cfg.model.kwargs(self.cfg.training.device))
+        return HGATQNet.from_env(env, group=group, **self.model_kwargs())
 
     def policy(self, nets, eps):
         return TensorDictSequential(*[egreedy_policy(net, eps_init=eps) for net in nets.values()])

@@ -23,7 +23,8 @@ class ModelConfig:
     gru: bool = option(True, "ablation: False replaces the GRU with an FC layer")
     dtype: str = option("auto", "compute dtype: bf16 runs under autocast with fp32 weights (fp32 is the reference); "
                                 f"auto = bf16 where a bf16 matmul is measured >= {BF16_MIN_SPEEDUP}x as fast as fp32 "
-                                "on this CPU (or on a CUDA device with bf16), else fp32",
+                                "on this CPU (or on a CUDA device with bf16), else fp32; bf16 exists for hgat_vb and "
+                                "hgat_ac only (the other algorithms run fp32: auto gives fp32, bf16 is refused)",
                         choices=("auto", "fp32", "bf16"))
     attn_impl: str = option("auto", "masked attention kernel: auto picks the faster for the dtype", choices=("auto", "manual", "sdpa"))
     attention: str = option("auto", "dense: masked attention on [N, n] masks; sparse: segment softmax over neighbour "
