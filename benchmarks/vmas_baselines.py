@@ -486,6 +486,7 @@ def curves(runs: list[Run], out: Path, x: str) -> Path:
     (``frames`` or ``seconds``), mean ± std over seeds of the training batches (``history.jsonl``)."""
     import numpy as np
     from matplotlib.figure import Figure
+    from matplotlib.ticker import FuncFormatter
 
     from torchrl_hgat.plots import read_history, save_figure
 
@@ -515,6 +516,8 @@ def curves(runs: list[Run], out: Path, x: str) -> Path:
             ax = axes[row][col]
             ax.set_title(f"{task_name}: {key.split('/')[-1]}")
             ax.set_xlabel("frames" if x == "frames" else "wall-clock training time (s)")
+            if x == "frames":
+                ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v / 1000:.0f}K"))
             ax.grid(alpha=0.3)
         axes[0][col].legend(fontsize=7)
     fig.suptitle("Training batches (training epsilon), mean ± std over seeds (seeds in brackets)")
