@@ -2,7 +2,7 @@
 import torch
 
 from torchrl_hgat.cli import main as cli_main
-from torchrl_hgat.reproduce import plan
+from torchrl_hgat.reproduce import claims, plan
 
 TINY = ["env.num_envs=4", "env.n_pois=6", "env.area_size=40", "env.episode_length=10", "model.hidden=16",
         "training.frames_per_batch=40", "training.warmup_frames=40", "training.updates_per_batch=1",
@@ -26,7 +26,7 @@ def test_reproduce_writes_every_section_and_reuses_finished_runs(tmp_path, capsy
             "--workers", "0", "--only", "hgat_vb", "dqn", "hgat_vb_no_c", "--bound", str(bound), "--set", *TINY]
     assert cli_main(argv) == 0
     report = (tmp_path / "rep" / "REPORT.md").read_text()
-    for section in ("## Figure 5", "## Figure 6", "## Table A1", "## Table 3", "omniscient", "## Replay memory",
+    for section in ("## The paper's claims", "## Figure 5", "## Figure 6", "## Table A1", "## Table 3", "omniscient", "## Replay memory",
                     "## Runs", "| DQN | 30 |", "| without C |", "uav_recon_drgn", "(0.591)"):
         assert section in report, section
     for png in ("fig5.png", "fig6.png", "tournament.png"):
@@ -52,3 +52,31 @@ def test_reproduce_writes_every_section_and_reuses_finished_runs(tmp_path, capsy
 def test_reproduce_refuses_unknown_methods(capsys, tmp_path):
     assert cli_main(["reproduce", "--frames", "80", "--out", str(tmp_path), "--only", "qmix"]) == 2
     assert "--only takes methods of" in capsys.readouterr().err
+
+
+def _entry(coverage, fairness, energy=0.7, std=0.01):
+    return {m: {"mean": v, "std": std, "seeds": 3, "episodes": 10}
+            for m, v in (("coverage", coverage), ("fairness", fairness), ("energy", energy))}
+
+
+def test_claims_name_each_target_met_or_missed():
+    table = {"hgat_vb|uav_recon|20|20|0.3": _entry(0.30, 0.60),
+             "dgn|uav_recon|20|20|0.3": _entry(0.20, 0.50),
+             "hama|uav_recon|20|20|0.3": _entry(0.15, 0.59),  # fairness within the spread: not clear
+             "hgat_vb_no_c|uav_recon|20|20|0.3": _entry(0.25, 0.5),
+             "hgat_vb_no_g|uav_recon|20|20|0.3": _entry(0.26, 0.5),  # above "without C": the order breaks
+             "hgat_vb_no_h|uav_recon|20|20|0.3": _entry(0.10, 0.5),
+             "hgat_vb|uav_recon_drgn|20|20|0.3": _entry(0.47, 0.79, energy=0.66)}
+    score = lambda v: {"mean": v, "std": 0.1, "n": 10}  # noqa: E731
+    tournament = {"scores": {"hgat_vb": {"hgat_vb": score(0.3), "dgn": score(0.5)},
+                             "dgn": {"hgat_vb": score(0.1), "dgn": score(0.6)}}}
+    lines = claims(table, tournament)
+    assert lines[0].endswith("DGN 0.200 ± 0.010, HAMA 0.150 ± 0.010: **met**.")
+    assert "HAMA 0.590 ± 0.010 (not clear): **missed**." in lines[1]
+    assert lines[2].endswith("without H 0.100 ± 0.010: **missed**.")
+    assert lines[3].endswith("behind on 1 of 2: DGN prey (DGN predators 0.600 > 0.500): **missed**.")
+    assert lines[4].endswith("against every predator: **met**.")
+    assert lines[5].endswith("C 0.470, F 0.790, E 0.660: **met**.")
+    assert claims({}, None) == ["- HGAT-VB above every baseline at N = 20: **not run**.",
+                                "- The ablation's order on coverage: **not run**.", "- The cross-play claims: **not run**.",
+                                "- HGAT-VB in the named setting reaches Table A1: **not run**."]

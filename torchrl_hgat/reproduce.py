@@ -267,6 +267,75 @@ def _curve_figure(table: dict, methods: list[str], path: Path, title: str, train
     return save_figure(fig, path)
 
 
+BASELINES = ("dgn", "dqn", "hama", "maddpg")
+
+
+def claims(table: dict, tournament: dict | None) -> list[str]:
+    """The paper's claims held against ``table`` (see :func:`aggregate`) and the cross-play, one markdown bullet
+    each, ending in **met**, **missed** or **not run**. "Above by more than the seeds' spread" means HGAT-VB's
+    mean minus its std exceeds the other's mean plus its std."""
+    def at20(method: str, env: str = "uav_recon") -> dict | None:
+        return table.get(f"{method}|{env}|20|20|0.3")
+
+    def verdict(ok: bool) -> str:
+        return "**met**" if ok else "**missed**"
+
+    lines = []
+    vb = at20("hgat_vb")
+    baselines = [b for b in BASELINES if at20(b) is not None]
+    if vb is None or not baselines:
+        lines.append("- HGAT-VB above every baseline at N = 20: **not run**.")
+    else:
+        for metric in ("coverage", "fairness"):
+            low = vb[metric]["mean"] - vb[metric]["std"]
+            parts, ok = [], True
+            for b in baselines:
+                e = at20(b)[metric]
+                clear = low > e["mean"] + e["std"]
+                ok &= clear
+                parts.append(f"{LABELS[b]} {e['mean']:.3f} ± {e['std']:.3f}{'' if clear else ' (not clear)'}")
+            lines.append(f"- HGAT-VB's {metric} at N = 20 ({vb[metric]['mean']:.3f} ± {vb[metric]['std']:.3f}) above "
+                         f"every baseline's by more than the seeds' spread: " + ", ".join(parts) + f": {verdict(ok)}.")
+    order = ["hgat_vb", "hgat_vb_no_c", "hgat_vb_no_g", "hgat_vb_no_h"]
+    if all(at20(m) is not None for m in order):
+        cov = [at20(m)["coverage"] for m in order]
+        ok = all(a["mean"] > b["mean"] for a, b in zip(cov, cov[1:]))
+        clear = all(a["mean"] - a["std"] > b["mean"] + b["std"] for a, b in zip(cov, cov[1:]))
+        lines.append("- The ablation keeps the paper's order on coverage (full > without C > without G > without H): "
+                     + " > ".join(f"{LABELS[m]} {c['mean']:.3f} ± {c['std']:.3f}" for m, c in zip(order, cov))
+                     + f": {verdict(ok)}" + (" (every step by more than the seeds' spread)." if clear else
+                                             (" (not every step by more than the seeds' spread)." if ok else ".")))
+    else:
+        lines.append("- The ablation's order on coverage: **not run**.")
+    scores = (tournament or {}).get("scores", {})
+    if "hgat_vb" in scores and len(scores) > 1:
+        prey = list(scores["hgat_vb"])
+        misses = [f"{LABELS[q]} prey ({LABELS[best]} predators {scores[best][q]['mean']:.3f} > "
+                  f"{scores['hgat_vb'][q]['mean']:.3f})" for q in prey
+                  for best in [max(scores, key=lambda p: scores[p][q]["mean"])]
+                  if scores[best][q]["mean"] > scores["hgat_vb"][q]["mean"]]
+        lines.append("- HGAT-VB predators score at least as high as any other method's predators against each prey: "
+                     + (f"behind on {len(misses)} of {len(prey)}: " + "; ".join(misses) if misses else "on every prey")
+                     + f": {verdict(not misses)}.")
+        misses = [f"{LABELS[p]} predators (against {LABELS[low]} prey {row[low]['mean']:.3f} < "
+                  f"{row['hgat_vb']['mean']:.3f})" for p, row in scores.items()
+                  for low in [min(row, key=lambda q: row[q]["mean"])] if row[low]["mean"] < row["hgat_vb"]["mean"]]
+        lines.append("- HGAT-VB prey hold each predator lowest: "
+                     + (f"not against {len(misses)} of {len(scores)}: " + "; ".join(misses) if misses
+                        else "against every predator") + f": {verdict(not misses)}.")
+    else:
+        lines.append("- The cross-play claims: **not run**.")
+    drgn = at20("hgat_vb", "uav_recon_drgn")
+    if drgn is None:
+        lines.append("- HGAT-VB in the named setting reaches Table A1: **not run**.")
+    else:
+        c, f, e = (drgn[m]["mean"] for m in METRICS)
+        pc, pf, pe = PAPER_A1["hgat_vb"]
+        lines.append(f"- HGAT-VB in the named setting (`env=uav_recon_drgn`) reaches Table A1 (C ≥ {pc}, F ≥ {pf}, "
+                     f"E ≤ {pe}): C {c:.3f}, F {f:.3f}, E {e:.3f}: {verdict(c >= pc and f >= pf and e <= pe)}.")
+    return lines
+
+
 def write_report(runs: list[Run], table: dict, tournament: dict | None, replay: dict, args, out: Path,
                  bound_md: str | None) -> Path:
     """``out/REPORT.md`` with ``fig5.png``, ``fig6.png``, ``tournament.png`` and ``report.json``."""
@@ -282,6 +351,7 @@ def write_report(runs: list[Run], table: dict, tournament: dict | None, replay: 
              "std over seeds of the runs' mean over the evaluation episodes (with one seed: ± the std over "
              "episodes). Protocol: epsilon = 0.3 at test (the paper's); epsilon = 0 beside it. Each run's own "
              "command is in `runs/NAME/summary.json`.", ""]
+    lines += ["## The paper's claims at this budget", "", *claims(table, tournament), ""]
     lines += ["## Figure 5: every method against N (UAV recon, eps = 0.3)", "",
               "HGAT-VB and HGAT-AC trained at N = 20 and transferred; the baselines trained at each N.", "",
               "![fig5](fig5.png)", "", "| method | N | coverage | fairness | energy | coverage (eps = 0) |",
