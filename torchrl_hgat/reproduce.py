@@ -7,7 +7,9 @@ Plans the runs (below), trains those not finished in ``DIR/runs/`` (``--workers`
 one thread each; ``--workers 0`` runs everything in this process, one after the other; an interrupted run
 resumes from its checkpoint), evaluates them under the paper's protocol
 (epsilon = 0.3, and epsilon = 0 beside it), plays the predator–prey cross-play, and writes
-``DIR/REPORT.md`` with PNGs and ``DIR/report.json``. Everything finished is reused, so a report can be built
+``DIR/REPORT.md`` with PNGs and ``DIR/report.json``; the report opens with the paper's claims (HGAT-VB above
+every baseline at N = 20, the ablation's order, the cross-play, Table A1 in the named setting), each marked met,
+missed or not run from its own tables. Everything finished is reused, so a report can be built
 over several sittings and a second call with the same arguments trains nothing.
 
 The runs (``uav`` = UAV recon, Table 1 rules; seeds ``0..S-1`` at N = 20, seed 0 elsewhere):
