@@ -353,7 +353,8 @@ def write_report(runs: list[Run], table: dict, tournament: dict | None, replay: 
              "std over seeds of the runs' mean over the evaluation episodes (with one seed: ± the std over "
              "episodes). Protocol: epsilon = 0.3 at test (the paper's); epsilon = 0 beside it. Each run's own "
              "command is in `runs/NAME/summary.json`.", ""]
-    lines += ["## The paper's claims at this budget", "", *claims(table, tournament), ""]
+    verdicts = claims(table, tournament)
+    lines += ["## The paper's claims at this budget", "", *verdicts, ""]
     lines += ["## Figure 5: every method against N (UAV recon, eps = 0.3)", "",
               "HGAT-VB and HGAT-AC trained at N = 20 and transferred; the baselines trained at each N.", "",
               "![fig5](fig5.png)", "", "| method | N | coverage | fairness | energy | coverage (eps = 0) |",
@@ -422,7 +423,7 @@ def write_report(runs: list[Run], table: dict, tournament: dict | None, replay: 
     path = out / "REPORT.md"
     path.write_text("\n".join(lines) + "\n")
     (out / "report.json").write_text(json.dumps({"command": args.command, "frames": args.frames, "seeds": args.seeds,
-                                                 "episodes": args.episodes, "table": table, "tournament": tournament,
+                                                 "episodes": args.episodes, "claims": verdicts, "table": table, "tournament": tournament,
                                                  "replay_bytes": replay, "runs": frames, "versions": versions()},
                                                 indent=2))
     return path
