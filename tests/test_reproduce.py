@@ -73,7 +73,8 @@ def test_claims_name_each_target_met_or_missed():
     lines = claims(table, tournament)
     assert lines[0].endswith("DGN 0.200 ± 0.010, HAMA 0.150 ± 0.010: **met**.")
     assert "HAMA 0.590 ± 0.010 (not clear): **missed**." in lines[1]
-    assert lines[2].endswith("without H 0.100 ± 0.010: **missed**.")
+    assert lines[2].endswith("HGAT-VB 0.300 ± 0.010 > without C 0.250 ± 0.010 ≤ without G 0.260 ± 0.010 > "
+                             "without H 0.100 ± 0.010: **missed**.")
     assert lines[3].endswith("behind on 1 of 2: DGN prey (DGN predators 0.600 > 0.500): **missed**.")
     assert lines[4].endswith("against every predator: **met**.")
     assert lines[5].endswith("C 0.470, F 0.790, E 0.660: **met**.")

@@ -304,7 +304,9 @@ def claims(table: dict, tournament: dict | None) -> list[str]:
         ok = all(a["mean"] > b["mean"] for a, b in zip(cov, cov[1:]))
         clear = all(a["mean"] - a["std"] > b["mean"] + b["std"] for a, b in zip(cov, cov[1:]))
         lines.append("- The ablation keeps the paper's order on coverage (full > without C > without G > without H): "
-                     + " > ".join(f"{LABELS[m]} {c['mean']:.3f} ± {c['std']:.3f}" for m, c in zip(order, cov))
+                     + f"{LABELS[order[0]]} {cov[0]['mean']:.3f} ± {cov[0]['std']:.3f}"
+                     + "".join(f" {'>' if a['mean'] > b['mean'] else '≤'} {LABELS[m]} {b['mean']:.3f} ± {b['std']:.3f}"
+                               for m, a, b in zip(order[1:], cov, cov[1:]))
                      + f": {verdict(ok)}" + (" (every step by more than the seeds' spread)." if clear else
                                              (" (not every step by more than the seeds' spread)." if ok else ".")))
     else:
