@@ -228,3 +228,26 @@ def test_mappo_beats_the_uniform_policy_on_a_tiny_world(tmp_path):
     uniform = evaluate(lambda n, c: cfg.env.make(num_envs=n, seed=100 + c),
                        lambda env: RandomPolicy("uav", generator=torch.Generator().manual_seed(0)), episodes=64)
     assert learned["coverage"]["mean"] > 1.5 * uniform["coverage"]["mean"]
+
+
+def test_iql_with_relu_trains_exactly_as_dqn(tmp_path):
+    """algo=iql is TorchRL's DQNLoss on a Tanh MultiAgentMLP; with algo.activation=relu its network, targets and
+    schedule are algo=dqn's (the paper's loss on a ReLU MultiAgentMLP), so the same seed gives the same losses."""
+    common = TINY + ENVS["uav_recon"] + ["training.seed=3"]
+    losses = {}
+    for algo in (["algo=iql", "algo.activation=relu"], ["algo=dqn"], ["algo=iql"]):
+        cfg = parse_overrides(common + algo + [f"training.out_dir={tmp_path / '_'.join(algo)}"])
+        rows = [json.loads(line) for line in open(train(cfg)["history"])]
+        losses[" ".join(algo)] = [r["train/uav_loss_qvalue"] for r in rows]
+    assert losses["algo=iql algo.activation=relu"] == pytest.approx(losses["algo=dqn"], rel=1e-5)
+    assert losses["algo=iql"] != pytest.approx(losses["algo=dqn"], rel=1e-3)
+
+
+@pytest.mark.parametrize("algo", ["iql", "qmix", "mappo", "ippo"])
+def test_activation_builds_the_named_layers_and_refuses_others(algo, capsys):
+    cfg = parse_overrides(TINY + ENVS["uav_recon"] + [f"algo={algo}", "algo.activation=relu"])
+    nets = get_algorithm(cfg).build_networks(cfg.env.make(num_envs=1))
+    layers = {type(m) for net in nets.values() for m in net.modules()}
+    assert torch.nn.ReLU in layers and torch.nn.Tanh not in layers
+    assert cli_main(["train", f"algo={algo}", "algo.activation=gelu"]) == 2
+    assert "algo.activation" in capsys.readouterr().err

@@ -38,13 +38,17 @@ def flat_obs_transforms(env, groups, normalize_states: bool) -> list:
     return [PaddedObservation.from_env(env, padded, normalize_states)] if padded else []
 
 
+#: the hidden-layer activations of the MLP baselines (``algo.activation``)
+ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
+
+
 def agent_mlp(n_inputs: int, n_outputs: int, n_agents: int, centralized: bool, hidden: int,
-              depth: int) -> MultiAgentMLP:
+              depth: int, activation: str = "tanh") -> MultiAgentMLP:
     """``[*, n_agents, n_inputs] -> [*, n_agents, n_outputs]``: TorchRL's ``MultiAgentMLP`` with shared parameters,
-    ``depth`` hidden layers of ``hidden`` Tanh units (TorchRL's sota multiagent recipes); ``centralized`` reads
-    every agent's input."""
+    ``depth`` hidden layers of ``hidden`` units of ``activation`` (one of :data:`ACTIVATIONS`; TorchRL's sota
+    multiagent recipes use ``tanh``); ``centralized`` reads every agent's input."""
     return MultiAgentMLP(n_agent_inputs=n_inputs, n_agent_outputs=n_outputs, n_agents=n_agents, centralized=centralized,
-                         share_params=True, depth=depth, num_cells=hidden, activation_class=nn.Tanh)
+                         share_params=True, depth=depth, num_cells=hidden, activation_class=ACTIVATIONS[activation])
 
 
 def agent_done(batch: TensorDictBase, groups) -> TensorDictBase:

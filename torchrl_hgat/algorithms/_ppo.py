@@ -46,7 +46,9 @@ class PPOConfig:
     normalize_advantage: bool = option(True, "standardise advantages per agent over each minibatch (MAPPOLoss's "
                                              "default; the sota recipe: False): rewards here differ in scale by "
                                              "env and N")
-    depth: int = option(2, "hidden layers of the actor and critic MLPs (width: model.hidden, Tanh)", min=1)
+    depth: int = option(2, "hidden layers of the actor and critic MLPs (width: model.hidden)", min=1)
+    activation: str = option("tanh", "hidden-layer activation of the actor and critic MLPs (the sota recipe's)",
+                             choices=("tanh", "relu"))
 
 
 class ScalarDiagnostics:
@@ -84,7 +86,8 @@ class PPO(Algorithm):
     def make_network(self, env, group):
         obs, size = flat_obs(env, group)
         n_agents, n_actions = group_sizes(env, group)
-        width = dict(n_agents=n_agents, hidden=self.cfg.model.hidden, depth=self.config.depth)
+        width = dict(n_agents=n_agents, hidden=self.cfg.model.hidden, depth=self.config.depth,
+                     activation=self.config.activation)
         actor = TensorDictModule(agent_mlp(size, n_actions, centralized=False, **width), in_keys=[(group, obs)],
                                  out_keys=[(group, "logits")])
         critic = TensorDictModule(agent_mlp(size, 1, centralized=self.centralised_critic, **width),

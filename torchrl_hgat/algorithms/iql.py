@@ -31,7 +31,9 @@ class IQLConfig:
     loss_function: str = option("l2", "TD loss", choices=("l2", "l1", "smooth_l1"))
     target_update_interval: int = option(5, "copy the online network to the target every this many updates (as "
                                             "algo=dqn; the sota recipe soft-updates with tau 0.005)", min=1)
-    depth: int = option(2, "hidden layers of the Q-network MLP (width: model.hidden, Tanh)", min=1)
+    depth: int = option(2, "hidden layers of the Q-network MLP (width: model.hidden)", min=1)
+    activation: str = option("tanh", "hidden-layer activation of the Q-network MLP (the sota recipe's: tanh; "
+                                     "algo=dqn's: relu)", choices=("tanh", "relu"))
     eps_init: float = option(0.9, "exploration epsilon at the start (as HGAT-VB; sota recipe: 0.3)")
     eps_end: float = option(0.3, "exploration epsilon after annealing (paper: 0.3; sota recipe: 0)")
     eps_hold_frames: int = option(0, "frames at eps_init before annealing starts")
@@ -42,10 +44,10 @@ class FlatQNet(TensorDictModule):
     """``(a, obs)`` ``[*, n_a, D]`` -> ``(a, "action_value")`` ``[*, n_a, n_actions]``: a shared decentralised
     ``MultiAgentMLP``; ``obs`` is ``"observation"`` or ``"padded_obs"`` (:func:`flat_obs`)."""
 
-    def __init__(self, env, group: str, hidden: int, depth: int) -> None:
+    def __init__(self, env, group: str, hidden: int, depth: int, activation: str = "tanh") -> None:
         obs, size = flat_obs(env, group)
         n_agents, n_actions = group_sizes(env, group)
-        super().__init__(agent_mlp(size, n_actions, n_agents, False, hidden, depth), in_keys=[(group, obs)],
+        super().__init__(agent_mlp(size, n_actions, n_agents, False, hidden, depth, activation), in_keys=[(group, obs)],
                          out_keys=[(group, "action_value")])
         self.group, self.n_actions = group, n_actions
 
@@ -77,7 +79,7 @@ class IQL(Algorithm):
     scratch_keys = ("action_value", "chosen_action_value")
 
     def make_network(self, env, group):
-        return FlatQNet(env, group, self.cfg.model.hidden, self.config.depth)
+        return FlatQNet(env, group, self.cfg.model.hidden, self.config.depth, self.config.activation)
 
     def env_transforms(self, env, groups):
         return flat_obs_transforms(env, groups, self.cfg.model.normalize_states)

@@ -48,9 +48,10 @@ class QMixNet(nn.Module):
     """The group's :class:`FlatQNet` ``qnet`` and ``mixer``: ``(a, "chosen_action_value")`` ``[*, n_a, 1]`` and
     the global state ``[*, *state_shape]`` -> ``("team", a, "chosen_action_value")`` ``[*, 1]``."""
 
-    def __init__(self, env, group: str, hidden: int, depth: int, mixing_embed_dim: int) -> None:
+    def __init__(self, env, group: str, hidden: int, depth: int, mixing_embed_dim: int,
+                 activation: str = "tanh") -> None:
         super().__init__()
-        self.qnet, self.group = FlatQNet(env, group, hidden, depth), group
+        self.qnet, self.group = FlatQNet(env, group, hidden, depth, activation), group
         spec, (obs, size), n_agents = env.full_observation_spec, flat_obs(env, group), group_sizes(env, group)[0]
         state, shape = ("state", spec["state"].shape[len(env.batch_size):]) if "state" in spec.keys() \
             else ((group, obs), (n_agents, size))
@@ -90,7 +91,7 @@ class QMIX(Algorithm):
 
     def make_network(self, env, group):
         a = self.config
-        return QMixNet(env, group, self.cfg.model.hidden, a.depth, a.mixing_embed_dim)
+        return QMixNet(env, group, self.cfg.model.hidden, a.depth, a.mixing_embed_dim, a.activation)
 
     def env_transforms(self, env, groups):
         return flat_obs_transforms(env, groups, self.cfg.model.normalize_states)
