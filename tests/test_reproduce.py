@@ -26,8 +26,8 @@ def test_reproduce_writes_every_section_and_reuses_finished_runs(tmp_path, capsy
             "--workers", "0", "--only", "hgat_vb", "dqn", "hgat_vb_no_c", "--bound", str(bound), "--set", *TINY]
     assert cli_main(argv) == 0
     report = (tmp_path / "rep" / "REPORT.md").read_text()
-    for section in ("## The paper's claims", "## Figure 5", "## Figure 6", "## Table A1", "## Table 3", "omniscient", "## Replay memory",
-                    "## Runs", "| DQN | 30 |", "| without C |", "uav_recon_drgn", "(0.591)"):
+    for section in ("## The paper's claims", "## Figure 5", "## Figure 6", "## Table A1", "## Table 3", "omniscient",
+                    "## Replay memory", "## Runs", "| DQN | 30 |", "| without C |", "uav_recon_drgn", "(0.591)"):
         assert section in report, section
     for png in ("fig5.png", "fig6.png", "tournament.png"):
         assert (tmp_path / "rep" / png).stat().st_size > 10_000

@@ -425,7 +425,8 @@ def write_report(runs: list[Run], table: dict, tournament: dict | None, replay: 
     path = out / "REPORT.md"
     path.write_text("\n".join(lines) + "\n")
     (out / "report.json").write_text(json.dumps({"command": args.command, "frames": args.frames, "seeds": args.seeds,
-                                                 "episodes": args.episodes, "claims": verdicts, "table": table, "tournament": tournament,
+                                                 "episodes": args.episodes, "claims": verdicts, "table": table,
+                                                 "tournament": tournament,
                                                  "replay_bytes": replay, "runs": frames, "versions": versions()},
                                                 indent=2))
     return path
