@@ -52,22 +52,52 @@ def attention_weights(q: torch.Tensor, k: torch.Tensor, mask: torch.Tensor) -> t
     return torch.softmax(scores, dim=-1) * m
 
 
-def edge_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, recv: torch.Tensor, send: torch.Tensor
-                   ) -> torch.Tensor:
+def relative_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: torch.Tensor, rel: torch.Tensor,
+                       rel_key: torch.Tensor, rel_value: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Masked attention whose keys and values depend on the pair: ``k_ij = k_j + U_k r_ij``, ``v_ij = v_j + U_v r_ij``.
+
+    q ``[*, h, n_a, d]``, k and v ``[*, h, n_l, d]``, mask bool ``[*, n_a, n_l]``, rel ``[*, n_a, n_l, c]`` (the
+    pair's relative features), rel_key and rel_value ``[c, h, d]`` (U_k, U_v per head). Returns the output
+    ``[*, h, n_a, d]`` and the weights ``[*, h, n_a, n_l]`` (zero outside the mask; all-False rows give zeros).
+    Exact, without forming the ``[*, n_a, n_l, H]`` pairs: ``q_i·k_ij = q_i·k_j + (U_kᵀ q_i)·r_ij`` and
+    ``Σ_j α_ij v_ij = Σ_j α_ij v_j + U_v Σ_j α_ij r_ij``.
+    """
+    q_rel = torch.einsum("...hid,chd->...hic", q, rel_key)  # [*, h, n_a, c]
+    scores = (q @ k.transpose(-1, -2) + torch.einsum("...hic,...ijc->...hij", q_rel, rel.to(q_rel.dtype)))
+    scores = scores * (1.0 / math.sqrt(q.shape[-1]))
+    m = mask.unsqueeze(-3)
+    w = torch.softmax(scores.masked_fill(~m, torch.finfo(scores.dtype).min), dim=-1) * m
+    rel_mean = torch.einsum("...hij,...ijc->...hic", w, rel.to(w.dtype))  # [*, h, n_a, c]
+    return w @ v + torch.einsum("...hic,chd->...hid", rel_mean, rel_value.to(w.dtype)), w
+
+
+def edge_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, recv: torch.Tensor, send: torch.Tensor,
+                   rel: torch.Tensor | None = None, rel_key: torch.Tensor | None = None,
+                   rel_value: torch.Tensor | None = None) -> torch.Tensor:
     """Scaled dot-product attention over an edge list: segment softmax and scatter-sum, no dense mask.
 
     q ``[R, h, d]`` (the receivers of every world, flattened), k and v ``[S, h, d]`` (the senders), recv and send
     int64 ``[E]``: receiver ``recv[e]`` attends to sender ``send[e]``. Returns ``[R, h, d]``; a receiver with no
-    edge gets zeros, as an all-False row of :func:`masked_attention`.
+    edge gets zeros, as an all-False row of :func:`masked_attention`. With ``rel [E, c]`` and ``rel_key``,
+    ``rel_value [c, h, d]``, the keys and values of edge e are ``k + U_k rel[e]``, ``v + U_v rel[e]``
+    (the sparse form of :func:`relative_attention`).
     """
     R, h = q.shape[0], q.shape[1]
-    scores = (q[recv] * k[send]).sum(-1).float() * (1.0 / math.sqrt(q.shape[-1]))  # [E, h]
+    dot = (q[recv] * k[send]).sum(-1)
+    if rel is not None:
+        q_rel = torch.einsum("rhd,chd->rhc", q, rel_key)  # [R, h, c]
+        dot = dot + (q_rel[recv] * rel.to(q_rel.dtype).unsqueeze(-2)).sum(-1)
+    scores = dot.float() * (1.0 / math.sqrt(q.shape[-1]))  # [E, h]
     index = recv.unsqueeze(-1).expand(-1, h)
     top = scores.new_full((R, h), float("-inf")).scatter_reduce(0, index, scores.detach(), "amax")
     weight = (scores - top[recv]).exp()
     weight = weight / weight.new_zeros(R, h).index_add(0, recv, weight)[recv]
     out = (weight.unsqueeze(-1) * v[send].float()).to(v.dtype)
-    return v.new_zeros(R, h, v.shape[-1]).index_add(0, recv, out)
+    out = v.new_zeros(R, h, v.shape[-1]).index_add(0, recv, out)
+    if rel is None:
+        return out
+    rel_mean = weight.new_zeros(R, h, rel.shape[-1]).index_add(0, recv, weight.unsqueeze(-1) * rel.float().unsqueeze(-2))
+    return out + torch.einsum("rhc,chd->rhd", rel_mean, rel_value.float()).to(v.dtype)
 
 
 class FlatEdges(NamedTuple):
@@ -119,6 +149,9 @@ class HGATLayer(nn.Module):
         hidden: H, the output size and the size of each group's concatenated heads.
         heads: number of attention heads (H must be divisible by it).
         attn_impl: ``"auto"``, ``"manual"`` or ``"sdpa"`` (see :func:`masked_attention`).
+        rel_dims: ``{group: c}`` for the sending groups whose keys and values also depend on the pair's relative
+            features ``r_ij`` (egocentric frame): ``k_ij = W_k e_j + U_k r_ij``, ``v_ij = W_v e_j + U_v r_ij``
+            (:func:`relative_attention`; the hand-written kernel).
     """
 
     def __init__(
@@ -128,6 +161,7 @@ class HGATLayer(nn.Module):
         hidden: int = 256,
         heads: int = 4,
         attn_impl: str = "auto",
+        rel_dims: Mapping[str, int] | None = None,
     ) -> None:
         super().__init__()
         if hidden % heads:
@@ -144,6 +178,13 @@ class HGATLayer(nn.Module):
             {g: nn.Linear(d, 2 * hidden, bias=False) for g, d in sender_dims.items()}
         )
         self.f_g = nn.Sequential(nn.Linear(hidden * len(self.groups), hidden), nn.ReLU())
+        if rel_dims:  # U_k and U_v of a group in one bias-free Linear(c, 2H); absent in the absolute frame
+            self.rel_key_value = nn.ModuleDict({g: nn.Linear(c, 2 * hidden, bias=False) for g, c in rel_dims.items()})
+
+    def _rel_projections(self, g: str) -> tuple[torch.Tensor, torch.Tensor]:
+        """U_k and U_v of group ``g`` as ``[c, h, d]`` each."""
+        w = self.rel_key_value[g].weight  # [2H, c]
+        return tuple(u.t().unflatten(-1, (self.heads, -1)) for u in w.chunk(2, dim=0))
 
     def _split_heads(self, x: torch.Tensor) -> torch.Tensor:
         """``[B, n, h*d]`` -> ``[B, h, n, d]``."""
@@ -155,8 +196,12 @@ class HGATLayer(nn.Module):
         senders: Mapping[str, torch.Tensor],
         masks: Mapping[str, torch.Tensor | Edges | FlatEdges],
         return_weights: bool = False,
+        rel: Mapping[str, torch.Tensor] | None = None,
     ):
         """query ``[B, n_a, Dq]``, senders ``{l: [B, n_l, D_l]}``, masks ``{l: bool [B, n_a, n_l] | Edges}``.
+
+        ``rel {l: [B, n_a, n_l, c] | [E, c]}``: the pairs' relative features of the groups of ``rel_dims``, dense
+        or one row per edge of the mask (in the order of its :class:`FlatEdges`).
 
         A mask given as :class:`~torchrl_hgat.envs.neighbours.Edges` (the True entries as ``(world, recv, send)``)
         runs :func:`edge_attention` instead of the dense kernel: same result, no ``[B, n_a, n_l]`` tensor; given as
@@ -169,6 +214,8 @@ class HGATLayer(nn.Module):
         for g, q in zip(self.groups, queries):
             mask = masks[g]
             k, v = self.key_value[g](senders[g]).chunk(2, dim=-1)
+            r = None if rel is None else rel.get(g)
+            rel_kv = {} if r is None else dict(zip(("rel_key", "rel_value"), self._rel_projections(g)))
             if isinstance(mask, (Edges, FlatEdges)):
                 if return_weights:
                     raise ValueError("attention weights need dense masks (model.attention=dense)")
@@ -177,11 +224,15 @@ class HGATLayer(nn.Module):
                 split = (self.heads, -1)
                 o = edge_attention(q.reshape(-1, *q.shape[-1:]).unflatten(-1, split),
                                    k.reshape(-1, k.shape[-1]).unflatten(-1, split),
-                                   v.reshape(-1, v.shape[-1]).unflatten(-1, split), recv, send)
+                                   v.reshape(-1, v.shape[-1]).unflatten(-1, split), recv, send, r, **rel_kv)
                 outs.append(o.flatten(-2).reshape(*batch, n_a, -1))
                 continue
             q, k, v = self._split_heads(q), self._split_heads(k), self._split_heads(v)
-            if return_weights:
+            if r is not None:
+                o, w = relative_attention(q, k, v, mask, r, **rel_kv)
+                if return_weights:
+                    weights[g] = w
+            elif return_weights:
                 w = attention_weights(q, k, mask)
                 weights[g] = w
                 o = w @ v
@@ -208,19 +259,22 @@ class GroupEncoders(nn.Module):
 class ObservationHGAT(nn.Module):
     """First HGAT layer: agent ``i`` of group ``a`` attends over the entities it observes.
 
-    ``forward(emb, masks)``: ``emb {g: [B, n_g, H]}`` (must hold ``a`` and every obs group),
-    ``masks {g: bool [B, n_a, n_g]}`` (``(a, "obs_mask", g)``) -> ``e' [B, n_a, H]``.
+    ``forward(emb, masks, rel=None)``: ``emb {g: [B, n_g, H]}`` (must hold ``a`` and every obs group),
+    ``masks {g: bool [B, n_a, n_g]}`` (``(a, "obs_mask", g)``) -> ``e' [B, n_a, H]``. With ``rel_dims``
+    (egocentric frame), ``rel {g: [B, n_a, n_g, c_g] | [E_g, c_g]}`` are the pairs' relative states
+    (:class:`HGATLayer`).
     """
 
     def __init__(
-        self, group: str, obs_groups: Sequence[str], hidden: int = 256, heads: int = 4, attn_impl: str = "auto"
+        self, group: str, obs_groups: Sequence[str], hidden: int = 256, heads: int = 4, attn_impl: str = "auto",
+        rel_dims: Mapping[str, int] | None = None,
     ) -> None:
         super().__init__()
         self.group = group
-        self.layer = HGATLayer(hidden, {g: hidden for g in obs_groups}, hidden, heads, attn_impl)
+        self.layer = HGATLayer(hidden, {g: hidden for g in obs_groups}, hidden, heads, attn_impl, rel_dims)
 
-    def forward(self, emb, masks, return_weights: bool = False):
-        return self.layer(emb[self.group], emb, masks, return_weights)
+    def forward(self, emb, masks, return_weights: bool = False, rel=None):
+        return self.layer(emb[self.group], emb, masks, return_weights, rel)
 
 
 class CommunicationHGAT(nn.Module):
@@ -228,28 +282,33 @@ class CommunicationHGAT(nn.Module):
 
     Communication is within the agent group (docs/contract.md §3). Hop ``k`` maps ``x^{k-1}`` to
     ``x^k = HGAT(query x^{k-1}_i, messages x^{k-1}_j, comm_mask)`` with ``x^0 = e'``; ``e'' = x^{n_hops}``.
-    ``forward(e_prime [B, n_a, H], mask bool [B, n_a, n_a]) -> [B, n_a, H]``.
+    ``forward(e_prime [B, n_a, H], mask bool [B, n_a, n_a], rel=None) -> [B, n_a, H]``. With ``rel_dim`` c
+    (egocentric frame), a message also carries the sender's position relative to the receiver,
+    ``rel [B, n_a, n_a, c] | [E, c]`` (:class:`HGATLayer`), at every hop.
     """
 
     def __init__(
-        self, group: str, hidden: int = 256, heads: int = 4, n_hops: int = 1, attn_impl: str = "auto"
+        self, group: str, hidden: int = 256, heads: int = 4, n_hops: int = 1, attn_impl: str = "auto",
+        rel_dim: int | None = None,
     ) -> None:
         super().__init__()
         if n_hops < 1:
             raise ValueError(f"n_hops must be >= 1, got {n_hops}")
         self.group = group
         self.hops = nn.ModuleList(
-            HGATLayer(hidden, {group: hidden}, hidden, heads, attn_impl) for _ in range(n_hops)
+            HGATLayer(hidden, {group: hidden}, hidden, heads, attn_impl, rel_dim and {group: rel_dim})
+            for _ in range(n_hops)
         )
 
-    def forward(self, e_prime: torch.Tensor, mask: torch.Tensor, return_weights: bool = False):
+    def forward(self, e_prime: torch.Tensor, mask: torch.Tensor, return_weights: bool = False, rel=None):
         x, weights = e_prime, []
+        rel = None if rel is None else {self.group: rel}
         for layer in self.hops:
             if return_weights:
-                x, w = layer(x, {self.group: x}, {self.group: mask}, True)
+                x, w = layer(x, {self.group: x}, {self.group: mask}, True, rel)
                 weights.append(w[self.group])
             else:
-                x = layer(x, {self.group: x}, {self.group: mask})
+                x = layer(x, {self.group: x}, {self.group: mask}, rel=rel)
         return (x, weights) if return_weights else x
 
 

@@ -22,8 +22,9 @@ from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
 from ..envs.neighbours import Edges, edges_to_mask, mask_to_edges
-from .hgat import (ATTN_IMPLS, CommunicationHGAT, GroupEncoders, ObservationHGAT, RecurrentUnit, observed_only,
-                   observed_senders)
+from .frame import FRAMES, EgocentricFrame, sensing_range
+from .hgat import (ATTN_IMPLS, CommunicationHGAT, FlatEdges, GroupEncoders, ObservationHGAT, RecurrentUnit,
+                   observed_only, observed_senders)
 
 DTYPES = {"fp32": None, "bf16": torch.bfloat16}
 ATTENTIONS = ("auto", "dense", "sparse")
@@ -37,6 +38,11 @@ class HGATCore(nn.Module):
     Ablations (paper Table A1): ``obs_hgat=False`` uses the agent's own embedding as e' (no observation
     layer, no encoders of other groups); ``comm=False`` drops the communication layers and e'';
     ``gru=False`` puts Linear + ReLU in place of the GRU (no recurrent state).
+
+    With an :class:`~torchrl_hgat.modules.frame.EgocentricFrame` ``frame`` (``model.frame=egocentric``) the states
+    are read in the agent's own frame: each entity is encoded from its frame-free features (rest of the state, border
+    distances; never its position), and the observation and communication attention add each pair's relative
+    state to the sender's key and value (``states`` are then the raw env states).
 
     ``forward(states {g: [B, n_g, d_g]}, obs_masks {g: [B, n_a, n_g]}, comm_mask [B, n_a, n_a],
     h [B, n_a, H] | None)`` -> ``(out [B, n_a, n_out], h' [B, n_a, H] | None)``; a mask may instead be the
@@ -56,6 +62,7 @@ class HGATCore(nn.Module):
         comm: bool = True,
         gru: bool = True,
         attn_impl: str = "auto",
+        frame: EgocentricFrame | None = None,
     ) -> None:
         super().__init__()
         self.group, self.hidden = group, hidden
@@ -64,9 +71,13 @@ class HGATCore(nn.Module):
         missing = [g for g in encoded if g not in state_dims]
         if missing:
             raise ValueError(f"state_dims lacks the groups {missing}")
-        self.encoders = GroupEncoders({g: state_dims[g] for g in encoded}, hidden)
-        self.obs = ObservationHGAT(group, self.obs_groups, hidden, heads, attn_impl) if obs_hgat else None
-        self.comm = CommunicationHGAT(group, hidden, heads, n_hops, attn_impl) if comm else None
+        self.frame = frame
+        dims = {g: state_dims[g] if frame is None else frame.feature_dim(g) for g in encoded}
+        self.encoders = GroupEncoders(dims, hidden)
+        rel_obs = None if frame is None else {g: frame.rel_dim(g) for g in self.obs_groups}
+        rel_comm = None if frame is None else frame.rel_dim(None)
+        self.obs = ObservationHGAT(group, self.obs_groups, hidden, heads, attn_impl, rel_obs) if obs_hgat else None
+        self.comm = CommunicationHGAT(group, hidden, heads, n_hops, attn_impl, rel_comm) if comm else None
         self.recurrent = RecurrentUnit(hidden * (2 if comm else 1), hidden, n_out, gru)
 
     @property
@@ -85,20 +96,29 @@ class HGATCore(nn.Module):
                     states[g], obs_masks[g] = observed_senders(states[g], obs_masks[g], n_a)
                 else:
                     states[g], obs_masks[g] = observed_only(states[g], obs_masks[g])
-        emb = self.encoders(states)
+        rel_obs = rel_comm = None
+        if self.frame is None:
+            emb = self.encoders(states)
+        else:
+            emb = self.encoders({g: self.frame.features(g, s) for g, s in states.items() if g in self.entity_groups})
+            obs_masks, rel_obs = dict(obs_masks), {}
+            for g in self.obs_groups:
+                obs_masks[g], rel_obs[g] = self._relative(states, obs_masks[g], g)
+            if self.comm is not None:
+                comm_mask, rel_comm = self._relative(states, comm_mask, None)
         attention = {}
         if self.obs is None:
             e1 = emb[self.group]
         elif return_attention:
-            e1, attention["obs"] = self.obs(emb, obs_masks, True)
+            e1, attention["obs"] = self.obs(emb, obs_masks, True, rel_obs)
         else:
-            e1 = self.obs(emb, obs_masks)
+            e1 = self.obs(emb, obs_masks, rel=rel_obs)
         x = e1
         if self.comm is not None:
             if return_attention:
-                e2, attention["comm"] = self.comm(e1, comm_mask, True)
+                e2, attention["comm"] = self.comm(e1, comm_mask, True, rel_comm)
             else:
-                e2 = self.comm(e1, comm_mask)
+                e2 = self.comm(e1, comm_mask, rel=rel_comm)
             x = torch.cat([e1, e2], dim=-1)
         batch, n_a = x.shape[:-2], x.shape[-2]
         if self.recurrent.gru and h is None:
@@ -109,6 +129,21 @@ class HGATCore(nn.Module):
         if return_attention:
             return out, h_next, attention
         return out, h_next
+
+    def _relative(self, states, mask, g: str | None):
+        """The pairs' relative states for senders of group ``g`` (None: the agents' messages) under ``mask``.
+
+        Dense mask ``[B, n_a, n_l]`` -> (mask, ``[B, n_a, n_l, c]``); edges -> (:class:`FlatEdges`, ``[E, c]``, one row
+        per edge in its order).
+        """
+        own = states[self.group]
+        senders = own if g is None else states[g]
+        if isinstance(mask, Edges):
+            mask = FlatEdges(*mask.flat(own.shape[-2], senders.shape[-2]))
+        if isinstance(mask, FlatEdges):
+            recv = own.reshape(-1, own.shape[-1])[mask.recv]
+            return mask, self.frame.relative(recv, senders.reshape(-1, senders.shape[-1])[mask.send], g)
+        return mask, self.frame.relative(own.unsqueeze(-2), senders.unsqueeze(-3), g)
 
 
 class _HGATModule(TensorDictModuleBase):
@@ -134,15 +169,24 @@ class _HGATModule(TensorDictModuleBase):
         state_scale: Mapping[str, tuple] | None = None,
         attention: str = "auto",
         neighbours=None,
+        frame: str = "absolute",
+        sensing_range: float | None = None,
     ) -> None:
+        if frame not in FRAMES:
+            raise ValueError(f"frame must be one of {FRAMES}, got {frame!r}")
         if dtype not in DTYPES:
             raise ValueError(f"dtype must be one of {tuple(DTYPES)}, got {dtype!r}")
         if attn_impl not in ATTN_IMPLS:
             raise ValueError(f"attn_impl must be one of {ATTN_IMPLS}, got {attn_impl!r}")
         if attention not in ATTENTIONS:
             raise ValueError(f"attention must be one of {ATTENTIONS}, got {attention!r}")
+        ego = None
+        if frame == "egocentric":
+            if state_scale is None:
+                raise ValueError("frame='egocentric' needs state_scale (env.state_scale(); from_env gives it)")
+            ego = EgocentricFrame(group, state_dims, state_scale, sensing_range)
         core = HGATCore(group, state_dims, obs_groups, n_actions, hidden, heads, n_hops, obs_hgat, comm, gru,
-                        attn_impl)
+                        attn_impl, ego)
         mask_keys = [(group, "obs_mask", g) for g in core.obs_groups] + ([(group, "comm_mask", group)] if comm else [])
         in_keys = [(g, "state") for g in core.entity_groups]
         if neighbours is None:  # the masks come with the data
@@ -163,7 +207,9 @@ class _HGATModule(TensorDictModuleBase):
         self.dtype = dtype
         self.neighbours, self.mask_keys = neighbours, mask_keys
         self.sparse = attention == "sparse" or (attention == "auto" and neighbours is not None)
-        self.scaled_groups = [g for g in (state_scale or {}) if g in core.entity_groups]
+        self.frame = frame
+        # the egocentric frame scales its own features (core.frame); the absolute one scales the states here
+        self.scaled_groups = [g for g in (state_scale or {}) if g in core.entity_groups and ego is None]
         for g in self.scaled_groups:  # not persistent: derived from the env, so checkpoints stay env-free
             loc, scale = state_scale[g]
             self.register_buffer(f"state_loc_{g}", torch.as_tensor(loc, dtype=torch.float32), persistent=False)
@@ -176,6 +222,9 @@ class _HGATModule(TensorDictModuleBase):
         ``normalize_states=True`` maps each state to about [-1, 1] with ``env.state_scale()``
         (``{g: (loc, scale)}``) before the encoders. An env that emits no masks (``masks="none"``) must have
         ``neighbour_rule()``: the network then rebuilds its neighbour lists from the states with it.
+        ``frame="egocentric"`` reads the world's bounds and velocity scales from ``env.state_scale()`` and the
+        sensing range from ``env.obs_range`` (:class:`~torchrl_hgat.modules.frame.EgocentricFrame`);
+        ``normalize_states`` then changes nothing.
         """
         if group not in env.group_map:
             raise ValueError(f"{group!r} is not an agent group of the env: {list(env.group_map)}")
@@ -194,8 +243,10 @@ class _HGATModule(TensorDictModuleBase):
             raise ValueError(f"only communication inside the group is supported, got comm groups {comm_groups}")
         state_dims = {g: obs_spec[(g, "state")].shape[-1] for g in [group, *obs_groups]}
         n_actions = env.full_action_spec[(group, "action")].space.n
-        if normalize_states:
+        if normalize_states or config.get("frame") == "egocentric":
             config["state_scale"] = env.state_scale()
+        if config.get("frame") == "egocentric":
+            config.setdefault("sensing_range", sensing_range(env))
         return cls(group, state_dims, obs_groups, n_actions=n_actions, **config)
 
     @property
@@ -271,7 +322,9 @@ class HGATQNet(_HGATModule):
     Args: ``group``; ``state_dims {g: d_g}``; ``obs_groups`` (the keys of ``(a, "obs_mask")``);
     ``n_actions=5``; ``hidden=256``; ``heads=4``; ``n_hops=1``; ablations ``obs_hgat``, ``comm``, ``gru``;
     ``hidden_key="hidden"``; ``dtype="fp32"|"bf16"`` (CPU/GPU autocast, fp32 weights);
-    ``attn_impl="auto"|"manual"|"sdpa"`` (auto: hand-written for bf16 training on CPU, SDPA otherwise). ``from_env(env, group=..., **config)`` reads the first four from specs.
+    ``attn_impl="auto"|"manual"|"sdpa"`` (auto: hand-written for bf16 training on CPU, SDPA otherwise);
+    ``frame="absolute"|"egocentric"`` with ``state_scale`` and ``sensing_range`` (egocentric inputs,
+    :mod:`torchrl_hgat.modules.frame`). ``from_env(env, group=..., **config)`` reads the first four from specs.
     """
 
 
