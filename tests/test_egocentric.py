@@ -12,7 +12,7 @@ from tensordict import TensorDict
 
 from torchrl_hgat.checkpoint import checkpoint_config, load_checkpoint, load_networks
 from torchrl_hgat.cli import main as cli_main
-from torchrl_hgat.config import ConfigError, from_dict, parse_overrides, to_dict
+from torchrl_hgat.config import ConfigError, parse_overrides, to_dict
 from torchrl_hgat.envs import PredatorPreyEnv, UAVReconEnv, squared_distance
 from torchrl_hgat.modules import HGATActor, HGATCritic, HGATQNet
 from torchrl_hgat.modules.frame import EgocentricFrame
@@ -246,7 +246,6 @@ def test_frame_option_and_checkpoints_without_it():
         parse_overrides(["model.frame=polar"])
     old = to_dict(parse_overrides(["model.frame=egocentric"]))
     del old["model"]["frame"]  # a config stored before the field existed
-    assert from_dict(old).model.frame == "absolute"
     assert checkpoint_config({"config": old}).model.frame == "absolute"
 
 

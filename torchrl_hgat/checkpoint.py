@@ -47,8 +47,11 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
 
 
 def checkpoint_config(state: dict) -> Config:
-    """The :class:`Config` a checkpoint was trained with."""
-    return from_dict(state["config"])
+    """The :class:`Config` a checkpoint was trained with; one stored before ``model.frame`` existed is absolute."""
+    data = state["config"]
+    if "frame" not in data["model"]:
+        data = {**data, "model": {**data["model"], "frame": "absolute"}}
+    return from_dict(data)
 
 
 def load_networks(state: dict, env, groups=None) -> dict:
