@@ -1,6 +1,4 @@
 """model.dtype: explicit dtypes pass through; auto follows the measured bf16/fp32 matmul speed, probed once."""
-import time
-
 import pytest
 import torch
 
@@ -29,19 +27,15 @@ def test_auto_follows_the_measured_ratio_and_the_threshold(capsys):
     assert capsys.readouterr().out == ""
 
 
-def test_probe_is_short_cached_and_leaves_the_global_rng_alone():
+def test_probe_is_cached_and_leaves_the_global_rng_alone():
+    """Measured once per thread count (its speed is a benchmark: benchmarks/dtype_probe.py)."""
     _bf16_speedup.cache_clear()
     torch.manual_seed(0)
     expected = torch.rand(3)
     torch.manual_seed(0)
-    start = time.perf_counter()
     first = bf16_speedup()
-    probe_s = time.perf_counter() - start
     assert torch.equal(torch.rand(3), expected)
-    assert probe_s < 2.0                                   # about 0.25 s on 2 busy cores
-    start = time.perf_counter()
     assert bf16_speedup() == first and resolve_dtype("auto") == resolve_dtype("auto")
-    assert time.perf_counter() - start < 1e-3
     assert _bf16_speedup.cache_info().misses == 1
 
 

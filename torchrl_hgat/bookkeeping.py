@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+from collections import defaultdict
 import logging
 import os
 import platform
@@ -11,6 +12,7 @@ import random
 import signal
 import sys
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +29,50 @@ def versions() -> dict:
     return {"torch": torch.__version__, "torchrl": torchrl.__version__, "tensordict": tensordict.__version__,
             "python": platform.python_version(), "machine": platform.machine(),
             "cores": os.cpu_count(), "torch_threads": torch.get_num_threads()}
+
+
+def busy_cores(seconds: float = 0.25) -> float | None:
+    """How many of this machine's cores other processes kept busy over the next ``seconds`` (Linux: from
+    ``/proc/stat`` and this process's own CPU time); None where that cannot be read."""
+    def sample():
+        with open("/proc/stat") as f:
+            fields = [float(x) for x in f.readline().split()[1:]]
+        idle = fields[3] + (fields[4] if len(fields) > 4 else 0.0)  # idle + iowait
+        return sum(fields) - idle, sum(fields), time.process_time()
+
+    try:
+        busy0, total0, own0 = sample()
+        time.sleep(seconds)
+        busy1, total1, own1 = sample()
+    except (OSError, ValueError, IndexError):
+        return None
+    if total1 <= total0:
+        return None
+    busy = (busy1 - busy0) / (total1 - total0) * (os.cpu_count() or 1)  # busy cores, this process included
+    return max(0.0, busy - (own1 - own0) / seconds)
+
+
+def choose_threads(requested: int) -> tuple[int, str]:
+    """Torch intra-op threads for a run and the reason, for the log line.
+
+    ``requested > 0`` is used as given. ``0`` (auto): torch's default (one per core), except that on a machine
+    whose cores other processes keep busy it is the number of idle cores, at least 1: threads on taken cores
+    wait on each other at every parallel op, which is many times slower than one thread (issue 23;
+    ``benchmarks/thread_contention.py`` measures it).
+    """
+    if requested > 0:
+        return requested, f"training.threads={requested}"
+    default = torch.get_num_threads()
+    if default == 1:
+        return 1, "torch threads 1 (auto: torch's default here)"
+    busy = busy_cores()
+    if busy is None:
+        return default, f"torch threads {default} (auto: torch's default; the machine's load is unknown)"
+    idle = max(1, int((os.cpu_count() or 1) - busy + 0.5))
+    if idle >= default:
+        return default, f"torch threads {default} (auto: the cores are idle)"
+    return idle, (f"torch threads {idle} (auto: other processes keep {busy:.1f} of {os.cpu_count()} cores busy; "
+                  f"set training.threads to override)")
 
 
 def seed_everything(seed: int) -> None:
@@ -159,3 +205,37 @@ class Snapshots:
         name = f"checkpoint_{self.next / 60:g}min.pt"
         self.next += self.every
         return name
+
+
+class Stopwatch:
+    """Seconds spent in named parts of a batch (``with watch("update/forward"): ...``), summed until :meth:`take`."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = defaultdict(float)
+
+    @contextlib.contextmanager
+    def __call__(self, name: str):
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[name] += time.perf_counter() - start
+
+    def wrap(self, name: str, fn):
+        """``fn`` timed under ``name`` at every call."""
+        def timed(*args, **kwargs):
+            with self(name):
+                return fn(*args, **kwargs)
+        return timed
+
+    def time_module(self, name: str, module: torch.nn.Module) -> None:
+        """Time every call of ``module`` under ``name`` (forward hooks)."""
+        starts = []
+        module.register_forward_pre_hook(lambda *_: starts.append(time.perf_counter()))
+        module.register_forward_hook(lambda *_: self.seconds.__setitem__(
+            name, self.seconds[name] + time.perf_counter() - starts.pop()))
+
+    def take(self) -> dict[str, float]:
+        out = dict(self.seconds)
+        self.seconds.clear()
+        return out

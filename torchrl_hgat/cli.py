@@ -21,6 +21,7 @@ from pathlib import Path
 
 ALIASES = {"resume": "training.resume", "logger": "training.logger"}
 BASELINES = ("random", "greedy")
+DEFAULT_BOUND = "benchmarks/results/uav_placement_bound_grid.md"
 
 
 def _overrides(items: list[str]) -> list[str]:
@@ -72,7 +73,6 @@ def _check_env_overrides(command: str, overrides: list[str]) -> None:
 def _write(result: dict, out) -> str:
     if out is None:
         return ""
-    Path(out).parent.mkdir(parents=True, exist_ok=True)
     Path(out).write_text(json.dumps(result, indent=2))
     return f"   -> {out}"
 
@@ -84,9 +84,12 @@ def _evaluate(args) -> int:
     from .config import Config, ConfigError, parse_overrides
     from .config.env import UAVReconConfig
     from .evaluation import evaluate
+    from .paths import readable_file, writable_file
 
     if (args.checkpoint is None) == (args.baseline is None):
         raise ConfigError("give exactly one of --checkpoint PATH or --baseline {random,greedy}")
+    if args.out is not None:
+        writable_file(args.out, "--out")
     _check_env_overrides("evaluate", args.overrides)
     if not 0.0 <= args.epsilon <= 1.0:
         raise ConfigError(f"--epsilon must be in [0, 1], got {args.epsilon}")
@@ -94,7 +97,7 @@ def _evaluate(args) -> int:
         if getattr(args, name) < 1:
             raise ConfigError(f"--{name} must be >= 1, got {getattr(args, name)}")
     if args.checkpoint is not None:
-        state = load_checkpoint(args.checkpoint)
+        state = load_checkpoint(readable_file(args.checkpoint, "--checkpoint"))
         cfg = parse_overrides(args.overrides, base=checkpoint_config(state))
         algorithm = get_algorithm(cfg)
         nets = load_networks(state, cfg.env.make(num_envs=1))
@@ -122,7 +125,11 @@ def _tournament(args) -> int:
     from .config import ConfigError
     from .tournament import markdown, tournament, write
 
+    from .paths import writable_file
+
     _check_env_overrides("tournament", args.overrides)
+    if args.out is not None:
+        writable_file(args.out, "--out")
     if args.episodes < 1:
         raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
     result = tournament(args.predators, args.prey, args.episodes, args.epsilon, args.overrides, args.seed)
@@ -136,7 +143,10 @@ def _tournament(args) -> int:
 
 def _export(args) -> int:
     from .checkpoint import export_policy
+    from .paths import readable_file, writable_file
 
+    readable_file(args.checkpoint, "checkpoint")
+    writable_file(args.out, "out")
     path = export_policy(args.checkpoint, args.out)
     print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB, from {Path(args.checkpoint).stat().st_size / 1e6:.2f} MB)")
     return 0
@@ -146,6 +156,7 @@ def _reproduce(args) -> int:
     from .algorithms import ALGORITHMS
     from .config import ConfigError
     from .config import parse_overrides
+    from .paths import readable_file, writable_dir
     from .reproduce import ABLATIONS, METHODS, reproduce
 
     allowed = (*METHODS, *ABLATIONS)
@@ -161,6 +172,11 @@ def _reproduce(args) -> int:
     if args.workers < 0:
         raise ConfigError(f"--workers must be >= 0, got {args.workers}")
     parse_overrides(args.set or [])  # a bad --set item fails here, not in every run
+    writable_dir(args.out, "--out")
+    if args.bound is None:  # the committed table, where this runs from a checkout
+        args.bound = DEFAULT_BOUND if Path(DEFAULT_BOUND).is_file() else ""
+    elif args.bound:
+        readable_file(args.bound, "--bound")
     args.command = _command()
     print(f"wrote {reproduce(args)}")
     return 0
@@ -212,8 +228,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--workers", type=int, default=2, help="runs at once (subprocesses, one thread each); 0: in this process")
     rep.add_argument("--set", nargs="*", help="config overrides applied to every run, e.g. model.hidden=64")
     rep.add_argument("--dtype", default="fp32", choices=("fp32", "bf16", "auto"), help="model.dtype of every run")
-    rep.add_argument("--bound", default="benchmarks/results/uav_placement_bound_grid.md",
-                     help="the placement-bound table to include, if the file exists")
+    rep.add_argument("--bound", default=None,
+                     help=f"the placement-bound table to include (default: {DEFAULT_BOUND} where it exists; '' for none)")
     rep.set_defaults(func=_reproduce)
     return parser
 

@@ -35,13 +35,14 @@ from torchrl.collectors import Collector
 from torchrl.objectives import LossModule
 
 from .algorithms import Algorithm, get_algorithm
-from .bookkeeping import (GracefulStop, RunLog, Snapshots, episode_stats, quiet_torchrl, rng_state, seed_everything,
-                          set_rng_state, versions)
+from .bookkeeping import (GracefulStop, RunLog, Snapshots, Stopwatch, choose_threads, episode_stats, quiet_torchrl,
+                          rng_state, seed_everything, set_rng_state, versions)
 from .checkpoint import load_checkpoint, save_checkpoint
-from .config import Config, ConfigError, check, from_dict, to_dict
+from .config import Config, ConfigError, check, check_extras, from_dict, to_dict
 from .config.model import describe_dtype_choice
 from .evaluation import evaluate
 from .modules import set_epsilon
+from .paths import readable_file, writable_dir
 
 #: the options a resumed run may change; everything else continues as the checkpoint was trained
 RESUMABLE = {("training", k) for k in ("total_frames", "time_limit_minutes", "resume", "eval_episodes", "eval_epsilon",
@@ -189,23 +190,58 @@ def _check_resume(cfg: Config, state: dict) -> None:
                           + " and collector.* may change")
 
 
-def update(learners: dict[str, Learner], buffer, reward_scale: float = 1.0, grad_clip: float = 0.0) -> dict:
-    """One gradient step per group on its own minibatch; returns the loss terms per group."""
-    logs = {}
+class NonFiniteLoss(ValueError):
+    """A loss turned ``nan`` or ``inf``; raised before that update is applied."""
+
+
+def update(learners: dict[str, Learner], buffer, reward_scale: float = 1.0, grad_clip: float = 0.0,
+           watch: Stopwatch | None = None) -> dict:
+    """One gradient step per group on its own minibatch; returns the loss terms per group.
+
+    Every group's loss is computed before any is applied, so a non-finite one raises :class:`NonFiniteLoss`
+    with all networks as they were. ``watch`` times the parts: ``update/sample``, ``update/forward``,
+    ``update/backward``, ``update/optim`` (clipping, the optimiser and the target update).
+    """
+    watch = watch or Stopwatch()
+    outs = {}
     for g, ln in learners.items():
-        batch = buffer.sample()
-        if reward_scale != 1.0:
-            batch.set(("next", g, "reward"), batch.get(("next", g, "reward")) * reward_scale)
-        out = ln.loss(batch)
-        ln.optimizer.zero_grad(set_to_none=True)
-        sum(v for k, v in out.items() if k.startswith("loss_")).backward()
-        if grad_clip > 0:
-            torch.nn.utils.clip_grad_norm_(ln.params, grad_clip)
-        ln.optimizer.step()
-        if ln.updater is not None:
-            ln.updater.step()
+        with watch("update/sample"):
+            batch = buffer.sample()
+            if reward_scale != 1.0:
+                batch.set(("next", g, "reward"), batch.get(("next", g, "reward")) * reward_scale)
+        with watch("update/forward"):
+            out = ln.loss(batch)
+            total = sum(v for k, v in out.items() if k.startswith("loss_"))
+        if not bool(torch.isfinite(total)):
+            terms = ", ".join(f"{k}={v.item():.3g}" for k, v in out.items() if k.startswith("loss_"))
+            raise NonFiniteLoss(f"the {g!r} loss turned non-finite ({terms})")
+        outs[g] = (out, total)
+    logs = {}
+    for g, (out, total) in outs.items():
+        ln = learners[g]
+        with watch("update/backward"):
+            ln.optimizer.zero_grad(set_to_none=True)
+            total.backward()
+        with watch("update/optim"):
+            if grad_clip > 0:
+                torch.nn.utils.clip_grad_norm_(ln.params, grad_clip)
+            ln.optimizer.step()
+            if ln.updater is not None:
+                ln.updater.step()
         logs[g] = {k: v.item() for k, v in out.items()}
     return logs
+
+
+def time_collection(collector, policy, watch: Stopwatch) -> bool:
+    """Time the local collector's policy (``collect/policy``) and its env's simulation steps and resets
+    (``collect/env``); False where collection runs elsewhere (Ray workers) and only its total is timed."""
+    if not isinstance(collector, Collector):
+        return False
+    watch.time_module("collect/policy", policy)
+    base = getattr(collector.env, "base_env", collector.env)
+    base._step = watch.wrap("collect/env", base._step)
+    base._reset = watch.wrap("collect/env", base._reset)
+    return True
 
 
 def train(cfg: Config) -> dict:
@@ -222,32 +258,34 @@ def train(cfg: Config) -> dict:
 def _train(cfg: Config) -> dict:
     state = None
     if cfg.training.resume:
-        state = load_checkpoint(cfg.training.resume)
+        state = load_checkpoint(readable_file(cfg.training.resume, "training.resume"))
         _check_resume(cfg, state)
     check(cfg)
+    check_extras(cfg)
     check_schedule(cfg)
     algorithm = get_algorithm(cfg)
     algorithm.check()
     algorithm.check_dtype()
     t = cfg.training
+    out_dir = writable_dir(t.out_dir, "training.out_dir")
     if t.total_frames % t.frames_per_batch:
         rounded = -(-t.total_frames // t.frames_per_batch) * t.frames_per_batch
         print(f"training.total_frames={t.total_frames} rounded up to {rounded}, a whole number of batches of "
               f"training.frames_per_batch={t.frames_per_batch}", file=sys.stderr)
         t.total_frames = rounded
-    if t.threads:
-        torch.set_num_threads(t.threads)
+    threads, why = choose_threads(t.threads)
+    torch.set_num_threads(threads)
+    print(why, file=sys.stderr)
     if cfg.model.dtype == "auto":
         print(describe_dtype_choice(cfg.model.dtype, t.device) if algorithm.bf16 else
               f"model.dtype=auto -> fp32 (algo={cfg.algo.name} runs in fp32 only)", file=sys.stderr)
     seed_everything(t.seed)
-    out_dir = Path(t.out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
 
     nets = algorithm.build_networks(cfg.env.make(num_envs=1, seed=t.seed))
     groups = list(nets)
     learners = build_learners(algorithm, nets)
-    counters = {"frames": 0, "updates": 0, "iterations": 0, "episodes": 0, "train_seconds": 0.0}
+    # pending_updates: the updates an interrupted batch still owed, done after the first batch of the resumed run
+    counters = {"frames": 0, "updates": 0, "iterations": 0, "episodes": 0, "train_seconds": 0.0, "pending_updates": 0}
     if state is not None:
         for g, ln in learners.items():
             ln.loss.load_state_dict(state["losses"][g])
@@ -277,35 +315,66 @@ def _train(cfg: Config) -> dict:
 
     collector, shutdown_collector = make_collector(cfg, functools.partial(algorithm.make_env, nets), policy, remaining,
                                                    seed=t.seed + counters["iterations"])
+    watch = Stopwatch()
+    timed_parts = time_collection(collector, policy, watch)
     start = time.time() - counters["train_seconds"]
     stop = GracefulStop()
+    failure = None
+    batches = iter(collector)
     try:
-        for data in collector:
+        while True:
             # collect
+            batch_start = time.perf_counter()
+            with watch("collect"):
+                data = next(batches, None)
+            if data is None:
+                break
             counters["frames"] += data.numel()
             counters["iterations"] += 1
             stats = episode_stats(data, groups)
             counters["episodes"] += stats.get("episode/count", 0)
             # store
-            buffer.extend(algorithm.process_batch(data.exclude(*scratch), groups).reshape(-1))
+            with watch("store"):
+                buffer.extend(algorithm.process_batch(data.exclude(*scratch), groups).reshape(-1))
             # update
             losses = {}
             if counters["frames"] >= t.warmup_frames:
-                for _ in range(t.updates_per_batch):
-                    if stop:
-                        break
-                    losses = update(learners, buffer, t.reward_scale, t.grad_clip)
-                    counters["updates"] += 1
+                owed = t.updates_per_batch + counters["pending_updates"]
+                counters["pending_updates"] = 0
+                with watch("update"):
+                    for done in range(owed):
+                        if stop:
+                            counters["pending_updates"] = owed - done
+                            break
+                        try:
+                            losses = update(learners, buffer, t.reward_scale, t.grad_clip, watch)
+                        except NonFiniteLoss as err:
+                            counters["pending_updates"] = owed - done
+                            failure = err
+                            break
+                        counters["updates"] += 1
             if algorithm.on_policy:
                 buffer.empty()
             eps = algorithm.epsilon_at(counters["frames"])
             set_epsilon(policy, eps)
             counters["train_seconds"] = time.time() - start
             # log
+            seconds = watch.take()
+            timers = {"time/batch": time.perf_counter() - batch_start, "time/collect": seconds.get("collect", 0.0),
+                      "time/store": seconds.get("store", 0.0), "time/update": seconds.get("update", 0.0),
+                      **{f"time/update_{k}": seconds.get(f"update/{k}", 0.0)
+                         for k in ("sample", "forward", "backward", "optim")}}
+            if timed_parts:
+                timers["time/collect_policy"] = seconds.get("collect/policy", 0.0)
+                timers["time/collect_env"] = seconds.get("collect/env", 0.0)
+                timers["time/collect_other"] = timers["time/collect"] - timers["time/collect_policy"] - timers["time/collect_env"]
             log.write({"frames": counters["frames"], "updates": counters["updates"],
                        "seconds": counters["train_seconds"], "epsilon": eps,
                        "frames_per_second": counters["frames"] / max(counters["train_seconds"], 1e-9), **stats,
-                       **{f"train/{g}_{k}": v for g, d in losses.items() for k, v in d.items()}}, data.numel())
+                       **{f"train/{g}_{k}": v for g, d in losses.items() for k, v in d.items()}, **timers},
+                      data.numel())
+            if failure is not None:
+                break
             if t.checkpoint_every and counters["iterations"] % t.checkpoint_every == 0:
                 checkpoint()
             if name := snapshots.due(counters["train_seconds"]):
@@ -316,8 +385,17 @@ def _train(cfg: Config) -> dict:
         stop.restore()
         shutdown_collector()
         log.close()
+    seconds = max(counters["train_seconds"], 1e-9)
     summary = {"checkpoint": str(checkpoint()), "history": str(log.history_path), "counters": counters,
+               "throughput": {"frames_per_second": counters["frames"] / seconds,
+                              "updates_per_second": counters["updates"] / seconds},
                "interrupted": bool(stop), "versions": versions(), "config": to_dict(cfg)}
+    if failure is not None:
+        summary["stopped"] = str(failure)
+        (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+        raise NonFiniteLoss(f"{failure} at update {counters['updates'] + 1} ({counters['frames']} frames): training "
+                            f"stopped before applying it; {summary['checkpoint']} holds the networks from before it "
+                            f"(try a lower training.lr, training.grad_clip > 0 or a smaller training.reward_scale)")
     if stop:
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
         print(f"\ninterrupted: checkpoint written to {summary['checkpoint']}", file=sys.stderr)

@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import importlib.util
+import math
+import sys
 from dataclasses import dataclass, field
 from typing import Any, get_type_hints
 
@@ -20,7 +23,7 @@ from .env import ENVS, UAVReconConfig
 from .model import ModelConfig
 from .training import TrainingConfig
 
-__all__ = ["Config", "ConfigError", "SECTIONS", "algo_configs", "check", "option", "parse_overrides", "describe", "to_dict",
+__all__ = ["Config", "ConfigError", "SECTIONS", "algo_configs", "check", "check_extras", "installed", "option", "parse_overrides", "describe", "to_dict",
            "from_dict"]
 
 #: the components of a :class:`Config`, in order
@@ -79,17 +82,45 @@ def _coerce(text: str, typ, key: str):
 
 def check(cfg: Config) -> None:
     """Raise :class:`ConfigError` naming the full key of any value outside its field's ``choices``, ``min``
-    (inclusive) or ``gt`` (exclusive) bound."""
+    (inclusive) or ``gt`` (exclusive) bound, any non-finite float (``nan``, ``inf``) and any empty string but
+    where the field allows one (``empty_ok``)."""
     for name in SECTIONS:
         component = getattr(cfg, name)
         for f in dataclasses.fields(component):
             value, meta = getattr(component, f.name), f.metadata
+            if isinstance(value, float) and not math.isfinite(value):
+                raise ConfigError(f"{name}.{f.name} must be a finite number, got {value!r}")
+            if isinstance(value, str) and not value.strip() and not meta.get("empty_ok"):
+                raise ConfigError(f"{name}.{f.name} must not be empty")
             if meta.get("choices") and value not in meta["choices"]:
                 raise ConfigError(f"{name}.{f.name} must be one of {tuple(meta['choices'])}, got {value!r}")
             if "min" in meta and value < meta["min"]:
                 raise ConfigError(f"{name}.{f.name} must be >= {meta['min']}, got {value!r}")
             if "gt" in meta and not value > meta["gt"]:
                 raise ConfigError(f"{name}.{f.name} must be > {meta['gt']}, got {value!r}")
+
+
+#: (section, field, value) -> (module, extra): a choice that needs an optional extra installed
+EXTRAS = {("env", "name", "vmas"): ("vmas", "vmas"), ("training", "logger", "wandb"): ("wandb", "wandb"),
+          ("training", "logger", "tensorboard"): ("tensorboard", "tensorboard")}
+
+
+def installed(module: str) -> bool:
+    """Whether ``module`` can be imported (without importing it)."""
+    if module in sys.modules:
+        return sys.modules[module] is not None
+    try:
+        return importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):
+        return False
+
+
+def check_extras(cfg: Config) -> None:
+    """Raise :class:`ConfigError` naming the extra to install for a choice whose optional package is missing."""
+    for (section, name, value), (module, extra) in EXTRAS.items():
+        if getattr(getattr(cfg, section), name, None) == value and not installed(module):
+            key = section if name == "name" else f"{section}.{name}"
+            raise ConfigError(f'{key}={value} needs {module}, an optional extra: pip install -e ".[{extra}]"')
 
 
 def parse_overrides(overrides: list[str], base: Config | None = None) -> Config:
@@ -134,6 +165,7 @@ def parse_overrides(overrides: list[str], base: Config | None = None) -> Config:
             raise ConfigError(f"unknown config key {key!r} for {type(component).__name__}; allowed: {allowed}")
         setattr(component, name, _coerce(value, hints[name], key))
     check(cfg)
+    check_extras(cfg)
     return cfg
 
 

@@ -16,5 +16,5 @@ class CollectorConfig:
                           choices=("local", "ray"))
     num_workers: int = option(2, "Ray workers (backend=ray); env.num_envs must be a multiple of it", min=1)
     ray_address: str = option("", "address of a running Ray cluster (HEAD:6379); empty: start a local Ray instance "
-                                  "of num_workers * worker_threads CPUs")
+                                  "of num_workers * worker_threads CPUs", empty_ok=True)
     worker_threads: int = option(1, "torch threads of each Ray worker (the CPUs it reserves)", min=1)

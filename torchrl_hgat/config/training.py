@@ -22,7 +22,9 @@ class TrainingConfig:
     reward_scale: float = option(1.0, "rewards are multiplied by this in the loss")
     seed: int = option(0, "seed of torch, the env and the replay buffer")
     device: str = option("cpu", "device of the networks and the env")
-    threads: int = option(0, "torch threads (0 keeps torch's default)", min=0)
+    threads: int = option(0, "torch threads; 0: auto, torch's default (one per core) on an idle machine and one per "
+                             "idle core on a busy one (threads on taken cores wait on each other); the log says "
+                             "which", min=0)
     out_dir: str = option("runs/hgat", "folder for logs, checkpoints and plots")
     logger: str = option("csv", "TorchRL logger", choices=("csv", "wandb", "tensorboard", "none"))
     log_every: int = option(1, "log every this many collector batches", min=1)
@@ -35,4 +37,4 @@ class TrainingConfig:
     resume: str = option("", "checkpoint to resume from (counters, networks, optimiser, epsilon, RNG; the replay buffer "
                              "refills); the run keeps the checkpoint's config, and only total_frames, time_limit_minutes, "
                              "eval_episodes, eval_epsilon, progress, checkpoint_every, snapshot_minutes, log_every and "
-                             "threads of training may change")
+                             "threads of training may change", empty_ok=True)
