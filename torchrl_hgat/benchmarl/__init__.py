@@ -12,6 +12,7 @@ except ImportError as err:
                       f"pip install --no-deps benchmarl==1.5.2") from err
 _compat.lenient_q_value_modules()
 
+from .model import Hgat, HgatConfig, load_hgat_weights  # noqa: E402
 from .tasks import TorchrlHgatClass, TorchrlHgatTask  # noqa: E402
 
-__all__ = ["TorchrlHgatClass", "TorchrlHgatTask"]
+__all__ = ["Hgat", "HgatConfig", "TorchrlHgatClass", "TorchrlHgatTask", "load_hgat_weights"]

@@ -1,0 +1,185 @@
+"""HGAT as a BenchMARL model: :class:`HgatConfig` (a ``ModelConfig``) and its :class:`Hgat` (a BenchMARL ``Model``).
+
+One :class:`Hgat` serves one agent group ``a`` with parameters shared by its agents (it is size-free; BenchMARL's
+``share_params=False`` is refused). It reads what :class:`~torchrl_hgat.benchmarl.TorchrlHgatClass` keeps beside
+the observation, not ``(a, "observation")``:
+
+- ``("entities", g)`` float ``[*, n_g, d_g]`` for ``a`` and the groups it observes (scaled states),
+- ``(a, "obs_mask", g)`` bool ``[*, n_a, n_g]``, ``(a, "comm_mask", a)`` bool ``[*, n_a, n_a]``,
+- with ``gru=True``: ``(a, "_hidden_hgat_<model_index>")`` ``[*, n_a, hidden]`` and ``"is_init"`` ``[*, 1]``,
+
+runs :class:`~torchrl_hgat.modules.networks.HGATCore` (encoders, observation HGAT, communication HGAT) to the
+features ``x_i``, then the recurrent unit to ``z_i`` ``[*, n_a, hidden]``, and writes BenchMARL's one output key:
+
+- decentralised (policies, Q-networks: ``logits``, ``action_value``): ``(a, key)`` ``[*, n_a, n_out]`` = head(z_i),
+  the layout of :class:`~torchrl_hgat.modules.HGATQNet` / ``HGATActor``, so their checkpoints load whole;
+- centralised (critics): the pooled ``m = mean_i z_i``; ``key`` ``[*, n_out]`` = head(m) when BenchMARL wants no
+  agent dimension (shared critic), else ``(a, key)`` ``[*, n_a, n_out]`` = head([z_i, m]).
+
+The GRU follows BenchMARL's ``is_rnn`` protocol (as its ``GruConfig``): BenchMARL primes the hidden state and
+stores whole sequences. With one batch dim (collection, evaluation) it steps once from the stored state (zeroed
+where ``is_init``) and writes ``("next", a, hidden)``; with two (``[sequences, time]``, in the losses and
+in on-policy ``process_batch``) it unrolls over time from zeros, resetting where ``is_init``, with
+backpropagation through the sequence.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Dict, List, Optional
+
+import torch
+from benchmarl.models.common import Model, ModelConfig
+from tensordict import TensorDictBase
+from torch import nn
+from torchrl.data import Composite, Unbounded
+
+from ..checkpoint import load_checkpoint
+from ..modules.networks import HGATCore
+
+_BASE_ARGS = ("input_spec", "output_spec", "agent_group", "input_has_agent_dim", "n_agents", "centralised",
+              "share_params", "device", "action_spec", "model_index", "is_critic")
+
+
+class _Features(nn.Module):
+    """Stands in for the core's recurrent unit so that :class:`HGATCore` returns its features ``x``."""
+
+    gru = False
+
+    def forward(self, x: torch.Tensor, h=None):
+        return x, None
+
+
+class Hgat(Model):
+    """The BenchMARL model of :class:`HgatConfig` (see the module docstring for keys and shapes)."""
+
+    def __init__(self, hidden: int, heads: int, n_hops: int, obs_hgat: bool, comm: bool, gru: bool, attn_impl: str,
+                 entity_dims: Dict[str, int], observes: Dict[str, List[str]], **kwargs) -> None:
+        super().__init__(**{k: kwargs.pop(k) for k in _BASE_ARGS})
+        a = self.agent_group
+        if not self.share_params:
+            raise ValueError("Hgat shares its parameters across a group's agents (that makes it size-free): "
+                             "set share_policy_params / share_param_critic to True")
+        if not self.input_has_agent_dim:
+            raise ValueError("Hgat reads the entity layout of each agent group, not a global state: use a task "
+                             "without state_spec")
+        if not entity_dims or a not in (observes or {}):
+            raise ValueError(f"HgatConfig lacks the entity layout of group {a!r}: build it with "
+                             f"HgatConfig.for_task(task, ...)")
+        n_out = self.output_leaf_spec.shape[-1]
+        core = HGATCore(a, entity_dims, observes[a], n_out, hidden, heads, n_hops, obs_hgat, comm, gru, attn_impl)
+        self.recurrent, core.recurrent = core.recurrent, _Features()
+        self.core = core.to(self.device)
+        if self.centralised:  # pooled critic head
+            self.recurrent.head = nn.Linear(hidden * (2 if self.output_has_agent_dim else 1), n_out)
+        self.recurrent.to(self.device)
+        self.gru, self.hidden = gru, hidden
+        self.hidden_name = (a, f"_hidden_hgat_{self.model_index}")
+        self.in_keys = ([("entities", g) for g in core.entity_groups] + [(a, "obs_mask", g) for g in core.obs_groups]
+                        + ([(a, "comm_mask", a)] if comm else []) + ([self.hidden_name, "is_init"] if gru else []))
+
+    def _recurrent(self, td: TensorDictBase, x: torch.Tensor) -> torch.Tensor:
+        """``x [*, n_a, D] -> z [*, n_a, hidden]``: Linear + ReLU, one GRU step, or a GRU unroll over time."""
+        cell = self.recurrent.cell
+        if not self.gru:
+            return cell(x)
+        batch = x.shape[:-2]
+        is_init = td.get("is_init")
+        if len(batch) == 1:  # one step from the stored state
+            h = td.get(self.hidden_name, None)
+            h = x.new_zeros(*x.shape[:-1], self.hidden) if h is None else h.masked_fill(is_init.unsqueeze(-1), 0.0)
+            z = cell(x.flatten(0, -2), h.flatten(0, -2)).unflatten(0, x.shape[:-1])
+            td.set(("next", *self.hidden_name), z)
+            return z
+        h, zs = x.new_zeros(*batch[:-1], x.shape[-2], self.hidden), []
+        for t in range(batch[-1]):  # time is the last batch dim: [sequences, time]
+            h = h.masked_fill(is_init[..., t, :].unsqueeze(-1), 0.0)
+            h = cell(x[..., t, :, :].flatten(0, -2), h.flatten(0, -2)).unflatten(0, h.shape[:-1])
+            zs.append(h)
+        return torch.stack(zs, dim=-3)
+
+    def _forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        a = self.agent_group
+        states = {g: tensordict.get(("entities", g)) for g in self.core.entity_groups}
+        obs_masks = {g: tensordict.get((a, "obs_mask", g)) for g in self.core.obs_groups}
+        comm_mask = tensordict.get((a, "comm_mask", a)) if self.core.comm is not None else None
+        # return_attention=True: every entity is kept (no data-dependent drop of the unobserved ones), which
+        # torch.vmap needs (torchrl's GAE vmaps the critic over the root and "next" entries)
+        x, _, _ = self.core(states, obs_masks, comm_mask, return_attention=True)
+        z = self._recurrent(tensordict, x)
+        if not self.centralised:
+            out = self.recurrent.head(z)
+        elif self.output_has_agent_dim:
+            pooled = z.mean(-2, keepdim=True).expand_as(z)
+            out = self.recurrent.head(torch.cat([z, pooled], -1))
+        else:
+            out = self.recurrent.head(z.mean(-2))
+        tensordict.set(self.out_key, out)
+        return tensordict
+
+
+@dataclass
+class HgatConfig(ModelConfig):
+    """Config of :class:`Hgat`: ``hidden``, ``heads``, ``n_hops`` and the ablations ``obs_hgat``, ``comm``, ``gru``
+    as ``model.*`` of docs/network.md; ``entity_dims {g: d_g}`` and ``observes {a: [g, ...]}``, the task's entity
+    layout, filled by :meth:`for_task`."""
+
+    hidden: int = 256
+    heads: int = 4
+    n_hops: int = 1
+    obs_hgat: bool = True
+    comm: bool = True
+    gru: bool = True
+    attn_impl: str = "auto"
+    entity_dims: Optional[Dict[str, int]] = None
+    observes: Optional[Dict[str, List[str]]] = None
+
+    @classmethod
+    def for_task(cls, task, **config) -> "HgatConfig":
+        """The config with ``task``'s entity layout (read from a one-world env of it) and ``config``'s fields."""
+        env = task.get_env_fun(num_envs=1, continuous_actions=False, seed=0, device="cpu")()
+        spec = env.full_observation_spec
+        observes = {a: list(spec[(a, "obs_mask")].keys()) for a in env.group_map}
+        groups = sorted({g for a in env.group_map for g in [a, *observes[a]]})
+        return cls(**config, entity_dims={g: spec[(g, "state")].shape[-1] for g in groups}, observes=observes)
+
+    @staticmethod
+    def associated_class():
+        return Hgat
+
+    @property
+    def is_rnn(self) -> bool:
+        return self.gru
+
+    def get_model_state_spec(self, model_index: int = 0) -> Composite:
+        """``{"_hidden_hgat_<model_index>": [hidden]}`` with ``gru`` (BenchMARL adds the batch and agent dims)."""
+        if not self.gru:
+            return Composite()
+        return Composite({f"_hidden_hgat_{model_index}": Unbounded(shape=(self.hidden,))})
+
+
+def load_hgat_weights(module: nn.Module, checkpoint) -> dict[str, list[str]]:
+    """Copy a torchrl_hgat checkpoint's weights into every :class:`Hgat` inside ``module`` (e.g. an experiment's
+    ``policy``, or a loss) where the parameter's name and shape agree; the rest keep their values.
+
+    ``checkpoint``: a path, or the dict :func:`~torchrl_hgat.checkpoint.load_checkpoint` returns. An ``hgat_vb``
+    network loads into policies and Q-networks; of an ``hgat_ac`` network, the actor loads into policies and the
+    critic into critics (its pooled head does not agree, so it stays). Returns ``{"loaded": [...], "skipped":
+    [...]}`` of ``"group/parameter"`` names. BenchMARL's target copies update from the loaded weights at their
+    next update.
+    """
+    state = checkpoint if isinstance(checkpoint, dict) else load_checkpoint(checkpoint)
+    report = {"loaded": [], "skipped": []}
+    for model in module.modules():
+        if not isinstance(model, Hgat):
+            continue
+        saved = state["networks"][model.agent_group]
+        prefix = "" if any(k.startswith("core.") for k in saved) else ("critic." if model.is_critic else "actor.")
+        saved = {k[len(prefix):].replace("core.recurrent.", "recurrent.", 1): v for k, v in saved.items()
+                 if k.startswith(prefix)}
+        with torch.no_grad():
+            for name, tensor in model.state_dict(keep_vars=True).items():
+                ok = name in saved and saved[name].shape == tensor.shape
+                if ok:
+                    tensor.copy_(saved[name])
+                report["loaded" if ok else "skipped"].append(f"{model.agent_group}/{name}")
+    return report
