@@ -101,16 +101,41 @@ def test_on_policy_buffer_holds_only_the_last_batch(on_policy_algorithm, tmp_pat
     assert OnPolicyVB.seen == [160] * 6 and len(buffer) == 0
 
 
-def test_committed_checkpoints_load_and_evaluate_to_the_same_figures():
-    """Figures computed with the code before the algorithm interface (commit b9d41ef) on the same seeds."""
-    state = load_checkpoint(RESULTS / "checkpoints" / "hgat_vb_uav_n20.pt")
+def _greedy_figures(name: str, num_envs: int = 8, seed: int = 123) -> dict:
+    state = load_checkpoint(RESULTS / "checkpoints" / name)
     cfg = checkpoint_config(state)
     algo = get_algorithm(cfg)
     nets = load_networks(state, cfg.env.make(num_envs=1))
-    metrics = summarize(run_episodes(algo.make_env(nets, num_envs=8, seed=123), algo.policy(nets, 0.0)))
-    assert metrics["coverage"]["mean"] == pytest.approx(0.3699166774749756, abs=1e-6)
-    assert metrics["fairness"]["mean"] == pytest.approx(0.39373284578323364, abs=1e-6)
-    assert metrics["energy"]["mean"] == pytest.approx(0.5361461043357849, abs=1e-6)
+    metrics = summarize(run_episodes(algo.make_env(nets, num_envs=num_envs, seed=seed), algo.policy(nets, 0.0)))
+    return {k: v["mean"] for k, v in metrics.items()}
+
+
+def test_committed_checkpoints_evaluate_to_the_same_figures_twice_in_one_process():
+    """Exact on every machine: the same seed gives the same figures within a process."""
+    assert _greedy_figures("hgat_vb_uav_n20.pt") == _greedy_figures("hgat_vb_uav_n20.pt")
+
+
+# The committed checkpoints' figures (8 seeded worlds, epsilon = 0), computed with the code before the algorithm
+# interface (commit b9d41ef) on an Intel Xeon (AVX512, no AMX). Another CPU kind rounds some fp32 sums differently,
+# a greedy argmax at a near-tie flips, and the trajectory after it differs: on an AMD EPYC (AVX2) hgat_vb_uav_n20
+# covered 0.37089 against 0.36992. The tolerance, 0.01, is ten times that observed spread and a fifth of the
+# smallest gap between two methods that the reports rank (0.05), so a changed network, env or loader still fails.
+COMMITTED_FIGURES = {"hgat_vb_uav_n20.pt": {"coverage": 0.3699166774749756, "fairness": 0.39373284578323364,
+                                            "energy": 0.5361461043357849}}
+ACROSS_CPU_KINDS = 0.01
+
+
+@pytest.mark.parametrize("name", list(COMMITTED_FIGURES))
+def test_committed_checkpoints_evaluate_to_their_figures_on_this_machine(name):
+    figures = _greedy_figures(name)
+    for metric, expected in COMMITTED_FIGURES[name].items():
+        assert figures[metric] == pytest.approx(expected, abs=ACROSS_CPU_KINDS), metric
+
+
+def test_committed_actor_critic_outputs_on_a_fixed_state():
+    """Network outputs, no trajectory: they differ across CPU kinds only by the order of fp32 sums. A sum of
+    K = 256 terms in another order moves by up to about K * 2**-24 of its terms' magnitude (1.5e-5); through a
+    few layers, rtol 1e-4 with atol 1e-3 (the logits are ~100) covers it."""
     state = load_checkpoint(RESULTS / "checkpoints" / "budget10_ac_uav_n20.pt")
     cfg = checkpoint_config(state)
     nets = load_networks(state, cfg.env.make(num_envs=1))
@@ -119,11 +144,12 @@ def test_committed_checkpoints_load_and_evaluate_to_the_same_figures():
         logits = nets["uav"].actor(td.clone())["uav", "logits"]
         q = nets["uav"].critic(td.clone())["uav", "action_value"]
     torch.testing.assert_close(logits[0, 0], torch.tensor([-4.038015365600586, -17.42388916015625, -115.46527099609375,
-                                                           121.82974243164062, -34.76919174194336]), rtol=1e-5, atol=1e-4)
+                                                           121.82974243164062, -34.76919174194336]), rtol=1e-4, atol=1e-3)
     torch.testing.assert_close(q[1, :3].sum(-1), torch.tensor([52.90367889404297, 31.196544647216797, 29.191144943237305]),
-                               rtol=1e-5, atol=1e-4)
+                               rtol=1e-4, atol=1e-3)
 
 
+@pytest.mark.slow
 def test_hgat_ac_beats_the_uniform_policy_on_a_tiny_world(tmp_path):
     torch.set_num_threads(1)
     cfg = parse_overrides(TINY + ["algo=hgat_ac", "training.total_frames=4800", "training.updates_per_batch=12",

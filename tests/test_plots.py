@@ -90,6 +90,7 @@ def backend_after(code: str, tmp_path) -> str:
                           check=True).stdout.split()
 
 
+@pytest.mark.slow
 def test_plots_leave_the_backend_alone(tmp_path):
     code = f"""
 import os, sys, matplotlib
@@ -109,6 +110,7 @@ print(matplotlib.get_backend(), "matplotlib.pyplot" in sys.modules)
     assert backend_after(code, tmp_path) == ["svg", "False", "svg", "False"]
 
 
+@pytest.mark.slow
 def test_importing_the_whole_package_leaves_the_backend_alone(tmp_path):
     code = """
 import importlib, pkgutil, matplotlib

@@ -1,4 +1,9 @@
-"""Collection on Ray workers (collector.backend=ray): a local Ray instance of 2 workers feeds HGAT-VB's training."""
+"""Collection on Ray workers (collector.backend=ray): a local Ray instance of 2 workers feeds HGAT-VB's training.
+
+One Ray instance of the 2 CPUs the tests need serves the module (started once: its start-up is most of these
+tests' time); where it does not start, or its first task does not run within ``RAY_START_TIMEOUT_S``, the
+tests are skipped with the reason. ``train`` uses an instance that is already running and leaves it running.
+"""
 import importlib.util
 import os
 import signal
@@ -14,7 +19,6 @@ from torchrl_hgat.checkpoint import load_checkpoint
 from torchrl_hgat.config import Config, ConfigError, from_dict, parse_overrides, to_dict
 from torchrl_hgat.train import resume_config, train
 
-needs_ray = pytest.mark.skipif(importlib.util.find_spec("ray") is None, reason='needs ray: pip install -e ".[ray]"')
 
 TINY = ["env.num_envs=8", "env.n_uavs=3", "env.n_pois=10", "env.area_size=60", "env.episode_length=20",
         "model.hidden=32", "model.dtype=fp32", "training.frames_per_batch=160", "training.batch_size=64",
@@ -22,6 +26,24 @@ TINY = ["env.num_envs=8", "env.n_uavs=3", "env.n_pois=10", "env.area_size=60", "
         "training.progress=false", "training.checkpoint_every=0", "training.eval_episodes=0", "training.logger=none",
         "algo.eps_hold_frames=0", "algo.eps_decay_frames=640", "algo.eps_end=0.1"]
 RAY = ["collector.backend=ray", "collector.num_workers=2"]
+RAY_START_TIMEOUT_S = 240  # idle: ~15 s; a 2-core machine at load 10: a few minutes
+
+
+@pytest.fixture(scope="module")
+def ray_instance():
+    """A local Ray instance of 2 CPUs for the module, shut down after it."""
+    if importlib.util.find_spec("ray") is None:
+        pytest.skip('needs ray: pip install -e ".[ray]"')
+    ray = train_module.import_ray()
+    try:
+        ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
+        ray.get(ray.remote(lambda: 1).remote(), timeout=RAY_START_TIMEOUT_S)
+    except Exception as err:  # Ray's start-up fails in many ways (ports, /dev/shm, timeouts)
+        if ray.is_initialized():
+            ray.shutdown()
+        pytest.skip(f"a local Ray instance did not start within {RAY_START_TIMEOUT_S} s: {type(err).__name__}: {err}")
+    yield ray
+    ray.shutdown()
 
 
 def tiny(tmp_path, *extra):
@@ -36,11 +58,9 @@ def epsilons(policy) -> list[float]:
     return [m.eps.item() for m in policy.modules() if isinstance(m, EGreedyModule)]
 
 
-@needs_ray
-@pytest.mark.timeout(300)  # a hang guard: Ray starts in ~15 s idle, several times that on a loaded machine
-def test_two_workers_fill_the_buffer_and_act_with_the_latest_weights(tmp_path, monkeypatch):
-    import ray
-
+@pytest.mark.slow
+@pytest.mark.timeout(900)  # a hang guard: the workers start in ~10 s idle, several times that on a loaded machine
+def test_two_workers_fill_the_buffer_and_act_with_the_latest_weights(tmp_path, monkeypatch, ray_instance):
     seen = {"batches": [], "syncs": [], "buffers": [], "env_fn": None, "seed": None}
     make_collector = train_module.make_collector
 
@@ -73,7 +93,7 @@ def test_two_workers_fill_the_buffer_and_act_with_the_latest_weights(tmp_path, m
                         lambda self: seen["buffers"].append(replay_buffer(self)) or seen["buffers"][-1])
     summary = train(cfg)
 
-    assert not ray.is_initialized()  # the instance train started is shut down
+    assert ray_instance.is_initialized()  # train leaves an instance it did not start running
     assert summary["counters"]["frames"] == 640 and summary["counters"]["updates"] == 8
     # each batch: [env.num_envs worlds, 20 steps], worker i's 4 worlds (seeded seed + i * 2**20) in rows 4i..4i+3
     assert [b.shape for b in seen["batches"]] == [torch.Size([8, 20])] * 4
@@ -98,11 +118,9 @@ def test_two_workers_fill_the_buffer_and_act_with_the_latest_weights(tmp_path, m
     assert [s[1] for s in seen["syncs"]] == [[pytest.approx(0.9 - 0.8 * f / 640)] for f in (0, 160, 320, 480)]
 
 
-@needs_ray
-@pytest.mark.timeout(300)  # a hang guard: Ray starts in ~15 s idle, several times that on a loaded machine
-def test_sigterm_stops_with_a_checkpoint_and_shuts_ray_down_then_resumes_locally(tmp_path, monkeypatch):
-    import ray
-
+@pytest.mark.slow
+@pytest.mark.timeout(900)  # a hang guard: the workers start in ~10 s idle, several times that on a loaded machine
+def test_sigterm_stops_with_a_checkpoint_then_resumes_locally(tmp_path, monkeypatch, ray_instance):
     update, calls = train_module.update, []
 
     def update_then_sigterm(*args, **kwargs):
@@ -114,7 +132,7 @@ def test_sigterm_stops_with_a_checkpoint_and_shuts_ray_down_then_resumes_locally
     monkeypatch.setattr(train_module, "update", update_then_sigterm)
     with pytest.raises(KeyboardInterrupt):
         train(tiny(tmp_path, *RAY))
-    assert not ray.is_initialized()
+    assert ray_instance.is_initialized()
     state = load_checkpoint(tmp_path / "checkpoint.pt")
     assert state["counters"]["frames"] == 320 and state["config"]["collector"]["backend"] == "ray"
     monkeypatch.setattr(train_module, "update", update)

@@ -73,6 +73,7 @@ def test_env_render_draws_world_0():
     assert pp.render().shape == (480, 480, 3)
 
 
+@pytest.mark.slow
 def test_envs_render_without_the_models_or_the_plots():
     code = (
         "import sys\n"

@@ -1,4 +1,5 @@
 """``torchrl-hgat reproduce`` on a tiny budget: every section of the report, and a second call trains nothing."""
+import pytest
 import torch
 
 from torchrl_hgat.cli import main as cli_main
@@ -18,6 +19,7 @@ def test_plan_trains_baselines_at_each_n_and_hgat_at_20():
     assert {"uav_n20_hgat_vb_no_h_s2", "uav_n20_hgat_vb_no_g_s0", "uav_n20_hgat_vb_no_c_s1", "drgn_n20_hgat_vb_s0"} <= names
 
 
+@pytest.mark.slow
 def test_reproduce_writes_every_section_and_reuses_finished_runs(tmp_path, capsys):
     torch.set_num_threads(1)
     bound = tmp_path / "bound.md"

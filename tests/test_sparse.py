@@ -129,6 +129,7 @@ def test_a_policy_acts_on_a_world_without_masks_as_on_one_with_them():
                                atol=1e-5, rtol=0)
 
 
+@pytest.mark.slow
 def test_ten_thousand_uavs_step_and_act_within_a_memory_cap():
     """10,000 UAVs and 60,000 PoIs at the paper's density in one world: 2 steps of an HGAT policy in < 1.5 GB."""
     code = textwrap.dedent("""

@@ -208,6 +208,7 @@ def test_iql_targets_end_where_a_prey_dies_and_skip_the_dead():
     torch.testing.assert_close(out["loss_qvalue"], torch.tensor(((1 - 4.3) ** 2 + (2 + 10.0) ** 2) / 2))
 
 
+@pytest.mark.slow
 def test_the_cli_trains_mappo(tmp_path):
     cmd = [sys.executable, "-m", "torchrl_hgat", "train", "algo=mappo", *TINY, *ENVS["uav_recon"],
            "training.total_frames=160", "training.threads=1", f"training.out_dir={tmp_path}"]
@@ -217,6 +218,7 @@ def test_the_cli_trains_mappo(tmp_path):
     assert summary["config"]["algo"]["name"] == "mappo" and summary["counters"]["updates"] == 3
 
 
+@pytest.mark.slow
 def test_mappo_beats_the_uniform_policy_on_a_tiny_world(tmp_path):
     """9,600 frames at 3 UAVs, 10 updates of 64 per 160-frame batch (4 epochs): about twice uniform's coverage."""
     cfg = parse_overrides(TINY + ENVS["uav_recon"] + ["algo=mappo", "training.total_frames=9600",

@@ -2,6 +2,7 @@
 import importlib.util
 from pathlib import Path
 
+import pytest
 import torch
 
 from torchrl_hgat.config import parse_overrides
@@ -19,6 +20,7 @@ def load_example():
     return module
 
 
+@pytest.mark.slow
 def test_the_trainer_stores_flat_transitions_and_lowers_the_td_loss(tmp_path):
     """Against a fixed target (no target copy during the test), the Trainer's updates fit the TD targets of
     the first batch stored; every frame reaches the buffer as a one-step transition without acting entries."""

@@ -28,6 +28,7 @@ def tiny(tmp_path, *extra):
     return parse_overrides(TINY + [f"training.out_dir={tmp_path}", *extra])
 
 
+@pytest.mark.slow
 def test_a_few_hundred_updates_lower_the_td_loss(tmp_path):
     """Against a fixed target (no target copy during the test), 500 updates fit the TD targets of a replay."""
     cfg = tiny(tmp_path, "algo.target_update_interval=100000")
@@ -47,6 +48,7 @@ def test_a_few_hundred_updates_lower_the_td_loss(tmp_path):
     assert loss(data)["loss_qvalue"].item() < 0.5 * before
 
 
+@pytest.mark.slow
 def test_training_beats_the_random_policy(tmp_path):
     torch.set_num_threads(1)
     cfg = tiny(tmp_path, "training.total_frames=4800", "training.updates_per_batch=12",

@@ -227,6 +227,7 @@ def test_hgat_networks_build_from_the_env_and_transfer(scenario, kwargs, other):
     ("hgat_vb", "discovery", ["env.n_agents=3"], ["env.n_agents=5"]),
     ("hgat_ac", "simple_tag", ["env.num_adversaries=3", "env.num_good=1"], ["env.num_adversaries=5", "env.num_good=2"]),
 ])
+@pytest.mark.slow
 def test_cli_trains_on_vmas_and_evaluates_at_another_size(tmp_path, algo, scenario, sizes, other):
     out_dir = tmp_path / "run"
     assert cli_main(["train", f"algo={algo}", "env=vmas", f"env.scenario={scenario}", *sizes, "env.num_envs=4",

@@ -38,10 +38,13 @@ def _command() -> str:
 
 def _train(args) -> int:
     from .config import parse_overrides
+    from .paths import readable_file
     from .train import resume_config, train
 
     overrides = _overrides(args.overrides)
     resume = [o.partition("=")[2] for o in overrides if o.startswith("training.resume=")]
+    if resume and resume[-1]:
+        readable_file(resume[-1], "training.resume")
     base = resume_config(resume[-1]) if resume and resume[-1] else None  # a resumed run changes its own config
     summary = train(parse_overrides(overrides, base=base))
     c = summary["counters"]

@@ -14,6 +14,7 @@ import numpy as np
 import torch
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter, MaxNLocator
 from tensordict import TensorDictBase
 from torchrl.envs.utils import step_mdp
 
@@ -29,6 +30,14 @@ def _figure(figsize) -> Figure:
     fig = Figure(figsize=figsize)
     FigureCanvasAgg(fig)
     return fig
+
+
+def _short_number(value: float, _pos=None) -> str:
+    """Tick label: 320000 -> 320K, 1500000 -> 1.5M."""
+    for scale, suffix in ((1e6, "M"), (1e3, "K")):
+        if abs(value) >= scale:
+            return f"{value / scale:.3g}{suffix}"
+    return f"{value:g}"
 
 
 def save_figure(fig, out, dpi: int = 110) -> Path:
@@ -57,10 +66,12 @@ def plot_training(histories: dict[str, list[dict]], out: str | Path, keys=None, 
     for ax, key in zip(axes[0], keys):
         for label, rows in histories.items():
             pts = [(r[x], r[key]) for r in rows if key in r]
-            if pts:
-                ax.plot(*zip(*pts), label=label)
+            if pts:  # markers where a line alone would not show (a run of one or a few batches)
+                ax.plot(*zip(*pts), label=label, marker="o" if len(pts) < 20 else None, markersize=3)
         ax.set_title(key.split("/")[-1])
         ax.set_xlabel("frames" if x == "frames" else "wall-clock (s)")
+        ax.xaxis.set_major_locator(MaxNLocator(4))
+        ax.xaxis.set_major_formatter(FuncFormatter(_short_number))
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=8)
     fig.tight_layout()
