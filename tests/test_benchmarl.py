@@ -166,3 +166,16 @@ def test_checkpoint_weights_load_and_act_alike(tmp_path):
     ours = qnet(td.clone())["uav", "action_value"]
     theirs = exp.policy(td.clone())["uav", "action_value"]
     assert torch.allclose(ours, theirs, atol=1e-5)
+
+
+def test_gru_unroll_over_a_sequence_matches_the_steps(tmp_path):
+    """The losses' path (``[sequences, time]``, unrolled from zeros) gives the Q-values collection computed step by
+    step from the primed hidden state."""
+    task = uav_task()
+    exp = experiment(task, IqlConfig, HgatConfig.for_task(task, hidden=16, heads=2), tmp_path, iters=1)
+    with torch.no_grad():
+        rollout = exp.test_env.rollout(6, policy=exp.policy, break_when_any_done=False)  # [2 worlds, 6 steps]
+        stepped = rollout["uav", "action_value"].clone()
+        unrolled = exp.policy(rollout.exclude(("uav", "action_value")))["uav", "action_value"]
+    assert rollout["uav", "_hidden_hgat_0"][:, 1:].abs().sum() > 0  # the steps carried a state
+    assert torch.allclose(unrolled, stepped, atol=1e-5)
