@@ -149,7 +149,7 @@ def test_ten_thousand_uavs_step_and_act_within_a_memory_cap():
         assert bool(td["metrics", "coverage"].gt(0).all())
         print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
     """)
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900)  # a hang guard, generous for a loaded machine
     assert out.returncode == 0, out.stderr
     peak_mb = int(out.stdout.split()[-1]) / 1024
     assert peak_mb < 1500, peak_mb

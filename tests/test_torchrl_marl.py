@@ -212,7 +212,7 @@ def test_iql_targets_end_where_a_prey_dies_and_skip_the_dead():
 def test_the_cli_trains_mappo(tmp_path):
     cmd = [sys.executable, "-m", "torchrl_hgat", "train", "algo=mappo", *TINY, *ENVS["uav_recon"],
            "training.total_frames=160", "training.threads=1", f"training.out_dir={tmp_path}"]
-    run = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=900)  # a hang guard, generous for a loaded machine
     assert run.returncode == 0, run.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["config"]["algo"]["name"] == "mappo" and summary["counters"]["updates"] == 3

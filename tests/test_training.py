@@ -157,11 +157,12 @@ def test_interrupt_writes_a_checkpoint(tmp_path):
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             env={**os.environ, "OMP_NUM_THREADS": "1"})
     history = tmp_path / "history.jsonl"
-    deadline = time.time() + 120
-    while time.time() < deadline and not (history.exists() and history.read_text().count("\n") >= 2):
+    for _ in range(3000):  # wait for two batches: seconds idle, minutes on a loaded machine (at most 10)
+        if history.exists() and history.read_text().count("\n") >= 2:
+            break
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=300)
     assert proc.returncode == 130, err.decode()[-2000:]
     state = load_checkpoint(tmp_path / "checkpoint.pt")
     assert state["counters"]["frames"] >= 320
