@@ -1,6 +1,6 @@
 """Does communication (C) help where PoIs are clustered? HGAT-VB without C in the named setting.
 
-    python benchmarks/drgn_comm_ablation.py --frames 320000 --seeds 3 --episodes 100 --out /tmp/drgn_no_c \
+    python benchmarks/drgn_comm_ablation.py --frames 320000 --seeds 3 --episodes 100 --out runs/drgn_no_c \
         --repro benchmarks/results/reproduce_320k --results benchmarks/results/drgn_comm_ablation
 
 Trains HGAT-VB with ``model.comm=false`` in ``env=uav_recon_drgn`` through ``torchrl-hgat reproduce``'s own
@@ -29,7 +29,7 @@ def main() -> None:
     p.add_argument("--seeds", type=int, default=3, help="seeds 0..S-1, as the reproduction's full-model runs")
     p.add_argument("--episodes", type=int, default=100, help="evaluation episodes per run and epsilon")
     p.add_argument("--workers", type=int, default=2, help="runs (and evaluations) at once, one thread each")
-    p.add_argument("--out", default="/tmp/drgn_no_c", help="folder of the runs and their checkpoints (reused)")
+    p.add_argument("--out", default="runs/drgn_no_c", help="folder of the runs and their checkpoints (reused)")
     p.add_argument("--repro", default="benchmarks/results/reproduce_320k", help="the reproduction's folder")
     p.add_argument("--results", default="benchmarks/results/drgn_comm_ablation", help="where the results go")
     args = p.parse_args()

@@ -30,6 +30,7 @@ import platform
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -112,6 +113,7 @@ def dense_mask_gb(n_uavs: int) -> float:
 def quality(checkpoint: str, sizes, episodes_at_20: int, threads: int) -> list[dict]:
     """Coverage of ``checkpoint`` (trained at N = 20), random and greedy at each size (CLI evaluate, seeded)."""
     rows = []
+    tmp = tempfile.mkdtemp(prefix="scaling_quality_")
     for n_uavs in sizes:
         episodes = max(1, min(episodes_at_20, episodes_at_20 * 40 // n_uavs))  # 64, 25, 8, 2, 1 at 20 .. 10000
         runs = [("hgat_vb (trained at 20)", ["--checkpoint", checkpoint], "0.3"),
@@ -120,7 +122,7 @@ def quality(checkpoint: str, sizes, episodes_at_20: int, threads: int) -> list[d
             runs.append(("greedy", ["--baseline", "greedy"], "0"))
         for name, policy, eps in runs:
             masks = "env.masks=dense" if name == "greedy" else "env.masks=auto"
-            out = Path(f"/tmp/scaling_quality_{n_uavs}_{name.split()[0]}_{eps}.json")
+            out = Path(tmp) / f"quality_{n_uavs}_{name.split()[0]}_{eps}.json"
             cmd = [sys.executable, "-m", "torchrl_hgat", "evaluate", *policy, "--episodes", str(episodes),
                    "--epsilon", eps, "--chunk", str(max(1, 1000 // n_uavs)), "--out", str(out), *world(n_uavs), masks]
             start = time.perf_counter()
