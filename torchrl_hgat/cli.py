@@ -7,6 +7,7 @@
     torchrl-hgat tournament --predators A.pt random heuristic --prey B.pt heuristic --episodes K [--out FILE.json]
     torchrl-hgat export CHECKPOINT OUT.pt        the policy alone (what evaluate and tournament need)
     torchrl-hgat reproduce --frames F --seeds S --out DIR [--only METHOD ...]   every method, one report
+    torchrl-hgat sweep --grid KEY=V1,V2 ... --seeds S --set key=value ... --episodes K --epsilons E ... --out DIR
 
 ``resume=PATH`` and ``logger=NAME`` are short for ``training.resume`` and ``training.logger``. Results are
 printed; ``--out`` also writes them. Errors end in one line naming the problem, with exit code 2.
@@ -185,12 +186,39 @@ def _reproduce(args) -> int:
     return 0
 
 
+def _sweep(args) -> int:
+    from .config import ConfigError
+    from .experiments import metrics_of, sweep, sweep_plan
+    from .paths import writable_dir
+
+    runs, configs = sweep_plan(_overrides(args.grid or []), _overrides(args.set or []), args.seeds)
+    if args.episodes < 1:
+        raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
+    bad = [e for e in args.epsilons if not 0.0 <= e <= 1.0]
+    if bad or len(set(args.epsilons)) < len(args.epsilons):
+        raise ConfigError(f"--epsilons must be distinct values in [0, 1], got {args.epsilons}")
+    if args.workers < 0:
+        raise ConfigError(f"--workers must be >= 0, got {args.workers}")
+    metrics = [metrics_of(cfg) for cfg in configs.values()]
+    common = tuple(m for m in metrics[0] if all(m in ms for ms in metrics))
+    if args.rank not in common:
+        raise ConfigError(f"--rank must be an evaluation metric of every point, one of {common}, got {args.rank!r}")
+    writable_dir(args.out, "--out")
+    result = sweep(runs, configs, args.out, args.episodes, args.epsilons, args.eval_seed, args.workers, args.rank,
+                   args.ascending, _command())
+    if result["failed"]:
+        print(f"torchrl-hgat: error: {len(result['failed'])} runs or evaluations failed: "
+              + ", ".join(result["failed"]), file=sys.stderr)
+        return 1
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .config import describe
 
     parser = argparse.ArgumentParser(prog="torchrl-hgat", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command", required=True, metavar="{train,evaluate,tournament,export,reproduce}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="{train,evaluate,tournament,export,reproduce,sweep}")
     train = sub.add_parser("train", help="train an algorithm on a scenario (every config field: train --help)",
                            epilog=describe(), formatter_class=argparse.RawDescriptionHelpFormatter)
     train.add_argument("overrides", nargs="*", help="config overrides key=value (see below)")
@@ -234,6 +262,20 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--bound", default=None,
                      help=f"the placement-bound table to include (default: {DEFAULT_BOUND} where it exists; '' for none)")
     rep.set_defaults(func=_reproduce)
+
+    sw = sub.add_parser("sweep", help="train a grid of overrides × seeds, evaluate, rank the points by a metric")
+    sw.add_argument("--grid", nargs="*", help="KEY=V1,V2,... items; the points are their Cartesian product")
+    sw.add_argument("--seeds", type=int, default=2, help="seeds 0..S-1 of every point (training.seed)")
+    sw.add_argument("--set", nargs="*", help="config overrides of every run, e.g. env=uav_recon_drgn model.hidden=128")
+    sw.add_argument("--episodes", type=int, default=64, help="evaluation episodes per run and epsilon")
+    sw.add_argument("--epsilons", type=float, nargs="+", default=[0.3, 0.0],
+                    help="test epsilons of the evaluation grid; the first ranks")
+    sw.add_argument("--eval-seed", type=int, default=1000, help="seed of the evaluation worlds and policy draws")
+    sw.add_argument("--workers", type=int, default=2, help="runs at once (subprocesses, one thread each); 0: in this process")
+    sw.add_argument("--out", required=True, help="folder of the runs, evaluations and results (reused)")
+    sw.add_argument("--rank", default="coverage", help="evaluation metric that ranks the points")
+    sw.add_argument("--ascending", action="store_true", help="rank lowest first (e.g. --rank energy)")
+    sw.set_defaults(func=_sweep)
     return parser
 
 

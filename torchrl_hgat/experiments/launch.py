@@ -1,0 +1,146 @@
+"""The launcher: train a plan's runs ``workers`` at a time, each ``python -m torchrl_hgat train`` with one thread
+into ``<out>/runs/<name>/``; finished runs are skipped and interrupted ones resumed from their checkpoint."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+from ..config import Config, ConfigError, parse_overrides, to_dict
+from .plan import Run
+
+
+def read_json(path: Path) -> dict | None:
+    """The JSON at ``path``; None where it is missing or unreadable (a file being written)."""
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def planned_frames(cfg: Config) -> int:
+    """``training.total_frames`` rounded up to whole batches, as ``train`` runs it."""
+    t = cfg.training
+    return -(-t.total_frames // t.frames_per_batch) * t.frames_per_batch
+
+
+def launch_config(run: Run, point: Config, out) -> Config:
+    """``point``'s config with what the launcher adds to ``run`` (:meth:`Run.train_overrides`)."""
+    return parse_overrides(run.train_overrides(out)[len(run.overrides):], base=point)
+
+
+def _differences(trained: dict, planned: dict, skip_out_dir: bool) -> list[str]:
+    """``section.field=planned (trained: old)`` for each field a resumed run could not change."""
+    from ..train import RESUMABLE
+
+    changed = []
+    for section in ("env", "algo", "model", "training"):
+        for key, value in planned[section].items():
+            old = trained.get(section, {}).get(key, value)
+            if (section, key) in RESUMABLE or (skip_out_dir and (section, key) == ("training", "out_dir")):
+                continue
+            if json.loads(json.dumps(old)) != json.loads(json.dumps(value)):
+                changed.append(f"{section}.{key}={value!r} (trained: {old!r})")
+    return changed
+
+
+def run_state(run: Run, cfg: Config, out) -> tuple[str, int]:
+    """``("finished", frames)`` (its ``summary.json`` shows the planned frames, not interrupted), ``("resume",
+    frames)`` (a ``checkpoint.pt`` short of them) or ``("new", 0)``; raises :class:`ConfigError` where the folder
+    holds a run trained with other settings than ``cfg`` (a full launch config, :func:`launch_config`)."""
+    from ..checkpoint import load_checkpoint
+
+    folder = run.folder(out)
+    summary = read_json(folder / "summary.json")
+    if summary is not None and "config" in summary and not summary.get("interrupted") and "stopped" not in summary \
+            and summary["counters"]["frames"] >= planned_frames(cfg):
+        state, trained, frames = "finished", summary["config"], summary["counters"]["frames"]
+    elif (folder / "checkpoint.pt").exists():  # the config resume_config gives, and the frames done
+        checkpoint = load_checkpoint(folder / "checkpoint.pt")
+        state, trained, frames = "resume", checkpoint["config"], checkpoint["counters"]["frames"]
+    else:
+        return "new", 0
+    changed = _differences(trained, to_dict(cfg), skip_out_dir=state == "finished")
+    if changed:
+        raise ConfigError(f"{folder} holds a run trained with other settings: {', '.join(changed)}; give another "
+                          "--out or remove that folder")
+    return state, frames
+
+
+def run_cli(argv: list[str], log: Path) -> str | None:
+    """``python -m torchrl_hgat ARGV`` with one thread, output appended to ``log``; the failure or None."""
+    log.parent.mkdir(parents=True, exist_ok=True)
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    with open(log, "a") as f:
+        code = subprocess.run([sys.executable, "-m", "torchrl_hgat", *argv], stdout=f, stderr=subprocess.STDOUT,
+                              env=env).returncode
+    return None if code == 0 else f"exit code {code}; see {log}"
+
+
+def _train_here(overrides: list[str], resume: Path | None) -> str | None:
+    """``train`` in this process (the overrides as ``torchrl-hgat train`` takes them); the failure or None."""
+    from ..train import resume_config, train
+
+    try:
+        train(parse_overrides(overrides, base=resume_config(resume) if resume else None))
+    except Exception as err:  # noqa: BLE001 - a failed run is reported, the others go on
+        return f"{type(err).__name__}: {err}"
+    return None
+
+
+def run_pool(jobs: list, workers: int, what: str) -> dict[str, str]:
+    """Run ``jobs`` (``(name, label, call)``: ``call()`` returns its failure or None) ``max(workers, 1)`` at a
+    time, printing when each starts and ends, how many of how many and the time elapsed; ``{name: failure}``."""
+    start, lock, done, failed = time.time(), threading.Lock(), [0], {}
+
+    def one(job) -> None:
+        name, label, call = job
+        print(f"  started {what} {name}{label}", flush=True)
+        began = time.time()
+        failure = call()
+        with lock:
+            done[0] += 1
+            if failure:
+                failed[name] = failure
+            print(f"  [{done[0]}/{len(jobs)}] {'FAILED ' + failure if failure else 'finished'}: {name} in "
+                  f"{time.time() - began:.0f} s ({time.time() - start:.0f} s elapsed)", flush=True)
+
+    with ThreadPoolExecutor(max(1, workers)) as pool:
+        list(pool.map(one, jobs))
+    return failed
+
+
+def train_runs(runs: list[Run], configs: dict[str, Config], out, workers: int,
+               stale=lambda run: ()) -> tuple[list[str], dict[str, str]]:
+    """Train the runs that are not finished, ``workers`` subprocesses at a time (0: one after the other in this
+    process), each run's evaluations (``stale(run)``: their paths) removed before it trains; returns the names
+    trained now and ``{name: failure}``. Every run's state is read (and a conflicting folder refused) first."""
+    launch = {run.name: launch_config(run, configs[run.point], out) for run in runs}
+    states = {run.name: run_state(run, launch[run.name], out) for run in runs}
+    pending = [run for run in runs if states[run.name][0] != "finished"]
+    print(f"training {len(pending)} of {len(runs)} runs ({sum(s == 'resume' for s, _ in states.values())} resumed), "
+          f"{max(workers, 1)} at a time", flush=True)
+
+    def job(run: Run):
+        folder = run.folder(out)
+        state, frames = states[run.name]
+        resume = folder / "checkpoint.pt" if state == "resume" else None
+        overrides = run.train_overrides(out) + ([f"training.resume={resume.resolve()}"] if resume else [])
+
+        def call() -> str | None:
+            for path in stale(run):
+                Path(path).unlink(missing_ok=True)
+            if workers == 0:
+                return _train_here(overrides, resume)
+            return run_cli(["train", *overrides], folder / "train.log")
+
+        label = f" (resumed at {frames} of {planned_frames(launch[run.name])} frames)" if resume else ""
+        return run.name, label, call
+
+    failed = run_pool([job(run) for run in pending], workers, "training")
+    return [run.name for run in pending if run.name not in failed], failed

@@ -1,0 +1,123 @@
+"""Plans: named runs, each a list of ``torchrl-hgat train`` overrides and a seed, checked before anything runs."""
+from __future__ import annotations
+
+import itertools
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..config import Config, ConfigError, check, check_extras, parse_overrides
+
+#: keys the launcher sets for every run (its seed, folder and one thread), so a plan may not set them
+RESERVED = ("training.seed", "training.out_dir", "training.resume", "training.threads", "training.progress")
+
+
+@dataclass(frozen=True)
+class Run:
+    """One training run: ``name`` (its folder ``<out>/runs/<name>/``), ``point`` (the name shared by the runs
+    that differ only in their seed), ``overrides`` (``key=value`` items, without the seed) and ``seed``."""
+
+    name: str
+    point: str
+    overrides: tuple[str, ...]
+    seed: int
+
+    def folder(self, out) -> Path:
+        return Path(out) / "runs" / self.name
+
+    def train_overrides(self, out) -> list[str]:
+        """The overrides a launch trains with: the run's, then its seed, one thread, no progress bar, its folder
+        (absolute, so that a resumed run writes where it was started from any working directory)."""
+        return [*self.overrides, f"training.seed={self.seed}", "training.threads=1", "training.progress=false",
+                f"training.out_dir={self.folder(out).resolve()}"]
+
+
+def _safe(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", text)
+
+
+def point_name(overrides) -> str:
+    """A folder-safe name of ``overrides``: ``["training.lr=1e-3", "model.hidden=64"]`` ->
+    ``"training.lr-1e-3__model.hidden-64"`` (``"base"`` for none)."""
+    return "__".join(_safe(o.replace("=", "-", 1)) for o in overrides) or "base"
+
+
+def check_config(cfg: Config) -> None:
+    """Every check ``train`` makes of ``cfg`` before its first frame (ranges, extras, schedule, algorithm)."""
+    from ..algorithms import get_algorithm
+    from ..train import check_schedule
+
+    check(cfg)
+    check_extras(cfg)
+    check_schedule(cfg)
+    algorithm = get_algorithm(cfg)
+    algorithm.check()
+    algorithm.check_dtype()
+
+
+def _reserved(items, option: str) -> None:
+    bad = [o for o in items if o.partition("=")[0].strip() in RESERVED]
+    if bad:
+        raise ConfigError(f"{option} cannot set {bad}: the sweep sets {', '.join(RESERVED)} for every run")
+
+
+def parse_grid(items: list[str]) -> dict[str, list[str]]:
+    """``["training.lr=1e-3,3e-4", "model.hidden=64,128"]`` -> ``{"training.lr": ["1e-3", "3e-4"], ...}``."""
+    grid: dict[str, list[str]] = {}
+    for item in items:
+        key, sep, values = item.partition("=")
+        key = key.strip()
+        if not sep or not key or not values:
+            raise ConfigError(f"--grid takes KEY=VALUE1,VALUE2,... items, got {item!r}")
+        if key in grid:
+            raise ConfigError(f"--grid names {key} twice")
+        grid[key] = [v.strip() for v in values.split(",")]
+        if len(set(grid[key])) < len(grid[key]):
+            raise ConfigError(f"--grid {item}: a value is given twice")
+    return grid
+
+
+def sweep_plan(grid: list[str], sets: list[str], seeds: int) -> tuple[list[Run], dict[str, Config]]:
+    """The runs of a sweep: every point of the Cartesian product of ``grid`` (``KEY=V1,V2,...`` items) after
+    the ``sets`` overrides, each at seeds ``0..seeds-1``; with the parsed config of each point.
+
+    Everything is checked before it is returned: each ``--set`` item, each grid value (with the ``--set`` items),
+    then each point's whole config, once (:func:`check_config`). A failure raises one :class:`ConfigError`
+    line naming the ``--set`` or ``--grid`` item, or the point.
+    """
+    if seeds < 1:
+        raise ConfigError(f"--seeds must be >= 1, got {seeds}")
+    _reserved(sets, "--set")
+    try:
+        check(parse_overrides(sets))
+    except ValueError as err:
+        raise ConfigError(f"--set: {err}") from None
+    values = parse_grid(grid)
+    _reserved([f"{k}=" for k in values], "--grid")
+    both = [k for k in values if k in {o.partition("=")[0].strip() for o in sets}]
+    if both:
+        raise ConfigError(f"--grid and --set both set {both}")
+    for key, options in values.items():
+        for value in options:
+            try:
+                check(parse_overrides([*sets, f"{key}={value}"]))
+            except ValueError as err:
+                raise ConfigError(f"--grid {key}={value}: {err}") from None
+    runs, configs = [], {}
+    for combo in itertools.product(*values.values()):
+        point = [f"{k}={v}" for k, v in zip(values, combo)]
+        name = point_name(point)
+        if name in configs:
+            raise ConfigError(f"--grid points {point} and another share the folder name {name!r}: use other values")
+        try:
+            configs[name] = parse_overrides([*sets, *point])
+            check_config(configs[name])
+        except ValueError as err:
+            raise ConfigError(f"--grid point {' '.join(point) or '(none)'}: {err}") from None
+        runs += [Run(f"{name}__seed-{s}", name, (*sets, *point), s) for s in range(seeds)]
+    return runs, configs
+
+
+def metrics_of(cfg: Config) -> list[str]:
+    """The episode metrics an evaluation of ``cfg``'s env reports (``("next", "metrics")`` entries)."""
+    return list(cfg.env.make(num_envs=1).full_observation_spec["metrics"].keys())

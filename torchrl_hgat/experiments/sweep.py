@@ -1,0 +1,41 @@
+"""``torchrl-hgat sweep``: a grid over overrides × seeds, trained, evaluated, aggregated and ranked."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from ..config import Config
+from .aggregate import aggregate, write_results
+from .evaluate import eval_path, evaluate_runs
+from .launch import train_runs
+from .plan import Run
+
+
+def sweep(runs: list[Run], configs: dict[str, Config], out, episodes: int, epsilons, eval_seed: int, workers: int,
+          rank: str, ascending: bool = False, command: str = "") -> dict:
+    """Train ``runs`` (``workers`` at a time, resumable), evaluate each finished one at ``epsilons``
+    (``episodes`` episodes, seed ``eval_seed``), and write ``<out>/sweep.json``, ``sweep.md`` and the curves.
+
+    ``runs`` and ``configs`` as :func:`~torchrl_hgat.experiments.plan.sweep_plan` gives them. Returns the
+    ``sweep.json`` content: ``{"command", "rank", "epsilons", "episodes", "eval_seed", "points", "failed",
+    "paths"}`` (``points`` as :func:`~torchrl_hgat.experiments.aggregate.aggregate` gives them, ``failed``:
+    ``{run or evaluation: why}``).
+    """
+    from ..bookkeeping import versions
+
+    start = time.time()
+    out = Path(out)
+    _, failed = train_runs(runs, configs, out, workers, stale=lambda run: [eval_path(run, out, e) for e in epsilons])
+    done = [run for run in runs if run.name not in failed]
+    failed.update(evaluate_runs(done, out, epsilons, episodes, eval_seed, workers))
+    result = {"command": command, "rank": {"metric": rank, "epsilon": epsilons[0], "ascending": ascending},
+              "epsilons": list(epsilons), "episodes": episodes, "eval_seed": eval_seed,
+              "points": aggregate(runs, out, epsilons, rank, ascending), "failed": failed, "versions": versions()}
+    paths = write_results(result, out)
+    result["paths"] = {k: str(p) for k, p in paths.items()}
+    best = result["points"][0] if result["points"] and result["points"][0]["rank"] else None
+    if best is not None:
+        e = best["evaluations"][f"{epsilons[0]:g}"][rank]
+        print(f"best at epsilon {epsilons[0]:g}: {best['point']} ({rank} {e['mean']:.3f} ± {e['std']:.3f})")
+    print(f"sweep done in {time.time() - start:.0f} s: " + ", ".join(str(p) for p in paths.values()), flush=True)
+    return result
