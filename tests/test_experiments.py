@@ -1,0 +1,126 @@
+"""``torchrl-hgat sweep`` on tiny runs: aggregated figures equal the runs' evaluations, a second call trains nothing,
+an interrupted run resumes to its planned frames, bad input is refused before anything runs."""
+import contextlib
+import io
+import json
+import statistics
+
+import pytest
+import torch
+
+from torchrl_hgat.cli import main as cli_main
+from torchrl_hgat.config import parse_overrides
+from torchrl_hgat.experiments import evaluate_checkpoint, run_state, sweep_plan
+from torchrl_hgat.experiments.launch import launch_config
+from torchrl_hgat.plots import read_history
+from torchrl_hgat.train import train
+
+TINY = ["env.num_envs=8", "env.n_uavs=3", "env.n_pois=10", "env.area_size=60", "env.episode_length=20",
+        "model.hidden=32", "model.dtype=fp32", "training.frames_per_batch=160", "training.batch_size=64",
+        "training.warmup_frames=160", "training.updates_per_batch=2", "training.total_frames=320",
+        "training.checkpoint_every=0", "training.eval_episodes=0", "training.logger=none"]
+POINTS = ("model.hidden-16", "model.hidden-32")
+
+
+def sweep_argv(out, *extra, set_=TINY):
+    return ["sweep", "--grid", "model.hidden=16,32", "--seeds", "2", "--set", *[o for o in set_ if "hidden" not in o],
+            "--episodes", "4", "--epsilons", "0.3", "0", "--workers", "0", "--out", str(out), *extra]
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    """A 2-point x 2-seed sweep run in this process: its folder and what it printed."""
+    torch.set_num_threads(1)
+    out = tmp_path_factory.mktemp("sweep")
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert cli_main(sweep_argv(out)) == 0
+    return out, printed.getvalue()
+
+
+def test_sweep_aggregates_the_runs_evaluations_and_ranks_them(swept):
+    out, printed = swept
+    assert "training 4 of 4 runs (0 resumed)" in printed and "evaluating 8 of 8 run/epsilon cases" in printed
+    result = json.loads((out / "sweep.json").read_text())
+    assert [e["point"] for e in sorted(result["points"], key=lambda e: e["point"])] == list(POINTS)
+    for entry in result["points"]:
+        assert entry["runs"] == [f"{entry['point']}__seed-{s}" for s in (0, 1)]
+        for eps in ("0.3", "0"):
+            runs = [json.loads((out / "evals" / f"{name}_eps{eps}.json").read_text())["metrics"]
+                    for name in entry["runs"]]
+            assert set(entry["evaluations"][eps]) == {"coverage", "fairness", "energy"}
+            for metric, agg in entry["evaluations"][eps].items():
+                values = [r[metric]["mean"] for r in runs]
+                assert agg["values"] == values and agg["seeds"] == [0, 1] and agg["episodes"] == 4
+                assert agg["mean"] == pytest.approx(statistics.fmean(values), rel=1e-12, abs=1e-15)
+                assert agg["std"] == pytest.approx(statistics.pstdev(values), rel=1e-12, abs=1e-15)
+    coverage = [e["evaluations"]["0.3"]["coverage"]["mean"] for e in result["points"]]
+    assert [e["rank"] for e in result["points"]] == [1, 2] and coverage == sorted(coverage, reverse=True)
+    assert result["rank"] == {"metric": "coverage", "epsilon": 0.3, "ascending": False} and not result["failed"]
+    table = (out / "sweep.md").read_text()
+    assert "| 1 | `model.hidden=" in table and "## epsilon = 0" in table
+    for png in ("curves_frames.png", "curves_seconds.png"):
+        assert (out / png).stat().st_size > 10_000
+    rows = read_history(out / "runs" / f"{POINTS[0]}__seed-0" / "history.jsonl")
+    assert [r["frames"] for r in rows] == [160, 320]
+
+
+def test_a_second_sweep_trains_nothing_and_a_changed_one_is_refused(swept, capsys):
+    out, _ = swept
+    files = sorted(p for p in (out / "runs").rglob("*") if p.is_file())
+    before = {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in files}
+    assert cli_main(sweep_argv(out)) == 0
+    printed = capsys.readouterr().out
+    assert "training 0 of 4 runs" in printed and "evaluating 0 of 8 run/epsilon cases" in printed
+    assert before == {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in files}
+    assert cli_main(sweep_argv(out, set_=[*TINY, "training.lr=0.01"])) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "holds a run trained with other settings: training.lr=0.01" in err, err
+    assert before == {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in files}
+
+
+def test_an_interrupted_run_resumes_to_the_planned_frames_in_a_subprocess(tmp_path, capsys):
+    torch.set_num_threads(1)
+    full = [o for o in TINY if "total_frames" not in o] + ["training.total_frames=640"]
+    runs, configs = sweep_plan([], full, 1)
+    (run,) = runs
+    folder = run.folder(tmp_path)
+    train(parse_overrides([*run.train_overrides(tmp_path), "training.total_frames=320"]))
+    (folder / "summary.json").unlink()  # killed after its last checkpoint: a checkpoint, no summary
+    half = read_history(folder / "history.jsonl")
+    assert run_state(run, launch_config(run, configs[run.point], tmp_path), tmp_path) == ("resume", 320)
+    argv = ["sweep", "--seeds", "1", "--set", *full, "--episodes", "4", "--epsilons", "0", "--workers", "1",
+            "--out", str(tmp_path)]
+    assert cli_main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "training 1 of 1 runs (1 resumed)" in printed and "(resumed at 320 of 640 frames)" in printed
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["counters"]["frames"] == 640 and summary["config"]["training"]["resume"].endswith("checkpoint.pt")
+    rows = read_history(folder / "history.jsonl")
+    assert rows[:2] == half and [r["frames"] for r in rows] == [160, 320, 480, 640]
+    # the subprocess's `torchrl-hgat evaluate` gives what the in-process evaluation (--workers 0) gives
+    written = json.loads((tmp_path / "evals" / "base__seed-0_eps0.json").read_text())
+    assert written["metrics"] == evaluate_checkpoint(folder / "checkpoint.pt", 4, 0.0, 1000)["metrics"]
+
+
+@pytest.mark.parametrize("grid, sets, other, expected", [
+    (["training.lrr=1e-3,3e-4"], [], [], "--grid training.lrr=1e-3: unknown config key 'training.lrr'"),
+    (["training.lr=1e-3,abc"], [], [], "--grid training.lr=abc: training.lr must be a float, got 'abc'"),
+    (["training.lr"], [], [], "--grid takes KEY=VALUE1,VALUE2,... items, got 'training.lr'"),
+    (["env.num_envs=8,7"], [], [], "--grid point env.num_envs=7: training.frames_per_batch (160) must be a multiple"),
+    (["model.hidden=16"], ["model.hidden=32"], [], "--grid and --set both set ['model.hidden']"),
+    ([], ["model.hiden=3"], [], "--set: unknown config key 'model.hiden'"),
+    ([], ["env.num_envs=0"], [], "--set: env.num_envs must be >= 1, got 0"),
+    ([], ["training.seed=3"], [], "--set cannot set ['training.seed=3']: the sweep sets training.seed"),
+    ([], [], ["--rank", "coverag"], "--rank must be an evaluation metric of every point, one of ('coverage', "
+                                    "'fairness', 'energy'), got 'coverag'"),
+    ([], [], ["--epsilons", "0.3", "2"], "--epsilons must be distinct values in [0, 1], got [0.3, 2.0]"),
+])
+def test_bad_grid_and_set_items_are_refused_before_anything_runs(capsys, tmp_path, grid, sets, other, expected):
+    out = tmp_path / "never"
+    keys = {g.partition("=")[0] for g in grid}
+    tiny = [o for o in TINY if o.partition("=")[0] not in keys]
+    assert cli_main(["sweep", "--grid", *grid, "--set", *tiny, *sets, "--out", str(out), "--workers", "0", *other]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("torchrl-hgat: error:") and expected in err, err
+    assert not out.exists()
