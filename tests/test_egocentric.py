@@ -153,17 +153,22 @@ def test_predator_prey_egocentric_dense_equals_sparse_with_dead_prey():
         _check_dense_equals_sparse(dense, sparse, td, group)
 
 
-def test_vmas_discovery_egocentric_dense_equals_sparse():
+@pytest.mark.parametrize("scenario,kwargs,groups,unit", [
+    ("discovery", dict(n_agents=4, n_targets=6), ["agent"], 0.35),  # the lidar range
+    ("simple_tag", dict(num_adversaries=2, num_good_agents=2, num_landmarks=2), ["adversary", "agent"], 1.0),
+])  # simple_tag observes everything (infinite range): R is the half side of VMAS's [-1, 1] world
+def test_vmas_egocentric_dense_equals_sparse(scenario, kwargs, groups, unit):
     pytest.importorskip("vmas")
     from torchrl_hgat.envs import VmasEntityEnv
 
-    env = VmasEntityEnv("discovery", num_envs=3, seed=0, max_steps=5, n_agents=4, n_targets=6)
+    env = VmasEntityEnv(scenario, num_envs=3, seed=0, max_steps=5, **kwargs)
     td = env.reset()
-    torch.manual_seed(0)
-    dense = HGATQNet.from_env(env, group="agent", hidden=H, frame="egocentric", attention="dense")
-    sparse = HGATQNet.from_env(env, group="agent", hidden=H, frame="egocentric", attention="sparse")
-    assert dense.core.frame.sensing_range == pytest.approx(env.obs_range)
-    _check_dense_equals_sparse(dense, sparse, td, "agent")
+    for group in groups:
+        torch.manual_seed(0)
+        dense = HGATQNet.from_env(env, group=group, hidden=H, frame="egocentric", attention="dense")
+        sparse = HGATQNet.from_env(env, group=group, hidden=H, frame="egocentric", attention="sparse")
+        assert dense.core.frame.sensing_range == pytest.approx(unit)
+        _check_dense_equals_sparse(dense, sparse, td, group)
 
 
 # ------------------------------------------------------------------------------------------ the features
