@@ -1,7 +1,12 @@
 """VMAS scenarios in the layout of docs/contract.md §2: ``VmasEntityEnv``, a TorchRL ``VmasEnv`` that adds
 group-keyed entity states, observation/communication masks and metrics to VMAS's own outputs.
 
-Scenarios (``SCENARIOS``):
+Any VMAS scenario (:func:`scenario_names`: ``vmas.scenarios``, ``mpe_scenarios``, ``debug_scenarios``) whose
+agents have holonomic dynamics. Agent groups are VMAS's agent names without their index (``agent_3`` ->
+``agent``); every other entity of the VMAS world (``world.landmarks``: targets, goals, packages, walls, ...)
+is in an entity group named the same way (``"goal 0"`` -> ``goal``, ``"package"`` -> ``package``).
+
+Scenarios with their own ranges or metrics:
 
 - ``discovery``: agent group ``agent`` (VMAS ``n_agents``), entity group ``target`` (``n_targets``). Default
   observation and communication range: the scenario's ``lidar_range`` (VMAS: 0.35, also its ``_comms_range``).
@@ -15,14 +20,26 @@ Scenarios (``SCENARIOS``):
   adversary–agent collisions per step so far (pairs closer than the sum of their radii after the step; with
   VMAS's ``respawn_at_catch=True`` a caught agent has already moved away and is not counted).
 
-Actions: our 5 (``envs.ACTION_DIRECTIONS``: +x, −x, +y, −y, none) map onto VMAS's discrete action set
-(``discrete_action_nvec = [3, 3]`` flattened to 9 as ``3·i_x + i_y``, index 0 stay, 1 −u, 2 +u) as
-:data:`VMAS_ACTIONS`; VMAS then applies ``±u_range·u_multiplier`` as a force on that axis.
+Every other scenario observes and hears everything by default (infinite ranges: VMAS gives its agents the
+goals, packages and lines at any distance; a lidar such as navigation's senses only collisions), and has no
+metric of its own: ``("metrics")`` is empty and VMAS's ``(a, "info")`` carries what the scenario reports. E.g.
 
-States are VMAS's world frame as it is (``agent.state.pos``, ``.vel``; positions in ``[-semidim, semidim]``),
-read from ``env._env.world`` after every step. Ranges are strict (distance ``<`` range, centre to centre);
-every agent observes and hears itself; an agent observes the entities of every group (agent groups included)
-within ``obs_range`` and hears the agents of its own group within ``comm_range``.
+- ``balance``: ``agent`` (``n_agents``, 3), ``goal`` (1), ``package`` (1, movable), ``line`` (1, movable),
+  ``floor`` (1); info ``pos_rew``, ``ground_rew``.
+- ``navigation``: ``agent`` (``n_agents``, 4), ``goal`` (one per agent).
+- ``transport``: ``agent`` (``n_agents``, 4), ``goal`` (1), ``package`` (``n_packages``, 1, movable).
+
+Actions: our 5 (``envs.ACTION_DIRECTIONS``: +x, −x, +y, −y, none) map onto VMAS's flat discrete action
+(the product of the agent's ``discrete_action_nvec``, e.g. ``[3, 3]`` flattened to 9 as ``3·i_x + i_y``,
+index 0 stay, 1 −u, 2 +u) as :func:`vmas_actions` (:data:`VMAS_ACTIONS` for ``[3, 3]``); further action
+dimensions (rotation, communication) stay at index 0. VMAS then applies ``±u_range·u_multiplier`` as a force
+on that axis.
+
+States are VMAS's world frame as it is (``entity.state.pos``, ``.vel``), read from ``env._env.world`` after
+every step: ``(x, y, vx, vy)`` for agents and movable entities (``package``, ``line``), ``(x, y)`` for fixed
+ones (rotations are not included). Ranges are strict (distance ``<`` range, centre to centre; a line's centre
+is its midpoint); every agent observes and hears itself; an agent observes the entities of every group (agent
+groups included) within ``obs_range`` and hears the agents of its own group within ``comm_range``.
 The episode is truncated after ``max_steps`` steps (VMAS runs without its own horizon, so that its ``done``
 is termination only). VMAS's per-agent ``(g, "observation")`` and ``(g, "info")`` stay as TorchRL's
 ``VmasEnv`` writes them. Worlds that end are reset with VMAS's ``reset_at``, one world at a time (VMAS's
@@ -30,6 +47,8 @@ scenarios reset a single index).
 """
 from __future__ import annotations
 
+import importlib
+import inspect
 import math
 import re
 
@@ -40,29 +59,56 @@ from torchrl.envs.libs.vmas import VmasEnv
 
 from . import _common as C
 
-SCENARIOS = ("discovery", "simple_tag")
-#: VMAS flat discrete action of each of our 5 actions (+x, -x, +y, -y, none).
-VMAS_ACTIONS = (6, 3, 2, 1, 0)
 METRICS = {"discovery": ("covered",), "simple_tag": ("catches",)}
+#: scenario -> its attributes holding the default (obs_range, comm_range); other scenarios: infinite.
+RANGES = {"discovery": ("_lidar_range", "_comms_range")}
+#: VMAS dynamics whose first two action dimensions are forces along x and y.
+HOLONOMIC = ("Holonomic", "HolonomicWithRotation")
+
+
+def scenario_names() -> tuple[str, ...]:
+    """Every scenario VMAS (and TorchRL's ``VmasEnv``) can build, sorted."""
+    return tuple(sorted(VmasEnv.available_envs))
+
+
+def scenario_takes(scenario: str, kwarg: str) -> bool:
+    """Whether the VMAS scenario's ``make_world`` reads ``kwarg`` (VMAS scenarios pop their kwargs by name)."""
+    load = importlib.import_module("vmas.scenarios").load  # the module; ``vmas.scenarios`` is VMAS's name list
+    return f'"{kwarg}"' in inspect.getsource(load(f"{scenario}.py").Scenario.make_world)
+
+
+def vmas_actions(nvec) -> tuple[int, ...]:
+    """VMAS's flat discrete action of each of our 5 actions (+x, −x, +y, −y, none) for an agent whose action
+    dimensions have ``nvec`` choices each (``discrete_action_nvec``, then VMAS's communication size if any):
+    index ``n−1`` is +u, 1 is −u, 0 stays, on x (dimension 0) and y (dimension 1)."""
+    stride = [math.prod(nvec[i + 1:]) for i in range(len(nvec))]
+    return ((nvec[0] - 1) * stride[0], stride[0], (nvec[1] - 1) * stride[1], stride[1], 0)
+
+
+#: :func:`vmas_actions` of VMAS's default ``[3, 3]``.
+VMAS_ACTIONS = vmas_actions((3, 3))
 
 
 def _group_name(name: str) -> str:
-    """``"agent_3"`` -> ``"agent"``, ``"landmark 0"`` -> ``"landmark"`` (VMAS's ``<name>_<int>`` convention)."""
-    return re.sub(r"[ _]?\d+$", "", name) or name
+    """The name up to its first index: ``"agent_3"`` -> ``"agent"``, ``"landmark 0"`` -> ``"landmark"``,
+    ``"ceil 1 0"`` -> ``"ceil"``, ``"joint agent_0 agent_1"`` -> ``"joint agent"`` (VMAS's ``<name>_<int>``)."""
+    return re.sub(r"[ _]?\d.*$", "", name) or name
 
 
 class VmasEntityEnv(VmasEnv):
     """A VMAS scenario over ``num_envs`` worlds emitting the entity layout of docs/contract.md §2.
 
-    Keys (B worlds; agent groups a, entity groups g = agent groups + static groups): ``(a, "state")``
-    ``[B, n_a, 4]`` (x, y, vx, vy), ``(g, "state")`` ``[B, n_g, 2]`` (x, y) for static groups,
+    Keys (B worlds; agent groups a, entity groups g = agent groups + landmark groups): ``(a, "state")``
+    ``[B, n_a, 4]`` (x, y, vx, vy), ``(g, "state")`` ``[B, n_g, 4]`` for movable landmark groups and
+    ``[B, n_g, 2]`` (x, y) for fixed ones,
     ``(a, "obs_mask", g)`` ``[B, n_a, n_g]``, ``(a, "comm_mask", a)`` ``[B, n_a, n_a]``,
-    ``("metrics", m)`` ``[B, 1]``, VMAS's ``(a, "observation")`` ``[B, n_a, d]`` and ``(a, "info")``;
+    ``("metrics", m)`` ``[B, 1]`` (:data:`METRICS`; none for other scenarios), VMAS's ``(a, "observation")``
+    ``[B, n_a, d]`` and ``(a, "info")``;
     actions ``(a, "action")`` int64 ``[B, n_a]`` in 0..4; rewards ``(a, "reward")`` ``[B, n_a, 1]`` (VMAS's);
     root ``done/terminated/truncated`` ``[B, 1]``.
 
     Args:
-        scenario: one of :data:`SCENARIOS`.
+        scenario: one of :func:`scenario_names` whose agents are holonomic (``ValueError`` otherwise).
         num_envs: B, worlds stepped together.
         obs_range, comm_range: ranges of the masks; None -> the scenario's (module docstring).
         max_steps: episode length (truncation).
@@ -73,8 +119,8 @@ class VmasEntityEnv(VmasEnv):
     def __init__(self, scenario: str, num_envs: int = 32, obs_range: float | None = None,
                  comm_range: float | None = None, max_steps: int = 100, device="cpu", seed: int | None = None,
                  **scenario_kwargs):
-        if scenario not in SCENARIOS:
-            raise ValueError(f"scenario must be one of {SCENARIOS}, got {scenario!r}")
+        if scenario not in scenario_names():
+            raise ValueError(f"scenario must be one of {scenario_names()}, got {scenario!r}")
         num_envs = C.check_int("num_envs", num_envs, 1)
         self.episode_length = self.max_steps = C.check_int("max_steps", max_steps, 1)
         self._ranges = {"obs_range": None if obs_range is None else C.check_positive("obs_range", obs_range),
@@ -83,7 +129,6 @@ class VmasEntityEnv(VmasEnv):
             seed = int(torch.randint(0, 2**31 - 1, (1,)).item())
         super().__init__(scenario, num_envs=num_envs, continuous_actions=False, categorical_actions=True,
                          max_steps=None, seed=seed, device=C.check_device(device), **scenario_kwargs)
-        self._vmas_actions = torch.tensor(VMAS_ACTIONS, device=self.device)
         self._count = torch.zeros(num_envs, device=self.device)  # coverings / catches so far in the episode
 
     # ------------------------------------------------------------------------------------------ specs
@@ -95,18 +140,22 @@ class VmasEntityEnv(VmasEnv):
         return groups
 
     def _make_specs(self, env) -> None:
-        scenario = env.scenario
-        default = getattr(scenario, "_lidar_range", math.inf)  # discovery: lidar; simple_tag: sees everything
-        self.obs_range = self._ranges["obs_range"] or default
-        self.comm_range = self._ranges["comm_range"] or getattr(scenario, "_comms_range", default)
+        defaults = [getattr(env.scenario, attr) for attr in RANGES.get(self.scenario_name, ())] or [math.inf] * 2
+        self.obs_range = self._ranges["obs_range"] or defaults[0]
+        self.comm_range = self._ranges["comm_range"] or defaults[1]
         super()._make_specs(env)
         world = env.world
         self._agents = {a: [self.agents[self.agent_names_to_indices_map[n]] for n in names]
                         for a, names in self.group_map.items()}
-        self._statics: dict[str, list] = {}
+        self._landmarks: dict[str, list] = {}
         for landmark in world.landmarks:
-            self._statics.setdefault(_group_name(landmark.name), []).append(landmark)
-        sizes = {g: len(v) for g, v in (*self._agents.items(), *self._statics.items())}
+            self._landmarks.setdefault(_group_name(landmark.name), []).append(landmark)
+        clash = sorted(set(self._agents) & set(self._landmarks))
+        if clash:
+            raise ValueError(f"{self.scenario_name}: landmark groups {clash} have the names of agent groups")
+        self._moving = [g for g, ents in self._landmarks.items() if any(e.movable for e in ents)]
+        self._action_table = {a: self._actions_of(world, a, agents) for a, agents in self._agents.items()}
+        sizes = {g: len(v) for g, v in (*self._agents.items(), *self._landmarks.items())}
         if self.scenario_name == "simple_tag":  # [P, Q] distance of an adversary-agent collision (VMAS's rule)
             radius = {a: torch.tensor([e.shape.radius for e in self._agents[a]], device=self.device)
                       for a in ("adversary", "agent")}
@@ -120,33 +169,47 @@ class VmasEntityEnv(VmasEnv):
             obs[a, "comm_mask"] = Composite({a: Binary(shape=(n, n), dtype=torch.bool, device=self.device)},
                                             shape=(n,), device=self.device)
             act[a, "action"] = Categorical(C.N_ACTIONS, shape=(n,), dtype=torch.int64, device=self.device)
-        for g in self._statics:
-            obs[g] = Composite(state=Unbounded(shape=(sizes[g], 2), dtype=torch.float32, device=self.device),
+        for g in self._landmarks:
+            d = 4 if g in self._moving else 2
+            obs[g] = Composite(state=Unbounded(shape=(sizes[g], d), dtype=torch.float32, device=self.device),
                                shape=(sizes[g],), device=self.device)
-        obs["metrics"] = Composite({m: Unbounded(shape=(1,), device=self.device) for m in METRICS[self.scenario_name]},
-                                   device=self.device)
+        obs["metrics"] = Composite({m: Unbounded(shape=(1,), device=self.device)
+                                    for m in METRICS.get(self.scenario_name, ())}, device=self.device)
         flag = Categorical(2, shape=(1,), dtype=torch.bool, device=self.device)
         self.full_observation_spec_unbatched = obs
         self.full_action_spec_unbatched = act
         self.full_done_spec_unbatched = Composite(done=flag, terminated=flag.clone(), truncated=flag.clone(),
                                                   device=self.device)
 
+    def _actions_of(self, world, group: str, agents) -> torch.Tensor:
+        """``[n_a, 5]`` VMAS flat action of each of our 5 actions, per agent of ``group`` (:func:`vmas_actions`)."""
+        rows = []
+        for agent in agents:
+            dynamics = type(agent.dynamics).__name__
+            nvec = list(agent.discrete_action_nvec) + ([world.dim_c] if not agent.silent and world.dim_c else [])
+            if dynamics not in HOLONOMIC or any(n < 3 or n % 2 == 0 for n in nvec[:2]):
+                raise ValueError(f"{self.scenario_name}: agent {agent.name!r} has {dynamics} dynamics with "
+                                 f"discrete_action_nvec {agent.discrete_action_nvec}; our 5 actions need "
+                                 f"holonomic forces on x and y with an odd number (>= 3) of choices each")
+            rows.append(vmas_actions(nvec))
+        return torch.tensor(rows, device=self.device)
+
     @property
     def entity_groups(self) -> list[str]:
-        """Every entity group: the agent groups, then the static ones (``target``; ``landmark``)."""
-        return [*self._agents, *self._statics]
+        """Every entity group: the agent groups, then the landmark ones (``target``; ``landmark``; ``goal``, ...)."""
+        return [*self._agents, *self._landmarks]
 
     def state_scale(self) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
         """``{group: (loc, scale)}`` mapping states to about [-1, 1]: the world's semidims and the agents'
-        ``max_speed`` (1 where VMAS sets none)."""
+        ``max_speed`` of the agents and movable entities (1 where VMAS sets none)."""
         world = self._env.world
         sx, sy = float(world.x_semidim or 1.0), float(world.y_semidim or 1.0)
         out = {}
-        for a, agents in self._agents.items():
-            v = max(float(agent.max_speed or 1.0) for agent in agents)
-            out[a] = (torch.zeros(4), torch.tensor([sx, sy, v, v]))
-        for g in self._statics:
-            out[g] = (torch.zeros(2), torch.tensor([sx, sy]))
+        for g, ents in (*self._agents.items(), *((g, self._landmarks[g]) for g in self._moving)):
+            v = max(float(e.max_speed or 1.0) for e in ents)
+            out[g] = (torch.zeros(4), torch.tensor([sx, sy, v, v]))
+        for g in self._landmarks:
+            out.setdefault(g, (torch.zeros(2), torch.tensor([sx, sy])))
         return out
 
     # ----------------------------------------------------------------------------------- reset, step
@@ -157,15 +220,20 @@ class VmasEntityEnv(VmasEnv):
         return self._add_layout(out)
 
     def _step(self, tensordict) -> TensorDict:
-        actions = TensorDict({a: {"action": self._vmas_actions[C.check_actions((a, "action"),
-                                                                                tensordict.get((a, "action")))]}
-                              for a in self._agents}, batch_size=self.batch_size, device=self.device)
+        actions = TensorDict({a: {"action": self._vmas_action(a, tensordict.get((a, "action")))} for a in self._agents},
+                             batch_size=self.batch_size, device=self.device)
         out = super()._step(actions)
-        self._count += self._events()
+        if self.scenario_name in METRICS:
+            self._count += self._events()
         terminated = out.get("done")
         truncated = (self._env.steps >= self.max_steps).unsqueeze(-1) & ~terminated
         out.update({"done": terminated | truncated, "terminated": terminated.clone(), "truncated": truncated})
         return self._add_layout(out)
+
+    def _vmas_action(self, group: str, action: torch.Tensor) -> torch.Tensor:
+        """Our actions ``[B, n_a]`` in 0..4 -> VMAS's flat discrete actions ``[B, n_a]``."""
+        table = self._action_table[group]
+        return table[torch.arange(table.shape[0], device=self.device), C.check_actions((group, "action"), action)]
 
     def _events(self) -> torch.Tensor:
         """``[B]`` this step's targets covered (discovery) or adversary–agent collisions (simple_tag)."""
@@ -176,31 +244,36 @@ class VmasEntityEnv(VmasEnv):
         return (dist2 < self._catch_radius.square()).sum((-1, -2)).float()
 
     def _positions(self, entities) -> torch.Tensor:
+        """``[B, n, 2]`` positions of ``entities``."""
         return torch.stack([e.state.pos for e in entities], dim=1)
+
+    def _velocities(self, entities) -> torch.Tensor:
+        """``[B, n, 2]`` velocities of ``entities``."""
+        return torch.stack([e.state.vel for e in entities], dim=1)
 
     def _add_layout(self, out: TensorDict) -> TensorDict:
         """Write states, masks and metrics of every world into ``out`` (VMAS's outputs) and return it."""
         B = self.num_envs
-        pos = {g: self._positions(ents) for g, ents in (*self._agents.items(), *self._statics.items())}
+        pos = {g: self._positions(ents) for g, ents in (*self._agents.items(), *self._landmarks.items())}
         visible = {g: torch.ones(B, p.shape[1], dtype=torch.bool, device=self.device) for g, p in pos.items()}
         left = getattr(self._env.scenario, "all_time_covered_targets", None)  # discovery: covered, moved away
         if left is not None and not self._env.scenario.targets_respawn:
             visible["target"] = ~left
         for a, agents in self._agents.items():
             n = len(agents)
-            vel = torch.stack([agent.state.vel for agent in agents], dim=1)
-            out.set((a, "state"), torch.cat([pos[a], vel], dim=-1))
+            out.set((a, "state"), torch.cat([pos[a], self._velocities(agents)], dim=-1))
             out.set((a, "obs_mask"), TensorDict(
                 {g: (C.squared_distance(pos[a], p) < self.obs_range ** 2) & visible[g].unsqueeze(1)
                  for g, p in pos.items()}, batch_size=(B, n)))
             out.set((a, "comm_mask"), TensorDict({a: C.squared_distance(pos[a], pos[a]) < self.comm_range ** 2},
                                                  batch_size=(B, n)))
-        for g in self._statics:
-            out.set(g, TensorDict({"state": pos[g].clone()}, batch_size=(B, pos[g].shape[1])))
-        name = METRICS[self.scenario_name][0]
+        for g, ents in self._landmarks.items():
+            state = torch.cat([pos[g], self._velocities(ents)], -1) if g in self._moving else pos[g].clone()
+            out.set(g, TensorDict({"state": state}, batch_size=(B, pos[g].shape[1])))
+        metrics = {}
         if self.scenario_name == "discovery":
-            value = self._count / len(self._statics["target"])
-        else:
-            value = self._count / self._env.steps.clamp_min(1)
-        out.set("metrics", TensorDict({name: value.unsqueeze(-1)}, batch_size=(B,)))
+            metrics["covered"] = self._count / len(self._landmarks["target"])
+        elif self.scenario_name == "simple_tag":
+            metrics["catches"] = self._count / self._env.steps.clamp_min(1)
+        out.set("metrics", TensorDict({m: v.unsqueeze(-1) for m, v in metrics.items()}, batch_size=(B,)))
         return out

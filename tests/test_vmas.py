@@ -1,5 +1,6 @@
 """VmasEntityEnv: VMAS discovery and simple_tag in the layout of docs/contract.md, checked against VMAS itself."""
 import json
+import re
 
 import pytest
 import torch
@@ -13,7 +14,7 @@ from torchrl.envs.utils import check_env_specs, step_mdp  # noqa: E402
 from torchrl_hgat.cli import main as cli_main  # noqa: E402
 from torchrl_hgat.config import ConfigError, parse_overrides  # noqa: E402
 from torchrl_hgat.envs import VmasEntityEnv  # noqa: E402
-from torchrl_hgat.envs.vmas import VMAS_ACTIONS  # noqa: E402
+from torchrl_hgat.envs.vmas import VMAS_ACTIONS, scenario_names, vmas_actions  # noqa: E402
 from torchrl_hgat.modules import HGATActor, HGATQNet, make_recurrent_transform  # noqa: E402
 
 DISCOVERY = dict(n_agents=3, n_targets=7, targets_respawn=False)
@@ -180,14 +181,17 @@ def test_actions_map_to_vmas_forces():
 
 
 def test_bad_arguments_raise_value_errors():
-    with pytest.raises(ValueError, match=r"scenario must be one of \('discovery', 'simple_tag'\), got 'waterfall'"):
-        VmasEntityEnv("waterfall")
+    names = scenario_names()
+    assert {"balance", "navigation", "transport", "discovery", "simple_tag", "simple_spread"} <= set(names)
+    with pytest.raises(ValueError, match=re.escape(f"scenario must be one of {names}, got 'volcano'")):
+        VmasEntityEnv("volcano")
     with pytest.raises(ValueError, match="obs_range must be a number > 0, got -1"):
         VmasEntityEnv("discovery", obs_range=-1)
     with pytest.raises(ValueError, match="max_steps must be an int >= 1, got 0"):
         VmasEntityEnv("discovery", max_steps=0)
-    with pytest.raises(ConfigError, match=r"env.scenario must be one of \('discovery', 'simple_tag'\)"):
-        parse_overrides(["env=vmas", "env.scenario=waterfall"])
+    with pytest.raises(ConfigError, match=re.escape(f"env.scenario must be one of {names}, got 'volcano'")) as err:
+        parse_overrides(["env=vmas", "env.scenario=volcano"])
+    assert "\n" not in str(err.value)
 
 
 def test_config_maps_its_fields_onto_the_scenarios():

@@ -80,37 +80,80 @@ class UAVReconDRGNConfig(UAVReconConfig):
 
 @dataclass
 class VmasConfig:
-    """A VMAS scenario (discovery or simple_tag) in the entity layout, through VmasEntityEnv (needs vmas)."""
+    """Any VMAS scenario with holonomic agents in the entity layout, through VmasEntityEnv (needs vmas)."""
+
+    class _Scenarios:
+        """VMAS's scenario names (``envs.vmas.scenario_names``), read when first checked, so that importing the
+        config does not import vmas; empty (no check, the missing extra is reported) without vmas."""
+
+        def __bool__(self) -> bool:
+            import importlib.util
+
+            return importlib.util.find_spec("vmas") is not None
+
+        def __contains__(self, name) -> bool:
+            return name in tuple(self)
+
+        def __iter__(self):
+            from torchrl_hgat.envs.vmas import scenario_names
+
+            return iter(scenario_names())
 
     name: str = option("vmas", "scenario name (set with env=NAME)")
-    scenario: str = option("discovery", "the VMAS scenario", choices=("discovery", "simple_tag"))
+    scenario: str = option("discovery", "the VMAS scenario: any of vmas.scenarios, mpe_scenarios, debug_scenarios "
+                                        "whose agents are holonomic (envs/vmas.py)", choices=_Scenarios())
     num_envs: int = option(32, "parallel worlds collected at once (a frame = one world-step)", min=1)
-    n_agents: int = option(5, "discovery: number of agents (VMAS n_agents)", min=1)
+    n_agents: int = option(5, "number of agents (VMAS n_agents): discovery, and every other scenario that takes "
+                              "n_agents (balance, navigation, transport, ...; not simple_tag)", min=1)
     n_targets: int = option(7, "discovery: number of targets (VMAS n_targets)", min=1)
     targets_respawn: bool = option(False, "discovery: a covered target reappears elsewhere (VMAS's default); "
                                           "false: it leaves, and the episode ends once every target was covered")
     num_adversaries: int = option(3, "simple_tag: number of adversaries, the chasers (VMAS num_adversaries)", min=1)
     num_good: int = option(1, "simple_tag: number of good agents, the chased (VMAS num_good_agents)", min=1)
     n_landmarks: int = option(2, "simple_tag: number of landmarks, static obstacles (VMAS num_landmarks)", min=1)
+    kwargs: str = option("", "further VMAS scenario kwargs, comma-separated name=value with Python literal values "
+                             "(e.g. 'package_mass=3,n_packages=2'); not those the fields above set", empty_ok=True)
     obs_range: float = option(0.0, "agents observe entities closer than this; 0: the scenario's "
-                                   "(discovery: its lidar range, 0.35; simple_tag: everything, as VMAS observes)", min=0)
+                                   "(discovery: its lidar range, 0.35; every other: everything, as VMAS observes)",
+                              min=0)
     comm_range: float = option(0.0, "agents hear companions closer than this; 0: the scenario's "
-                                     "(discovery: its comms range = lidar range, 0.35; simple_tag: everyone)", min=0)
+                                     "(discovery: its comms range = lidar range, 0.35; every other: everyone)", min=0)
     max_steps: int = option(100, "episode length in steps (truncation)", min=1)
 
-    def make(self, num_envs: int | None = None, seed: int | None = None, device="cpu"):
-        """The :class:`~torchrl_hgat.envs.VmasEntityEnv` this config describes (the other scenario's fields unused)."""
-        from torchrl_hgat.envs import VmasEntityEnv
+    def scenario_kwargs(self) -> dict:
+        """The VMAS scenario's kwargs: those of the fields for this scenario, then ``kwargs`` parsed."""
+        import ast
+
+        from torchrl_hgat.config import ConfigError
+        from torchrl_hgat.envs.vmas import scenario_takes
 
         if self.scenario == "discovery":
-            kwargs = dict(n_agents=self.n_agents, n_targets=self.n_targets, targets_respawn=self.targets_respawn)
+            out = dict(n_agents=self.n_agents, n_targets=self.n_targets, targets_respawn=self.targets_respawn)
+        elif self.scenario == "simple_tag":
+            out = dict(num_adversaries=self.num_adversaries, num_good_agents=self.num_good,
+                       num_landmarks=self.n_landmarks)
         else:
-            kwargs = dict(num_adversaries=self.num_adversaries, num_good_agents=self.num_good,
-                          num_landmarks=self.n_landmarks)
+            out = dict(n_agents=self.n_agents) if scenario_takes(self.scenario, "n_agents") else {}
+        for item in filter(None, (part.strip() for part in self.kwargs.split(","))):
+            key, sep, text = (x.strip() for x in item.partition("="))
+            try:
+                value = ast.literal_eval(text)
+            except (ValueError, SyntaxError):
+                value = sep = None
+            if not sep or not key.isidentifier():
+                raise ConfigError(f"env.kwargs must be name=value pairs with Python literal values, got {item!r}")
+            if key in out:
+                raise ConfigError(f"env.kwargs sets {key}, which a field of env sets for {self.scenario}")
+            out[key] = value
+        return out
+
+    def make(self, num_envs: int | None = None, seed: int | None = None, device="cpu"):
+        """The :class:`~torchrl_hgat.envs.VmasEntityEnv` this config describes (other scenarios' fields unused)."""
+        from torchrl_hgat.envs import VmasEntityEnv
+
         return VmasEntityEnv(self.scenario, num_envs=num_envs or self.num_envs, obs_range=self.obs_range or None,
                              comm_range=self.comm_range or None, max_steps=self.max_steps, device=device, seed=seed,
-                             **kwargs)
-
+                             **self.scenario_kwargs())
 
 ENVS = {"uav_recon": UAVReconConfig, "uav_recon_drgn": UAVReconDRGNConfig, "predator_prey": PredatorPreyConfig,
         "vmas": VmasConfig}
