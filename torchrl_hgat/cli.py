@@ -218,7 +218,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser = argparse.ArgumentParser(prog="torchrl-hgat", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command", required=True, metavar="{train,evaluate,tournament,export,reproduce,sweep}")
+    sub = parser.add_subparsers(dest="command", required=True,
+                                metavar="{train,evaluate,tournament,export,reproduce,sweep}")
     train = sub.add_parser("train", help="train an algorithm on a scenario (every config field: train --help)",
                            epilog=describe(), formatter_class=argparse.RawDescriptionHelpFormatter)
     train.add_argument("overrides", nargs="*", help="config overrides key=value (see below)")
@@ -271,7 +272,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--epsilons", type=float, nargs="+", default=[0.3, 0.0],
                     help="test epsilons of the evaluation grid; the first ranks")
     sw.add_argument("--eval-seed", type=int, default=1000, help="seed of the evaluation worlds and policy draws")
-    sw.add_argument("--workers", type=int, default=2, help="runs at once (subprocesses, one thread each); 0: in this process")
+    sw.add_argument("--workers", type=int, default=2,
+                    help="runs and evaluations at once (subprocesses, one thread each); 0: in this process")
     sw.add_argument("--out", required=True, help="folder of the runs, evaluations and results (reused)")
     sw.add_argument("--rank", default="coverage", help="evaluation metric that ranks the points")
     sw.add_argument("--ascending", action="store_true", help="rank lowest first (e.g. --rank energy)")

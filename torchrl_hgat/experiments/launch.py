@@ -94,8 +94,9 @@ def _train_here(overrides: list[str], resume: Path | None) -> str | None:
 
 
 def run_pool(jobs: list, workers: int, what: str) -> dict[str, str]:
-    """Run ``jobs`` (``(name, label, call)``: ``call()`` returns its failure or None) ``max(workers, 1)`` at a
-    time, printing when each starts and ends, how many of how many and the time elapsed; ``{name: failure}``."""
+    """Run ``jobs`` (``(name, label, call)``: ``call()`` returns its failure or None) ``workers`` at a time (0:
+    one after the other in this thread, where Ctrl-C stops a training run gracefully), printing when each starts
+    and ends, how many of how many and the time elapsed; returns ``{name: failure}``."""
     start, lock, done, failed = time.time(), threading.Lock(), [0], {}
 
     def one(job) -> None:
@@ -107,19 +108,28 @@ def run_pool(jobs: list, workers: int, what: str) -> dict[str, str]:
             done[0] += 1
             if failure:
                 failed[name] = failure
-            print(f"  [{done[0]}/{len(jobs)}] {'FAILED ' + failure if failure else 'finished'}: {name} in "
-                  f"{time.time() - began:.0f} s ({time.time() - start:.0f} s elapsed)", flush=True)
+            print(f"  [{done[0]}/{len(jobs)}] {'FAILED' if failure else 'finished'} {what} {name} in "
+                  f"{time.time() - began:.0f} s ({time.time() - start:.0f} s elapsed)"
+                  + (f": {failure}" if failure else ""), flush=True)
 
-    with ThreadPoolExecutor(max(1, workers)) as pool:
-        list(pool.map(one, jobs))
+    if workers == 0:
+        for job in jobs:
+            one(job)
+        return failed
+    with ThreadPoolExecutor(workers) as pool:
+        try:
+            list(pool.map(one, jobs))
+        except KeyboardInterrupt:  # the subprocesses under way stop on the same Ctrl-C; none starts after it
+            pool.shutdown(cancel_futures=True)
+            raise
     return failed
 
 
 def train_runs(runs: list[Run], configs: dict[str, Config], out, workers: int,
-               stale=lambda run: ()) -> tuple[list[str], dict[str, str]]:
+               stale=lambda run: ()) -> dict[str, str]:
     """Train the runs that are not finished, ``workers`` subprocesses at a time (0: one after the other in this
-    process), each run's evaluations (``stale(run)``: their paths) removed before it trains; returns the names
-    trained now and ``{name: failure}``. Every run's state is read (and a conflicting folder refused) first."""
+    process), each run's evaluations (``stale(run)``: their paths) removed before it trains; returns
+    ``{name: failure}``. Every run's state is read (and a conflicting folder refused) first."""
     launch = {run.name: launch_config(run, configs[run.point], out) for run in runs}
     states = {run.name: run_state(run, launch[run.name], out) for run in runs}
     pending = [run for run in runs if states[run.name][0] != "finished"]
@@ -142,5 +152,4 @@ def train_runs(runs: list[Run], configs: dict[str, Config], out, workers: int,
         label = f" (resumed at {frames} of {planned_frames(launch[run.name])} frames)" if resume else ""
         return run.name, label, call
 
-    failed = run_pool([job(run) for run in pending], workers, "training")
-    return [run.name for run in pending if run.name not in failed], failed
+    return run_pool([job(run) for run in pending], workers, "training")

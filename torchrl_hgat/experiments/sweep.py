@@ -25,7 +25,7 @@ def sweep(runs: list[Run], configs: dict[str, Config], out, episodes: int, epsil
 
     start = time.time()
     out = Path(out)
-    _, failed = train_runs(runs, configs, out, workers, stale=lambda run: [eval_path(run, out, e) for e in epsilons])
+    failed = train_runs(runs, configs, out, workers, stale=lambda run: [eval_path(run, out, e) for e in epsilons])
     done = [run for run in runs if run.name not in failed]
     failed.update(evaluate_runs(done, out, epsilons, episodes, eval_seed, workers))
     result = {"command": command, "rank": {"metric": rank, "epsilon": epsilons[0], "ascending": ascending},
