@@ -205,11 +205,12 @@ class VmasEntityEnv(VmasEnv):
         world = self._env.world
         sx, sy = float(world.x_semidim or 1.0), float(world.y_semidim or 1.0)
         out = {}
-        for g, ents in (*self._agents.items(), *((g, self._landmarks[g]) for g in self._moving)):
-            v = max(float(e.max_speed or 1.0) for e in ents)
-            out[g] = (torch.zeros(4), torch.tensor([sx, sy, v, v]))
-        for g in self._landmarks:
-            out.setdefault(g, (torch.zeros(2), torch.tensor([sx, sy])))
+        for g, ents in (*self._agents.items(), *self._landmarks.items()):
+            if g in self._agents or g in self._moving:
+                v = max(float(e.max_speed or 1.0) for e in ents)
+                out[g] = (torch.zeros(4), torch.tensor([sx, sy, v, v]))
+            else:
+                out[g] = (torch.zeros(2), torch.tensor([sx, sy]))
         return out
 
     # ----------------------------------------------------------------------------------- reset, step

@@ -7,6 +7,7 @@ import torch
 
 pytest.importorskip("vmas")
 
+from tensordict import TensorDict  # noqa: E402
 from torchrl.envs import TransformedEnv  # noqa: E402
 from torchrl.envs.libs.vmas import VmasEnv  # noqa: E402
 from torchrl.envs.utils import check_env_specs, step_mdp  # noqa: E402
@@ -247,3 +248,188 @@ def test_cli_trains_on_vmas_and_evaluates_at_another_size(tmp_path, algo, scenar
     metric = "covered" if scenario == "discovery" else "catches"
     assert list(data["metrics"]) == [metric] and data["metrics"][metric]["n"] == 3
     assert all(data["env"][k] == int(v) for k, v in (o.removeprefix("env.").split("=") for o in other))
+
+
+# --------------------------------------------------------------------- any scenario: balance, navigation, transport
+#: scenario -> (kwargs, agents, {landmark group: VMAS names in world order}, movable groups, VMAS info keys)
+LAYOUTS = {
+    "balance": (dict(n_agents=3), 3, {"goal": ["goal"], "package": ["package"], "line": ["line"], "floor": ["floor"]},
+                {"package", "line"}, ["pos_rew", "ground_rew"]),
+    "navigation": (dict(n_agents=3), 3, {"goal": ["goal 0", "goal 1", "goal 2"]}, set(),
+                   ["pos_rew", "final_rew", "agent_collisions"]),
+    "transport": (dict(n_agents=3, n_packages=2, package_mass=5), 3, {"goal": ["goal"],
+                                                                       "package": ["package 0", "package 1"]},
+                  {"package"}, []),
+}
+
+
+def push_a_package(world):
+    """transport: agent_0 just left of package 0 in every world, so that its +x (action 0) moves the package."""
+    package = next(e for e in world.landmarks if e.name == "package 0")
+    world.agents[0].set_pos(package.state.pos - torch.tensor([0.12, 0.0]), batch_index=None)
+
+
+def landmarks_by_group(env, names):
+    """``{group: [VMAS landmark, ...]}`` of the world, picked by the names ``{group: [name, ...]}``."""
+    by_name = {e.name: e for e in env._env.world.landmarks}
+    return {g: [by_name[n] for n in ns] for g, ns in names.items()}
+
+
+@pytest.mark.parametrize("scenario", list(LAYOUTS))
+def test_entity_groups_are_the_vmas_worlds_entities(scenario):
+    kwargs, n_agents, names, moving, info = LAYOUTS[scenario]
+    env = VmasEntityEnv(scenario, num_envs=3, seed=0, max_steps=5, **kwargs)
+    check_env_specs(env)
+    world = env._env.world
+    assert [e.name for ns in names.values() for e in landmarks_by_group(env, {0: ns})[0]] == \
+        [e.name for e in world.landmarks]  # every landmark of the world, in its order
+    assert env.group_map == {"agent": [f"agent_{i}" for i in range(n_agents)]}
+    assert [e.name for e in world.agents] == env.group_map["agent"]
+    assert env.entity_groups == ["agent", *names]
+    spec = env.full_observation_spec
+    assert spec["agent", "state"].shape == (3, n_agents, 4)
+    for g, ns in names.items():
+        assert spec[g, "state"].shape == (3, len(ns), 4 if g in moving else 2)
+        assert spec["agent", "obs_mask", g].shape == (3, n_agents, len(ns))
+    assert list(spec["agent", "obs_mask"].keys()) == env.entity_groups
+    assert list(spec["agent", "comm_mask"].keys()) == ["agent"]
+    assert env.obs_range == env.comm_range == float("inf")  # observes everything by default
+    td = env.rollout(7, break_when_any_done=False)  # crosses the truncation at 5
+    assert all(bool(td["next", "agent", "obs_mask", g].all()) for g in env.entity_groups)
+    assert bool(td["next", "agent", "comm_mask", "agent"].all())
+    assert list(td["next", "metrics"].keys()) == [] and td["next", "truncated"][:, 4].all()
+    assert list(td["next", "agent"].get("info", TensorDict()).keys()) == info  # VMAS's info, as it reports it
+    scale = env.state_scale()
+    assert list(scale) == env.entity_groups
+    assert all(scale[g][1].shape == (4 if g in moving or g == "agent" else 2,) for g in scale)
+
+
+@pytest.mark.parametrize("scenario", list(LAYOUTS))
+def test_any_scenarios_states_and_masks_follow_vmas_positions(scenario):
+    kwargs, n, names, moving, _ = LAYOUTS[scenario]
+    obs_range, comm_range = 0.5, 0.8
+    env = VmasEntityEnv(scenario, num_envs=6, seed=3, obs_range=obs_range, comm_range=comm_range, max_steps=1000,
+                        **kwargs)
+    seen, moved = [], []
+
+    def check(td):
+        agents = env._env.world.agents
+        pos = {"agent": torch.stack([e.state.pos for e in agents], 1)}
+        vel = {"agent": torch.stack([e.state.vel for e in agents], 1)}
+        for g, ents in landmarks_by_group(env, names).items():
+            pos[g] = torch.stack([e.state.pos for e in ents], 1)
+            vel[g] = torch.stack([e.state.vel for e in ents], 1)
+        assert torch.equal(td["agent", "state"], torch.cat([pos["agent"], vel["agent"]], -1))
+        for g in names:
+            assert torch.equal(td[g, "state"], torch.cat([pos[g], vel[g]], -1) if g in moving else pos[g])
+            moved.extend([vel[g].abs().sum()] if g in moving else [])
+        for g, p in pos.items():
+            d = (pos["agent"].unsqueeze(2) - p.unsqueeze(1)).square().sum(-1).sqrt()  # [B, n_agent, n_g]
+            assert torch.equal(td["agent", "obs_mask", g], d < obs_range), g
+            seen.append((d < obs_range).float().mean())
+        d = (pos["agent"].unsqueeze(2) - pos["agent"].unsqueeze(1)).square().sum(-1).sqrt()
+        assert torch.equal(td["agent", "comm_mask", "agent"], d < comm_range)
+
+    td = env.reset()
+    check(td)
+    pushes = scenario == "transport"  # agent_0 pushes package 0 (+x), which then moves
+    if pushes:
+        push_a_package(env._env.world)
+    gen = torch.Generator().manual_seed(1)
+    for _ in range(5):  # 5 seeded steps
+        td["agent", "action"] = torch.randint(0, 5, (6, n), generator=gen)
+        td["agent", "action"][:, 0] = 0 if pushes else td["agent", "action"][:, 0]
+        td = step_mdp(env.step(td))
+        check(td)
+    assert 0.05 < torch.stack(seen).mean() < 0.95  # the range splits the entities
+    assert not moving or torch.stack(moved).sum() > 0  # the movable entities' velocities were compared moving
+
+
+@pytest.mark.parametrize("scenario", list(LAYOUTS))
+def test_any_scenarios_rewards_and_observations_equal_vmas(scenario):
+    kwargs = LAYOUTS[scenario][0]
+    steps, B = 30, 4
+    ours = VmasEntityEnv(scenario, num_envs=B, seed=7, max_steps=1000, **kwargs)
+    gen = torch.Generator().manual_seed(0)
+    actions = [torch.randint(0, 5, (B, kwargs["n_agents"]), generator=gen) for _ in range(steps)]
+    pushes = scenario == "transport"  # agent_0 pushes package 0 (+x): a reward for the package's progress
+    for act in actions:
+        act[:, 0] = 0 if pushes else act[:, 0]
+    td = ours.reset()
+    if pushes:
+        push_a_package(ours._env.world)
+    ours_out = [td.select(("agent", "observation")).clone()]
+    for act in actions:  # ours first: VMAS seeds torch's global RNG when an env is built
+        td["agent", "action"] = act
+        td = ours.step(td)
+        ours_out.append(td["next"].clone())
+        td = step_mdp(td)
+    plain = VmasEnv(scenario, num_envs=B, continuous_actions=False, seed=7, group_map=ours.group_map, **kwargs)
+    mapping = torch.tensor(VMAS_ACTIONS)
+    ref = plain.reset()
+    assert torch.equal(ours_out[0]["agent", "observation"], ref["agent", "observation"])
+    if pushes:
+        push_a_package(plain._env.world)
+    for act, mine in zip(actions, ours_out[1:]):
+        ref["agent", "action"] = mapping[act]
+        ref = plain.step(ref)
+        assert torch.equal(mine["agent", "reward"], ref["next", "agent", "reward"])
+        assert torch.equal(mine["agent", "observation"], ref["next", "agent", "observation"])
+        assert torch.equal(mine["terminated"], ref["next", "done"])
+        ref = step_mdp(ref)
+    assert bool(torch.stack([o["agent", "reward"] for o in ours_out[1:]]).ne(0).any())  # rewarded steps compared
+
+
+def test_vmas_actions_of_other_action_sets():
+    assert VMAS_ACTIONS == (6, 3, 2, 1, 0) == vmas_actions((3, 3))
+    assert vmas_actions((3, 3, 3)) == (18, 9, 6, 3, 0)  # + rotation, kept at 0
+    assert vmas_actions((3, 3, 10)) == (60, 30, 20, 10, 0)  # + a communication symbol, kept at 0
+    assert vmas_actions((5, 5)) == (20, 5, 4, 1, 0)  # n - 1 is +u, 1 is -u
+    env = VmasEntityEnv("simple_reference", num_envs=1, seed=0)  # speaking agents: 9 * dim_c = 90 VMAS actions
+    td = env.reset()
+    td["agent", "action"] = torch.tensor([[0, 3]])
+    velocity = env.step(td)["next", "agent", "state"][0, :, 2:]
+    assert torch.equal(velocity.sign(), torch.tensor([[1.0, 0.0], [0.0, -1.0]]))
+    with pytest.raises(ValueError, match="diff_drive: agent 'diff_drive_0' has DiffDrive dynamics"):
+        VmasEntityEnv("diff_drive", num_envs=1)
+
+
+def test_config_passes_scenario_kwargs():
+    cfg = parse_overrides(["env=vmas", "env.scenario=transport", "env.n_agents=2", "env.kwargs=n_packages=3, "
+                           "package_mass=5.0"]).env
+    assert cfg.scenario_kwargs() == {"n_agents": 2, "n_packages": 3, "package_mass": 5.0}
+    env = cfg.make(num_envs=2, seed=0)
+    assert env.group_map == {"agent": ["agent_0", "agent_1"]}
+    assert env.full_observation_spec["package", "state"].shape == (2, 3, 4)
+    assert parse_overrides(["env=vmas", "env.scenario=navigation"]).env.scenario_kwargs() == {"n_agents": 5}
+    assert parse_overrides(["env=vmas", "env.scenario=football"]).env.scenario_kwargs() == {}  # takes no n_agents
+    for kwargs, match in (("n_agents=3", "env.kwargs sets n_agents, which a field of env sets for balance"),
+                          ("mass", "env.kwargs must be name=value pairs with Python literal values, got 'mass'"),
+                          ("mass=heavy", "got 'mass=heavy'")):
+        with pytest.raises(ConfigError, match=match):
+            parse_overrides(["env=vmas", "env.scenario=balance", f"env.kwargs={kwargs}"]).env.scenario_kwargs()
+
+
+@pytest.mark.parametrize("scenario, sizes, other", [
+    ("balance", ["env.n_agents=3"], ["env.n_agents=4"]),
+    ("navigation", ["env.n_agents=2"], ["env.n_agents=4"]),
+    ("transport", ["env.n_agents=3", "env.kwargs=n_packages=2"], ["env.n_agents=5"]),
+])
+@pytest.mark.slow
+def test_cli_trains_hgat_vb_on_any_scenario(tmp_path, scenario, sizes, other):
+    out_dir = tmp_path / "run"
+    assert cli_main(["train", "algo=hgat_vb", "env=vmas", f"env.scenario={scenario}", *sizes, "env.num_envs=4",
+                     "env.max_steps=20", "training.total_frames=160", "training.frames_per_batch=80",
+                     "training.warmup_frames=80", "training.updates_per_batch=1", "training.batch_size=16",
+                     "training.eval_episodes=0", "training.progress=false", "training.logger=none",
+                     "training.threads=1", "model.hidden=16", "model.dtype=fp32", f"training.out_dir={out_dir}"]) == 0
+    history = [json.loads(line) for line in (out_dir / "history.jsonl").read_text().splitlines()]
+    assert [h["updates"] for h in history] == [1, 2]
+    losses = torch.tensor([h["train/agent_loss_qvalue"] for h in history])
+    assert bool(losses.isfinite().all()) and bool((losses > 0).all())
+    result = tmp_path / "eval.json"
+    assert cli_main(["evaluate", "--checkpoint", str(out_dir / "checkpoint.pt"), "--episodes", "2", "--chunk", "2",
+                     "--out", str(result), *other]) == 0  # the HGAT policy at another number of agents
+    data = json.loads(result.read_text())
+    assert data["env"]["scenario"] == scenario and data["env"]["n_agents"] == int(other[0].split("=")[1])
+    assert data["metrics"] == {}
