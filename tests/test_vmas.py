@@ -211,6 +211,9 @@ def test_config_maps_its_fields_onto_the_scenarios():
 @pytest.mark.parametrize("scenario, kwargs, other", [
     ("discovery", DISCOVERY, dict(n_agents=6, n_targets=4)),
     ("simple_tag", TAG, dict(num_adversaries=2, num_good_agents=4, num_landmarks=3)),
+    ("balance", dict(n_agents=3), dict(n_agents=5)),
+    ("navigation", dict(n_agents=3), dict(n_agents=5)),
+    ("transport", dict(n_agents=3, n_packages=2), dict(n_agents=4, n_packages=1)),
 ])
 def test_hgat_networks_build_from_the_env_and_transfer(scenario, kwargs, other):
     base = VmasEntityEnv(scenario, num_envs=3, seed=0, **kwargs)
