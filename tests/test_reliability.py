@@ -93,21 +93,21 @@ def test_a_missing_extra_is_named(capsys, monkeypatch, tmp_path, argv, module, e
     assert not (tmp_path / "history.jsonl").exists()
 
 
-def test_a_non_finite_loss_stops_with_a_checkpoint_from_before_it(tmp_path, monkeypatch, capsys):
+def test_a_non_finite_loss_stops_with_a_checkpoint_from_before_its_batch(tmp_path, monkeypatch, capsys):
     update, calls = train_module.update, []
 
     def update_then_overflow(learners, buffer, reward_scale, grad_clip, watch):
         calls.append(1)
-        if len(calls) == 4:  # rewards * 1e38 overflow the squared TD error to inf
+        if len(calls) == 6:  # the second batch's second update: rewards * 1e38 overflow the squared TD error
             reward_scale = 1e38
         return update(learners, buffer, reward_scale, grad_clip, watch)
 
     monkeypatch.setattr(train_module, "update", update_then_overflow)
     assert cli_main(["train", *TINY, f"training.out_dir={tmp_path}"]) == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
-    assert "the 'uav' loss turned non-finite" in err and "at update 4 " in err and "training.lr" in err, err
-    state = load_checkpoint(tmp_path / "checkpoint.pt")
-    assert state["counters"]["updates"] == 3 and state["counters"]["pending_updates"] == 1
+    assert "the 'uav' loss turned non-finite" in err and "in batch 2:" in err and "training.lr" in err, err
+    state = load_checkpoint(tmp_path / "checkpoint.pt")  # as after the first batch
+    assert state["counters"]["updates"] == 4 and state["counters"]["frames"] == 160
     for tensor in state["networks"]["uav"].values():
         assert torch.isfinite(tensor).all()
     summary = json.loads((tmp_path / "summary.json").read_text())
@@ -127,12 +127,12 @@ def test_an_interrupted_and_resumed_run_ends_with_the_counters_of_an_uninterrupt
     monkeypatch.setattr(train_module, "update", update_then_sigint)
     with pytest.raises(KeyboardInterrupt):
         train(tiny(tmp_path / "cut"))
-    state = load_checkpoint(tmp_path / "cut" / "checkpoint.pt")
-    assert state["counters"]["updates"] == 6 and state["counters"]["pending_updates"] == 2
+    state = load_checkpoint(tmp_path / "cut" / "checkpoint.pt")  # rolled back to the end of the first batch
+    assert state["counters"]["updates"] == 4 and state["counters"]["frames"] == 160
     monkeypatch.setattr(train_module, "update", update)
     ckpt = tmp_path / "cut" / "checkpoint.pt"
     resumed = train(parse_overrides([f"training.resume={ckpt}"], base=resume_config(ckpt)))["counters"]
-    for key in ("frames", "updates", "iterations", "episodes", "pending_updates"):
+    for key in ("frames", "updates", "iterations", "episodes"):
         assert resumed[key] == whole[key], key
 
 

@@ -18,6 +18,7 @@ Collection runs in this process (``collector.backend=local``) or on Ray workers 
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import datetime
 import functools
@@ -232,6 +233,17 @@ def update(learners: dict[str, Learner], buffer, reward_scale: float = 1.0, grad
     return logs
 
 
+def learner_states(learners: dict[str, Learner]) -> dict:
+    """Every group's loss (networks and targets) and optimiser state, as live references."""
+    return {g: (ln.loss.state_dict(), ln.optimizer.state_dict()) for g, ln in learners.items()}
+
+
+def load_learner_states(learners: dict[str, Learner], states: dict) -> None:
+    for g, (loss, optimizer) in states.items():
+        learners[g].loss.load_state_dict(loss)
+        learners[g].optimizer.load_state_dict(optimizer)
+
+
 def time_collection(collector, policy, watch: Stopwatch) -> bool:
     """Time the local collector's policy (``collect/policy``) and its env's simulation steps and resets
     (``collect/env``); False where collection runs elsewhere (Ray workers) and only its total is timed."""
@@ -284,8 +296,7 @@ def _train(cfg: Config) -> dict:
     nets = algorithm.build_networks(cfg.env.make(num_envs=1, seed=t.seed))
     groups = list(nets)
     learners = build_learners(algorithm, nets)
-    # pending_updates: the updates an interrupted batch still owed, done after the first batch of the resumed run
-    counters = {"frames": 0, "updates": 0, "iterations": 0, "episodes": 0, "train_seconds": 0.0, "pending_updates": 0}
+    counters = {"frames": 0, "updates": 0, "iterations": 0, "episodes": 0, "train_seconds": 0.0}
     if state is not None:
         for g, ln in learners.items():
             ln.loss.load_state_dict(state["losses"][g])
@@ -325,34 +336,37 @@ def _train(cfg: Config) -> dict:
         while True:
             # collect
             batch_start = time.perf_counter()
+            before = dict(counters)  # where a batch cut short by a stop or a failure rolls back to
             with watch("collect"):
                 data = next(batches, None)
-            if data is None:
-                break
-            counters["frames"] += data.numel()
-            counters["iterations"] += 1
-            stats = episode_stats(data, groups)
-            counters["episodes"] += stats.get("episode/count", 0)
+                if data is None:
+                    break
+                counters["frames"] += data.numel()
+                counters["iterations"] += 1
+                stats = episode_stats(data, groups)
+                counters["episodes"] += stats.get("episode/count", 0)
             # store
             with watch("store"):
                 buffer.extend(algorithm.process_batch(data.exclude(*scratch), groups).reshape(-1))
             # update
-            losses = {}
-            if counters["frames"] >= t.warmup_frames:
-                owed = t.updates_per_batch + counters["pending_updates"]
-                counters["pending_updates"] = 0
-                with watch("update"):
-                    for done in range(owed):
-                        if stop:
-                            counters["pending_updates"] = owed - done
-                            break
-                        try:
-                            losses = update(learners, buffer, t.reward_scale, t.grad_clip, watch)
-                        except NonFiniteLoss as err:
-                            counters["pending_updates"] = owed - done
-                            failure = err
-                            break
-                        counters["updates"] += 1
+            losses, owed, done = {}, t.updates_per_batch if counters["frames"] >= t.warmup_frames else 0, 0
+            saved = copy.deepcopy(learner_states(learners)) if owed else None
+            with watch("update"):
+                while done < owed and not stop:
+                    try:
+                        losses = update(learners, buffer, t.reward_scale, t.grad_clip, watch)
+                    except NonFiniteLoss as err:
+                        failure = err
+                        break
+                    done += 1
+                    counters["updates"] += 1
+            if done < owed:  # cut short: the networks and counters as they were before this batch, which a
+                # resumed run collects again (so its counters end as an uninterrupted run's)
+                load_learner_states(learners, saved)
+                counters.update({k: v for k, v in before.items() if k != "train_seconds"})
+                counters["train_seconds"] = time.time() - start
+                watch.take()
+                break
             if algorithm.on_policy:
                 buffer.empty()
             eps = algorithm.epsilon_at(counters["frames"])
@@ -373,8 +387,6 @@ def _train(cfg: Config) -> dict:
                        "frames_per_second": counters["frames"] / max(counters["train_seconds"], 1e-9), **stats,
                        **{f"train/{g}_{k}": v for g, d in losses.items() for k, v in d.items()}, **timers},
                       data.numel())
-            if failure is not None:
-                break
             if t.checkpoint_every and counters["iterations"] % t.checkpoint_every == 0:
                 checkpoint()
             if name := snapshots.due(counters["train_seconds"]):
@@ -393,9 +405,10 @@ def _train(cfg: Config) -> dict:
     if failure is not None:
         summary["stopped"] = str(failure)
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-        raise NonFiniteLoss(f"{failure} at update {counters['updates'] + 1} ({counters['frames']} frames): training "
-                            f"stopped before applying it; {summary['checkpoint']} holds the networks from before it "
-                            f"(try a lower training.lr, training.grad_clip > 0 or a smaller training.reward_scale)")
+        raise NonFiniteLoss(f"{failure} in batch {counters['iterations'] + 1}: training stopped; {summary['checkpoint']} "
+                            f"holds the networks from before that batch ({counters['frames']} frames, "
+                            f"{counters['updates']} updates; try a lower training.lr, training.grad_clip > 0 or a "
+                            f"smaller training.reward_scale)")
     if stop:
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
         print(f"\ninterrupted: checkpoint written to {summary['checkpoint']}", file=sys.stderr)
