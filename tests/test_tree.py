@@ -15,6 +15,8 @@ def tracked_text_files():
         pytest.skip("not a git checkout")
     names = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
     for name in filter(None, names.split("\0")):
+        if name == "tests/test_tree.py":  # its own examples of what the pattern catches
+            continue
         path = ROOT / name
         try:
             yield name, path.read_text()
@@ -32,3 +34,13 @@ def test_the_pattern_catches_machine_paths_and_leaves_others():
     assert ABSOLUTE.search('"out_dir": "/work/repro320/runs/a"') and ABSOLUTE.search("--out /tmp/x")
     assert not ABSOLUTE.search("benchmarks/results/runs/a") and not ABSOLUTE.search("https://x.org/home/a")
     assert not ABSOLUTE.search("training.out_dir=/proc/x")  # the tests' unwritable folder, on every Linux
+
+
+def test_the_library_never_calls_the_cli():
+    """The CLI is a leaf: the library calls library functions (train_from_overrides, evaluate_checkpoint, ...)."""
+    package = ROOT / "torchrl_hgat"
+    pattern = re.compile(r"^\s*(from\s+(\.+|torchrl_hgat\.)cli\s+import|import\s+torchrl_hgat\.cli|from\s+\.+\s+import\s+cli\b)",
+                         re.MULTILINE)
+    offenders = [str(p.relative_to(ROOT)) for p in package.rglob("*.py")
+                 if p.name not in ("cli.py", "__main__.py") and pattern.search(p.read_text())]
+    assert not offenders, offenders

@@ -38,16 +38,9 @@ def _command() -> str:
 
 
 def _train(args) -> int:
-    from .config import parse_overrides
-    from .paths import readable_file
-    from .train import resume_config, train
+    from .train import train_from_overrides
 
-    overrides = _overrides(args.overrides)
-    resume = [o.partition("=")[2] for o in overrides if o.startswith("training.resume=")]
-    if resume and resume[-1]:
-        readable_file(resume[-1], "training.resume")
-    base = resume_config(resume[-1]) if resume and resume[-1] else None  # a resumed run changes its own config
-    summary = train(parse_overrides(overrides, base=base))
+    summary = train_from_overrides(_overrides(args.overrides))
     c = summary["counters"]
     print(f"trained {c['frames']} frames, {c['updates']} updates in {c['train_seconds']:.0f} s; "
           f"checkpoint: {summary['checkpoint']}")
@@ -82,12 +75,10 @@ def _write(result: dict, out) -> str:
 
 
 def _evaluate(args) -> int:
-    from .algorithms import get_algorithm
     from .bookkeeping import versions
-    from .checkpoint import checkpoint_config, load_checkpoint, load_networks
     from .config import Config, ConfigError, parse_overrides
     from .config.env import UAVReconConfig
-    from .evaluation import evaluate
+    from .evaluation import evaluate, evaluate_checkpoint
     from .paths import readable_file, writable_file
 
     if (args.checkpoint is None) == (args.baseline is None):
@@ -101,26 +92,20 @@ def _evaluate(args) -> int:
         if getattr(args, name) < 1:
             raise ConfigError(f"--{name} must be >= 1, got {getattr(args, name)}")
     if args.checkpoint is not None:
-        state = load_checkpoint(readable_file(args.checkpoint, "--checkpoint"))
-        cfg = parse_overrides(args.overrides, base=checkpoint_config(state))
-        algorithm = get_algorithm(cfg)
-        nets = load_networks(state, cfg.env.make(num_envs=1))
-        for net in nets.values():
-            net.eval()
-        make = lambda n, c: algorithm.make_env(nets, num_envs=n, seed=args.seed + c)  # noqa: E731
-        policy_of = lambda env: algorithm.policy(nets, args.epsilon)  # noqa: E731
-        source = {"checkpoint": str(args.checkpoint), "epsilon": args.epsilon}
+        result = evaluate_checkpoint(readable_file(args.checkpoint, "--checkpoint"), args.episodes, args.epsilon,
+                                     args.seed, args.chunk, args.overrides, progress=sys.stdout.isatty())
     else:
         cfg = parse_overrides(args.overrides, base=Config())
         if not isinstance(cfg.env, UAVReconConfig):
             raise ConfigError("--baseline runs on UAV recon only; use the tournament for predator-prey")
-        make = lambda n, c: cfg.env.make(num_envs=n, seed=args.seed + c)  # noqa: E731
-        policy_of = lambda env: _baseline_policy(args.baseline, env)  # noqa: E731
-        source = {"baseline": args.baseline}
-    metrics = evaluate(make, policy_of, args.episodes, chunk=args.chunk, seed=args.seed, progress=sys.stdout.isatty())
-    result = {"metrics": metrics, "episodes": args.episodes, "seed": args.seed, **source, "env": vars(cfg.env),
-              "command": _command(), "versions": versions()}
-    print("  ".join(f"{k} {v['mean']:.3f} ± {v['std']:.3f}" for k, v in metrics.items()) + _write(result, args.out))
+        metrics = evaluate(lambda n, c: cfg.env.make(num_envs=n, seed=args.seed + c),
+                           lambda env: _baseline_policy(args.baseline, env), args.episodes, chunk=args.chunk,
+                           seed=args.seed, progress=sys.stdout.isatty())
+        result = {"metrics": metrics, "episodes": args.episodes, "seed": args.seed, "baseline": args.baseline,
+                  "env": vars(cfg.env), "versions": versions()}
+    result["command"] = _command()
+    print("  ".join(f"{k} {v['mean']:.3f} ± {v['std']:.3f}" for k, v in result["metrics"].items())
+          + _write(result, args.out))
     return 0
 
 

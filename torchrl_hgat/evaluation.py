@@ -79,3 +79,25 @@ def evaluate(make_env, make_policy, episodes: int, chunk: int = 64, seed: int = 
     if bar is not None:
         bar.close()
     return summarize(torch.cat(results, 0))
+
+
+def evaluate_checkpoint(checkpoint, episodes: int, epsilon: float = 0.3, seed: int = 1000, chunk: int = 64,
+                        env_overrides=(), progress=False) -> dict:
+    """A checkpoint's policy over ``episodes`` seeded episodes (``chunk`` worlds at a time) in its env, changed by
+    ``env_overrides`` (``["env.n_uavs=30", ...]``): ``{"metrics": {name: {"mean", "std", "n"}}, "episodes", "seed",
+    "checkpoint", "epsilon", "env", "versions"}``, what ``torchrl-hgat evaluate --checkpoint`` writes."""
+    from .algorithms import get_algorithm
+    from .bookkeeping import versions
+    from .checkpoint import checkpoint_config, load_checkpoint, load_networks
+    from .config import parse_overrides
+
+    state = load_checkpoint(checkpoint)
+    cfg = parse_overrides(list(env_overrides), base=checkpoint_config(state))
+    algorithm = get_algorithm(cfg)
+    nets = load_networks(state, cfg.env.make(num_envs=1))
+    for net in nets.values():
+        net.eval()
+    metrics = evaluate(lambda n, c: algorithm.make_env(nets, num_envs=n, seed=seed + c),
+                       lambda env: algorithm.policy(nets, epsilon), episodes, chunk=chunk, seed=seed, progress=progress)
+    return {"metrics": metrics, "episodes": episodes, "seed": seed, "checkpoint": str(checkpoint), "epsilon": epsilon,
+            "env": vars(cfg.env), "versions": versions()}

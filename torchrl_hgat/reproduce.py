@@ -37,6 +37,12 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .bookkeeping import versions
+from .evaluation import evaluate_checkpoint
+from .tournament import tournament
+from .tournament import write as write_tournament
+from .train import train_from_overrides
+
 METHODS = ("hgat_vb", "hgat_ac", "dgn", "dqn", "hama", "maddpg")
 LABELS = {"hgat_vb": "HGAT-VB", "hgat_ac": "HGAT-AC", "dgn": "DGN", "dqn": "DQN", "hama": "HAMA", "maddpg": "MADDPG",
           "hgat_vb_no_h": "without H", "hgat_vb_no_g": "without G", "hgat_vb_no_c": "without C"}
@@ -115,14 +121,12 @@ def _summary(path: Path) -> dict | None:
         return None
 
 
-def _launch(argv: list[str], log: Path, in_process: bool = False) -> None:
-    """``torchrl-hgat ARGV`` in a subprocess (one thread, output appended to ``log``) or in this process."""
+def _launch(argv: list[str], log: Path, here=None) -> None:
+    """``torchrl-hgat ARGV`` in a subprocess (one thread, output appended to ``log``), or ``here()``, the same work
+    through the library, in this process."""
     log.parent.mkdir(parents=True, exist_ok=True)
-    if in_process:
-        from .cli import main
-
-        if main(argv) != 0:
-            raise RuntimeError(f"torchrl-hgat {' '.join(argv[:3])} ... failed")
+    if here is not None:
+        here()
         return
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     with open(log, "a") as f:
@@ -143,9 +147,9 @@ def train_runs(runs: list[Run], frames: int, dtype: str, out: Path, workers: int
         folder = out / "runs" / run.name
         argv = ["train", *overrides(run, frames, dtype, out, extra)]
         if (folder / "checkpoint.pt").exists():  # an interrupted run: continue it
-            argv = ["train", f"resume={folder / 'checkpoint.pt'}", f"training.total_frames={frames}"]
+            argv = ["train", f"training.resume={folder / 'checkpoint.pt'}", f"training.total_frames={frames}"]
         start = time.time()
-        _launch(argv, folder / "train.log", in_process=workers == 0)
+        _launch(argv, folder / "train.log", (lambda: train_from_overrides(argv[1:])) if workers == 0 else None)
         print(f"  trained {run.name} in {time.time() - start:.0f} s", flush=True)
         return run.name
 
@@ -164,12 +168,25 @@ def eval_cases(run: Run, out: Path) -> list[tuple[int, float, Path]]:
 
 
 def run_evaluations(runs: list[Run], episodes: int, out: Path, workers: int) -> None:
-    pending = [["evaluate", "--checkpoint", str(out / "runs" / run.name / "checkpoint.pt"), "--episodes",
-                str(episodes), "--epsilon", str(eps), "--out", str(path), f"env.n_uavs={n}"]
+    pending = [(out / "runs" / run.name / "checkpoint.pt", eps, path, n)
                for run in runs for n, eps, path in eval_cases(run, out) if not path.exists()]
     print(f"evaluating {len(pending)} policy/size/epsilon cases ({episodes} episodes each)", flush=True)
+
+    def one(case) -> None:
+        checkpoint, eps, path, n = case
+        argv = ["evaluate", "--checkpoint", str(checkpoint), "--episodes", str(episodes), "--epsilon", str(eps),
+                "--out", str(path), f"env.n_uavs={n}"]
+
+        def here() -> None:
+            result = evaluate_checkpoint(checkpoint, episodes, eps, env_overrides=[f"env.n_uavs={n}"])
+            result["command"] = "torchrl-hgat " + " ".join(argv)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(result, indent=2))
+
+        _launch(argv, out / "evals" / "evaluate.log", here if workers == 0 else None)
+
     with ThreadPoolExecutor(max(1, workers)) as pool:
-        list(pool.map(lambda argv: _launch(argv, out / "evals" / "evaluate.log", workers == 0), pending))
+        list(pool.map(one, pending))
 
 
 def run_tournament(runs: list[Run], episodes: int, out: Path, in_process: bool = False) -> dict | None:
@@ -179,8 +196,14 @@ def run_tournament(runs: list[Run], episodes: int, out: Path, in_process: bool =
     path = out / "tournament.json"
     if not path.exists():
         print(f"cross-play of {len(sides)} predator and prey policies ({episodes} episodes per pair)", flush=True)
-        _launch(["tournament", "--predators", *sides, "--prey", *sides, "--episodes", str(episodes),
-                 "--out", str(path)], out / "tournament.log", in_process)
+        argv = ["tournament", "--predators", *sides, "--prey", *sides, "--episodes", str(episodes), "--out", str(path)]
+
+        def here() -> None:
+            result = tournament(sides, sides, episodes)
+            result["command"], result["versions"] = "torchrl-hgat " + " ".join(argv), versions()
+            write_tournament(result, path)
+
+        _launch(argv, out / "tournament.log", here if in_process else None)
     return json.loads(path.read_text())
 
 
@@ -343,7 +366,6 @@ def claims(table: dict, tournament: dict | None) -> list[str]:
 def write_report(runs: list[Run], table: dict, tournament: dict | None, replay: dict, args, out: Path,
                  bound_md: str | None) -> Path:
     """``out/REPORT.md`` with ``fig5.png``, ``fig6.png``, ``tournament.png`` and ``report.json``."""
-    from .bookkeeping import versions
 
     present = [m for m in METHODS if any(r.method == m for r in runs)]
     frames = {r.name: (_summary(out / "runs" / r.name / "summary.json") or {}).get("counters", {}) for r in runs}

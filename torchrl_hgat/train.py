@@ -39,7 +39,7 @@ from .algorithms import Algorithm, get_algorithm
 from .bookkeeping import (GracefulStop, RunLog, Snapshots, Stopwatch, choose_threads, episode_stats, quiet_torchrl,
                           rng_state, seed_everything, set_rng_state, versions)
 from .checkpoint import load_checkpoint, save_checkpoint
-from .config import Config, ConfigError, check, check_extras, from_dict, to_dict
+from .config import Config, ConfigError, check, check_extras, from_dict, parse_overrides, to_dict
 from .config.model import describe_dtype_choice
 from .evaluation import evaluate
 from .modules import set_epsilon
@@ -168,6 +168,16 @@ def make_collector(cfg: Config, env_fn, policy, total_frames: int, seed: int):
 def resume_config(path) -> Config:
     """The config of the checkpoint at ``path``: the base on which a resumed run's changes are made."""
     return from_dict(load_checkpoint(path)["config"])
+
+
+def train_from_overrides(overrides: list[str]) -> dict:
+    """:func:`train` on ``key=value`` overrides as ``torchrl-hgat train`` takes them; with ``training.resume=PATH``
+    among them, on that checkpoint's config changed by the others."""
+    resume = [o.partition("=")[2] for o in overrides if o.startswith("training.resume=")]
+    if resume and resume[-1]:
+        readable_file(resume[-1], "training.resume")
+    base = resume_config(resume[-1]) if resume and resume[-1] else None  # a resumed run changes its own config
+    return train(parse_overrides(overrides, base=base))
 
 
 def _check_resume(cfg: Config, state: dict) -> None:

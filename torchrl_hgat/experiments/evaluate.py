@@ -6,6 +6,7 @@ import json
 import shlex
 from pathlib import Path
 
+from ..evaluation import evaluate_checkpoint as library_evaluate_checkpoint
 from .launch import run_cli, run_pool
 from .plan import Run
 
@@ -24,22 +25,10 @@ def evaluate_checkpoint(checkpoint, episodes: int, epsilon: float, seed: int) ->
     """What ``torchrl-hgat evaluate --checkpoint CHECKPOINT --episodes K --epsilon E --seed S`` writes:
     ``{"metrics": {name: {"mean", "std", "n"}}, "episodes", "seed", "checkpoint", "epsilon", "env", ...}``, computed
     in this process the same way (64 worlds at a time)."""
-    from ..algorithms import get_algorithm
-    from ..bookkeeping import versions
-    from ..checkpoint import checkpoint_config, load_checkpoint, load_networks
-    from ..evaluation import evaluate
-
-    state = load_checkpoint(checkpoint)
-    cfg = checkpoint_config(state)
-    algorithm = get_algorithm(cfg)
-    nets = load_networks(state, cfg.env.make(num_envs=1))
-    for net in nets.values():
-        net.eval()
-    metrics = evaluate(lambda n, c: algorithm.make_env(nets, num_envs=n, seed=seed + c),
-                       lambda env: algorithm.policy(nets, epsilon), episodes, chunk=64, seed=seed)
-    command = "torchrl-hgat " + " ".join(shlex.quote(a) for a in eval_argv(checkpoint, episodes, epsilon, seed, "OUT"))
-    return {"metrics": metrics, "episodes": episodes, "seed": seed, "checkpoint": str(checkpoint), "epsilon": epsilon,
-            "env": vars(cfg.env), "command": command, "versions": versions()}
+    result = library_evaluate_checkpoint(checkpoint, episodes, epsilon, seed)
+    result["command"] = "torchrl-hgat " + " ".join(shlex.quote(a) for a in eval_argv(checkpoint, episodes, epsilon,
+                                                                                     seed, "OUT"))
+    return result
 
 
 def evaluate_runs(runs: list[Run], out, epsilons, episodes: int, seed: int, workers: int) -> dict[str, str]:
