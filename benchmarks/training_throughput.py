@@ -61,8 +61,14 @@ def run_case(tree: Path, algo: str, dtype: str, frames: int) -> dict:
     from torchrl_hgat.reproduce import Run, overrides
 
     with tempfile.TemporaryDirectory() as out:
+        from dataclasses import fields
+
+        from torchrl_hgat.algorithms import ALGORITHMS
+
         argv = overrides(Run("bench", algo, "uav_recon", 20, 0), frames, dtype, Path(out),
                          extra=["training.checkpoint_every=0"])
+        known = {f.name for f in fields(ALGORITHMS[algo].config_class)}  # PPO has no epsilon schedule
+        argv = [o for o in argv if not o.startswith("algo.") or o.split("=", 1)[0][5:] in known]
         env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": ""}
         proc = subprocess.run([sys.executable, "-c", RUNNER, str(tree), *argv], capture_output=True, text=True,
                               env=env, cwd=out)
@@ -85,7 +91,7 @@ def plot(record: dict, out: Path) -> None:
     from matplotlib.figure import Figure
 
     cases = [(a, d) for a, by in record["results"].items() for d in by if "error" not in by[d]["this"]]
-    fig = Figure(figsize=(1.2 + 1.1 * len(cases), 6.4))
+    fig = Figure(figsize=(max(5.0, 1.2 + 1.1 * len(cases)), 6.4))
     FigureCanvasAgg(fig)
     top, bottom = fig.subplots(2, 1)
     labels = [f"{a}\n{d}" for a, d in cases]
