@@ -192,3 +192,25 @@ def test_hgat_algorithms_take_the_resolved_dtype(monkeypatch):
         assert algorithm.bf16 and algorithm.model_kwargs()["dtype"] == "bf16"
         nets = algorithm.build_networks(parse_overrides(["env.n_uavs=3", "env.n_pois=5"]).env.make(num_envs=1))
         assert all(m.dtype == "bf16" for m in nets["uav"].modules() if hasattr(m, "_autocast"))
+
+
+@pytest.mark.parametrize("name", sorted(n for n, cls in ALGORITHMS.items()
+                                         if cls.__module__.startswith("torchrl_hgat.algorithms")))
+def test_every_algorithm_runs_the_egocentric_frame_or_refuses_it(name, capsys, tmp_path):
+    args = ["train", f"algo={name}", "model.frame=egocentric", *TINY, "training.total_frames=160",
+            "training.updates_per_batch=1", f"training.out_dir={tmp_path}"]
+    if name in ("hgat_vb", "hgat_ac"):
+        assert cli_main(args) == 0
+        assert load_checkpoint(tmp_path / "checkpoint.pt")["config"]["model"]["frame"] == "egocentric"
+    else:
+        assert cli_main(args) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and f"model.frame=egocentric: algo={name} has networks that read absolute" in err[0]
+
+
+def test_a_config_stored_before_the_frame_existed_is_absolute():
+    from torchrl_hgat.config import from_dict, to_dict
+
+    old = to_dict(parse_overrides([]))
+    del old["model"]["frame"]
+    assert from_dict(old).model.frame == "absolute"

@@ -9,6 +9,7 @@ from torchrl_hgat.heuristics import (
     FleeNearestPrey,
     GreedyCoveragePolicy,
     RandomPolicy,
+    TeamMemoryGreedyPolicy,
     choose_action,
 )
 
@@ -117,6 +118,30 @@ def test_greedy_uav_reads_the_observation_mask():
     assert actions(GreedyCoveragePolicy(), td, "uav") == [WEST]
     td = uav_td([(150, 100, 0, 0)], [(158, 100)], poi_seen=[[True]])
     assert actions(GreedyCoveragePolicy(), td, "uav") == [EAST]
+
+
+def test_team_memory_flies_back_to_a_poi_seen_before_and_forgets_it_in_a_new_episode():
+    policy = TeamMemoryGreedyPolicy()
+    # step 1: the UAV at (100, 100) moving east sees the PoI at (90, 100) behind it ... (and covers nothing)
+    assert actions(policy, uav_td([(100, 100, 10, 0)], [(88, 100)], poi_seen=[[True]]), "uav") == [WEST]
+    # step 2: it has flown on and sees nothing; the greedy controller keeps exploring east, the memory turns it west
+    far = uav_td([(130, 100, 10, 0)], [(88, 100)], poi_seen=[[False]])
+    assert actions(GreedyCoveragePolicy(), far, "uav") == [EAST]
+    assert actions(policy, far, "uav") == [WEST]
+    # a new episode (the PoIs moved): nothing remembered, so it explores as the greedy controller
+    moved = uav_td([(130, 100, 10, 0)], [(60, 100)], poi_seen=[[False]])
+    assert actions(policy, moved, "uav") == actions(GreedyCoveragePolicy(), moved, "uav") == [EAST]
+
+
+def test_team_memory_shares_what_one_uav_saw_and_skips_covered_pois():
+    policy = TeamMemoryGreedyPolicy()
+    # UAV 0 sees the PoI at (20, 100); UAV 1 at (180, 100), far from it, heads there (west) on the next step
+    policy(uav_td([(30, 100, 0, 0), (180, 100, 0, 0)], [(20, 100)], poi_seen=[[True], [False]]))
+    td = uav_td([(30, 100, 0, 0), (180, 100, 0, 0)], [(20, 100)], poi_seen=[[False], [False]])
+    assert actions(policy, td, "uav")[1] == WEST
+    # the same PoI covered by UAV 0 (within the 10 m recon range): UAV 1 explores instead (the greedy choice)
+    covered = uav_td([(25, 100, 0, 0), (180, 100, 0, 0)], [(20, 100)], poi_seen=[[False], [False]])
+    assert actions(policy, covered, "uav")[1] == actions(GreedyCoveragePolicy(), covered, "uav")[1]
 
 
 def test_greedy_uav_explorer_turns_back_at_a_wall():

@@ -3,7 +3,7 @@
     torchrl-hgat train [key=value ...]            e.g. env.n_uavs=10 algo=NAME model.dtype=bf16
     torchrl-hgat train resume=runs/x/checkpoint.pt training.total_frames=800000
     torchrl-hgat evaluate --checkpoint PATH --episodes K [--epsilon E] [--out FILE.json] [env.key=value ...]
-    torchrl-hgat evaluate --baseline random|greedy --episodes K [--out FILE.json] [env.key=value ...]
+    torchrl-hgat evaluate --baseline random|greedy|greedy_memory --episodes K [--out FILE.json] [env.key=value ...]
     torchrl-hgat tournament --predators A.pt random heuristic --prey B.pt heuristic --episodes K [--out FILE.json]
     torchrl-hgat export CHECKPOINT OUT.pt        the policy alone (what evaluate and tournament need)
     torchrl-hgat reproduce --frames F --seeds S --out DIR [--only METHOD ...]   every method, one report
@@ -21,7 +21,7 @@ import sys
 from pathlib import Path
 
 ALIASES = {"resume": "training.resume", "logger": "training.logger"}
-BASELINES = ("random", "greedy")
+BASELINES = ("random", "greedy", "greedy_memory")
 DEFAULT_BOUND = "benchmarks/results/uav_placement_bound_grid.md"
 
 
@@ -48,23 +48,24 @@ def _train(args) -> int:
 
 
 def _baseline_policy(name: str, env):
-    from .heuristics import GreedyCoveragePolicy, RandomPolicy
+    from .heuristics import GreedyCoveragePolicy, RandomPolicy, TeamMemoryGreedyPolicy
 
     base = getattr(env, "base_env", env)
     if name == "random":
         import torch
 
         return RandomPolicy("uav", generator=torch.Generator(device=base.device).manual_seed(0))
-    return GreedyCoveragePolicy(recon_range=base.recon_range, area_size=base.area_size, max_speed=base.max_speed,
-                                acc=base.acc)
+    greedy = TeamMemoryGreedyPolicy if name == "greedy_memory" else GreedyCoveragePolicy
+    return greedy(recon_range=base.recon_range, area_size=base.area_size, max_speed=base.max_speed, acc=base.acc)
 
 
-def _check_env_overrides(command: str, overrides: list[str]) -> None:
+def _check_env_overrides(command: str, overrides: list[str], variant: bool = False) -> None:
+    """Refuse anything but ``env.*`` overrides (and ``env=NAME`` where ``variant``)."""
     from .config import ConfigError
 
-    bad = [o for o in overrides if not o.startswith("env.")]
+    bad = [o for o in overrides if not (o.startswith("env.") or variant and o.startswith("env="))]
     if bad:
-        raise ConfigError(f"{command} takes env.* overrides only, got {bad}")
+        raise ConfigError(f"{command} takes env.* overrides only{' and env=NAME' if variant else ''}, got {bad}")
 
 
 def _write(result: dict, out) -> str:
@@ -82,10 +83,10 @@ def _evaluate(args) -> int:
     from .paths import readable_file, writable_file
 
     if (args.checkpoint is None) == (args.baseline is None):
-        raise ConfigError("give exactly one of --checkpoint PATH or --baseline {random,greedy}")
+        raise ConfigError("give exactly one of --checkpoint PATH or --baseline {random,greedy,greedy_memory}")
     if args.out is not None:
         writable_file(args.out, "--out")
-    _check_env_overrides("evaluate", args.overrides)
+    _check_env_overrides("evaluate", args.overrides, variant=args.baseline is not None)
     if not 0.0 <= args.epsilon <= 1.0:
         raise ConfigError(f"--epsilon must be in [0, 1], got {args.epsilon}")
     for name in ("episodes", "chunk"):

@@ -17,6 +17,7 @@ from .envs import ACTION_DIRECTIONS, squared_distance
 __all__ = [
     "RandomPolicy",
     "GreedyCoveragePolicy",
+    "TeamMemoryGreedyPolicy",
     "ChaseNearestPredator",
     "FleeNearestPrey",
     "choose_action",
@@ -160,10 +161,49 @@ class GreedyCoveragePolicy(TensorDictModuleBase):
         explore = self.max_speed * _unit(heading)
 
         desired = torch.where(has_target, seek, explore)
+        remembered = self.remembered_target(pos, poi, sees, covers)
+        if remembered is not None:  # no observed PoI to cover: fly to a remembered one instead of exploring
+            target, has_memory = remembered
+            desired = torch.where(has_target, seek,
+                                  torch.where(has_memory, _cap(self.gain * (target - pos), self.max_speed), explore))
         desired = desired + self.max_speed * self.repulsion * (push + walls)
         action = choose_action(vel, _cap(desired, self.max_speed), self.acc, self.max_speed, self.dt)
         tensordict.set((g, "action"), action)
         return tensordict
+
+
+    def remembered_target(self, pos, poi, sees, covers):
+        """Where a UAV with nothing observed to cover flies instead of exploring: None (no memory) here."""
+        return None
+
+
+class TeamMemoryGreedyPolicy(GreedyCoveragePolicy):
+    """The greedy coverage controller with a team memory of the PoIs seen so far in the episode: the partial-
+    observation reference (what a policy that carries every observation in its memory and shares it with the
+    whole team could do with the greedy rule; issue 20).
+
+    Memory ``seen [B, n]``: every PoI some UAV of the world has observed since the episode began (a world whose PoI
+    states change has started a new episode and forgets). A UAV that observes no unclaimed PoI flies to the
+    nearest remembered PoI that no UAV covers now, and explores as the greedy controller only when there is none.
+    Stateful: one instance per rollout of fixed ``B``.
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._seen = self._poi = None
+
+    def remembered_target(self, pos, poi, sees, covers):
+        if self._poi is None or self._poi.shape != poi.shape:
+            self._seen = torch.zeros(poi.shape[:-1], dtype=torch.bool, device=poi.device)
+        else:  # a new episode in a world: its PoIs moved
+            self._seen = self._seen & (self._poi == poi).all(-1).all(-1, keepdim=True)
+        self._poi = poi.clone()
+        self._seen = self._seen | sees.any(-2)                              # [B, n]
+        open_ = self._seen & ~covers.any(-2)                                # remembered, covered by nobody
+        d = squared_distance(pos, poi).masked_fill(~open_.unsqueeze(-2), float("inf"))  # [B, N, n]
+        nearest = d.argmin(-1)                                              # [B, N]
+        target = poi.gather(-2, nearest.unsqueeze(-1).expand(*nearest.shape, 2))
+        return target, open_.any(-1, keepdim=True).unsqueeze(-1).expand(*nearest.shape, 1)
 
 
 class ChaseNearestPredator(TensorDictModuleBase):

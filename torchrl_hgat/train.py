@@ -288,6 +288,7 @@ def _train(cfg: Config) -> dict:
     algorithm = get_algorithm(cfg)
     algorithm.check()
     algorithm.check_dtype()
+    algorithm.check_frame()
     t = cfg.training
     out_dir = writable_dir(t.out_dir, "training.out_dir")
     if t.total_frames % t.frames_per_batch:

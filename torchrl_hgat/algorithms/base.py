@@ -53,6 +53,8 @@ class Algorithm(ABC):
     scratch_keys: ClassVar[tuple[str, ...]] = ()
     #: whether the networks run in bf16 under ``model.dtype=bf16`` (else they run in fp32 only)
     bf16: ClassVar[bool] = False
+    #: whether every network reads ``model.frame=egocentric`` (else the algorithm runs in the absolute frame only)
+    egocentric: ClassVar[bool] = False
 
     def __init__(self, cfg) -> None:
         if not isinstance(cfg.algo, self.config_class):
@@ -112,6 +114,13 @@ class Algorithm(ABC):
         if self.cfg.model.dtype == "bf16" and not self.bf16:
             raise ValueError(f"model.dtype=bf16: algo={self.config.name} runs in fp32 only (bf16 autocast exists "
                              f"for the HGAT networks of hgat_vb and hgat_ac); set model.dtype=fp32 or auto")
+
+    def check_frame(self) -> None:
+        """Raise ``ValueError`` for ``model.frame=egocentric`` on an algorithm whose networks read absolute states."""
+        if getattr(self.cfg.model, "frame", "absolute") == "egocentric" and not self.egocentric:
+            raise ValueError(f"model.frame=egocentric: algo={self.config.name} has networks that read absolute states "
+                             f"(the egocentric frame exists for the HGAT networks of hgat_vb and hgat_ac); "
+                             f"set model.frame=absolute")
 
     def train_parameters(self, loss: LossModule) -> list[nn.Parameter]:
         """What the group's optimiser trains: the loss's parameters that take gradients (not the targets)."""

@@ -45,6 +45,7 @@ class DQN(HGATVB):
 
     config_class = DQNConfig
     bf16 = False  # TorchRL's MultiAgentMLP, no compute dtype
+    egocentric = False  # the padded vector of absolute states
 
     def make_network(self, env, group):
         n_agents = env.full_observation_spec[(group, "state")].shape[-2]

@@ -51,6 +51,7 @@ class HGATAC(Algorithm):
     config_class = HGATACConfig
     scratch_keys = ("logits", "action_value")
     bf16 = True
+    egocentric = True
 
     def make_network(self, env, group):
         kwargs = self.model_kwargs()

@@ -38,6 +38,7 @@ class HGATVB(Algorithm):
     config_class = HGATVBConfig
     scratch_keys = ("action_value", "chosen_action_value")
     bf16 = True
+    egocentric = True
 
     def make_network(self, env, group):
         return HGATQNet.from_env(env, group=group, **self.model_kwargs())

@@ -178,7 +178,8 @@ def from_dict(data: dict) -> Config:
     """Inverse of :func:`to_dict`; a dict without a ``collector`` section (older checkpoints) gets its defaults."""
     env = ENVS[data["env"]["name"]](**data["env"])
     algo = algo_configs()[data["algo"]["name"]](**data["algo"])
-    return Config(env=env, algo=algo, model=ModelConfig(**data["model"]), training=TrainingConfig(**data["training"]),
+    model = {"frame": "absolute", **data["model"]}  # stored before model.frame existed: the absolute frame
+    return Config(env=env, algo=algo, model=ModelConfig(**model), training=TrainingConfig(**data["training"]),
                   collector=CollectorConfig(**data.get("collector", {})))
 
 
