@@ -94,9 +94,11 @@ def import_ray():
 
     Ray's auto-connect is turned off (``RAY_ENABLE_AUTO_CONNECT=0``, read when ray is first imported): this
     package starts Ray explicitly, and a collector garbage-collected after ``ray.shutdown()`` would otherwise start or
-    wait for an instance from its ``__del__``.
+    wait for an instance from its ``__del__``. Its workers run at the driver's priority (``RAY_worker_niceness=0``;
+    Ray's default, 15, lets any other process on a busy machine starve the collection the driver waits for).
     """
     os.environ.setdefault("RAY_ENABLE_AUTO_CONNECT", "0")
+    os.environ.setdefault("RAY_worker_niceness", "0")
     try:
         import ray
     except ImportError:
