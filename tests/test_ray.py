@@ -134,7 +134,9 @@ def test_sigterm_stops_with_a_checkpoint_then_resumes_locally(tmp_path, monkeypa
         train(tiny(tmp_path, *RAY))
     assert ray_instance.is_initialized()
     state = load_checkpoint(tmp_path / "checkpoint.pt")
-    assert state["counters"]["frames"] == 320 and state["config"]["collector"]["backend"] == "ray"
+    # the second batch was cut short at its first update: the checkpoint is the first batch's, which resuming redoes
+    assert state["counters"]["frames"] == 160 and state["counters"]["updates"] == 2
+    assert state["config"]["collector"]["backend"] == "ray"
     monkeypatch.setattr(train_module, "update", update)
     base = resume_config(tmp_path / "checkpoint.pt")
     assert base.collector.backend == "ray" and base.collector.num_workers == 2
