@@ -33,10 +33,10 @@ from torchrl_hgat.heuristics import GreedyCoveragePolicy, RandomPolicy
 from torchrl_hgat.plots import plot_metric_bars, plot_training, read_history, rollout_gif
 from torchrl_hgat.train import resume_config, train
 
-# Measured with this script on an idle 2-core Intel Xeon (AVX512, no AMX), one torch thread: training frames
-# per second, and seconds for the start, the evaluation and the GIF (benchmarks/results/quickstart.json).
-REFERENCE_FRAMES_PER_SECOND = 1100
-REFERENCE_EVAL_SECONDS = 20
+# One torch thread on an idle 2-core Intel Xeon @ 2.00GHz (Skylake, AVX512, no AMX): training frames per second
+# (benchmarks/results/thread_contention.json), and seconds for the start, the evaluation and the GIF.
+REFERENCE_FRAMES_PER_SECOND = 500
+REFERENCE_EVAL_SECONDS = 40
 
 
 def main() -> None:
