@@ -110,6 +110,7 @@ def _greedy_figures(name: str, num_envs: int = 8, seed: int = 123) -> dict:
     return {k: v["mean"] for k, v in metrics.items()}
 
 
+@pytest.mark.slow
 def test_committed_checkpoints_evaluate_to_the_same_figures_twice_in_one_process():
     """Exact on every machine: the same seed gives the same figures within a process."""
     assert _greedy_figures("hgat_vb_uav_n20.pt") == _greedy_figures("hgat_vb_uav_n20.pt")

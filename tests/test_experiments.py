@@ -79,6 +79,7 @@ def test_a_second_sweep_trains_nothing_and_a_changed_one_is_refused(swept, capsy
     assert before == {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in files}
 
 
+@pytest.mark.slow
 def test_an_interrupted_run_resumes_to_the_planned_frames_in_a_subprocess(tmp_path, capsys):
     torch.set_num_threads(1)
     full = [o for o in TINY if "total_frames" not in o] + ["training.total_frames=640"]

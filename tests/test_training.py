@@ -151,6 +151,7 @@ def test_evaluate_cli_writes_the_promised_json(tmp_path):
     assert json.loads(baseline.read_text())["metrics"]["coverage"]["n"] == 3
 
 
+@pytest.mark.slow
 def test_interrupt_writes_a_checkpoint(tmp_path):
     args = [sys.executable, "-m", "torchrl_hgat", "train", *TINY, f"training.out_dir={tmp_path}",
             "training.total_frames=10000000", "training.updates_per_batch=1", "training.checkpoint_every=0"]
