@@ -15,8 +15,6 @@ def tracked_text_files():
         pytest.skip("not a git checkout")
     names = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
     for name in filter(None, names.split("\0")):
-        if name == "tests/test_tree.py":  # its own examples of what the pattern catches
-            continue
         path = ROOT / name
         try:
             yield name, path.read_text()
@@ -31,7 +29,8 @@ def test_no_tracked_text_file_holds_an_absolute_machine_path():
 
 
 def test_the_pattern_catches_machine_paths_and_leaves_others():
-    assert ABSOLUTE.search('"out_dir": "/work/repro320/runs/a"') and ABSOLUTE.search("--out /tmp/x")
+    machine = "/" + "work/repro320/runs/a"  # built, so this file holds no such path itself
+    assert ABSOLUTE.search(f'"out_dir": "{machine}"') and ABSOLUTE.search("--out " + "/" + "tmp/x")
     assert not ABSOLUTE.search("benchmarks/results/runs/a") and not ABSOLUTE.search("https://x.org/home/a")
     assert not ABSOLUTE.search("training.out_dir=/proc/x")  # the tests' unwritable folder, on every Linux
 

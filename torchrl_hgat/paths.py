@@ -12,11 +12,15 @@ def _reason(err: OSError) -> str:
     return err.strerror or type(err).__name__
 
 
+def _given(path, option: str, what: str) -> Path:
+    if str(path).strip() == "":
+        raise ConfigError(f"{option} must name a {what}, got an empty string")
+    return Path(path)
+
+
 def writable_dir(path, option: str) -> Path:
     """``path`` as a folder that exists (created with its parents) and takes new files."""
-    if str(path).strip() == "":
-        raise ConfigError(f"{option} must name a folder, got an empty string")
-    path = Path(path)
+    path = _given(path, option, "folder")
     try:
         path.mkdir(parents=True, exist_ok=True)
     except FileExistsError:
@@ -34,9 +38,7 @@ def writable_dir(path, option: str) -> Path:
 
 def writable_file(path, option: str) -> Path:
     """``path`` as a file that can be written: not a folder, its folder created; an existing file is left as it is."""
-    if str(path).strip() == "":
-        raise ConfigError(f"{option} must name a file, got an empty string")
-    path = Path(path)
+    path = _given(path, option, "file")
     if path.is_dir():
         raise ConfigError(f"{option} {str(path)!r} cannot be written: it is a folder")
     writable_dir(path.parent, f"the folder of {option}")
@@ -53,9 +55,7 @@ def writable_file(path, option: str) -> Path:
 
 def readable_file(path, option: str) -> Path:
     """``path`` as an existing file this process can read."""
-    if str(path).strip() == "":
-        raise ConfigError(f"{option} must name a file, got an empty string")
-    path = Path(path)
+    path = _given(path, option, "file")
     if path.is_dir():
         raise ConfigError(f"{option} {str(path)!r} is a folder, not a file")
     if not path.is_file():

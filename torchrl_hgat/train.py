@@ -172,6 +172,18 @@ def resume_config(path) -> Config:
     return from_dict(load_checkpoint(path)["config"])
 
 
+def check_config(cfg: Config) -> Algorithm:
+    """Every check of ``cfg`` before the first frame (ranges, extras, schedule, the algorithm's own); its algorithm."""
+    check(cfg)
+    check_extras(cfg)
+    check_schedule(cfg)
+    algorithm = get_algorithm(cfg)
+    algorithm.check()
+    algorithm.check_dtype()
+    algorithm.check_frame()
+    return algorithm
+
+
 def train_from_overrides(overrides: list[str]) -> dict:
     """:func:`train` on ``key=value`` overrides as ``torchrl-hgat train`` takes them; with ``training.resume=PATH``
     among them, on that checkpoint's config changed by the others."""
@@ -284,13 +296,7 @@ def _train(cfg: Config) -> dict:
     if cfg.training.resume:
         state = load_checkpoint(readable_file(cfg.training.resume, "training.resume"))
         _check_resume(cfg, state)
-    check(cfg)
-    check_extras(cfg)
-    check_schedule(cfg)
-    algorithm = get_algorithm(cfg)
-    algorithm.check()
-    algorithm.check_dtype()
-    algorithm.check_frame()
+    algorithm = check_config(cfg)
     t = cfg.training
     out_dir = writable_dir(t.out_dir, "training.out_dir")
     if t.total_frames % t.frames_per_batch:

@@ -6,7 +6,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..config import Config, ConfigError, check, check_extras, parse_overrides
+from ..config import Config, ConfigError, parse_overrides
 
 #: keys the launcher sets for every run (its seed, folder and one thread), so a plan may not set them
 RESERVED = ("training.seed", "training.out_dir", "training.resume", "training.threads", "training.progress")
@@ -42,19 +42,6 @@ def point_name(overrides) -> str:
     return "__".join(_safe(o.replace("=", "-", 1)) for o in overrides) or "base"
 
 
-def check_config(cfg: Config) -> None:
-    """Every check ``train`` makes of ``cfg`` before its first frame (ranges, extras, schedule, algorithm)."""
-    from ..algorithms import get_algorithm
-    from ..train import check_schedule
-
-    check(cfg)
-    check_extras(cfg)
-    check_schedule(cfg)
-    algorithm = get_algorithm(cfg)
-    algorithm.check()
-    algorithm.check_dtype()
-
-
 def _reserved(items, option: str) -> None:
     bad = [o for o in items if o.partition("=")[0].strip() in RESERVED]
     if bad:
@@ -82,14 +69,16 @@ def sweep_plan(grid: list[str], sets: list[str], seeds: int) -> tuple[list[Run],
     the ``sets`` overrides, each at seeds ``0..seeds-1``; with the parsed config of each point.
 
     Everything is checked before it is returned: each ``--set`` item, each grid value (with the ``--set`` items),
-    then each point's whole config, once (:func:`check_config`). A failure raises one :class:`ConfigError`
+    then each point's whole config, once (:func:`torchrl_hgat.train.check_config`). A failure raises one :class:`ConfigError`
     line naming the ``--set`` or ``--grid`` item, or the point.
     """
+    from ..train import check_config
+
     if seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {seeds}")
     _reserved(sets, "--set")
     try:
-        check(parse_overrides(sets))
+        parse_overrides(sets)  # checks every value
     except ValueError as err:
         raise ConfigError(f"--set: {err}") from None
     values = parse_grid(grid)
@@ -100,7 +89,7 @@ def sweep_plan(grid: list[str], sets: list[str], seeds: int) -> tuple[list[Run],
     for key, options in values.items():
         for value in options:
             try:
-                check(parse_overrides([*sets, f"{key}={value}"]))
+                parse_overrides([*sets, f"{key}={value}"])
             except ValueError as err:
                 raise ConfigError(f"--grid {key}={value}: {err}") from None
     runs, configs = [], {}
