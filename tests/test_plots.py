@@ -113,11 +113,13 @@ print(matplotlib.get_backend(), "matplotlib.pyplot" in sys.modules)
 @pytest.mark.slow
 def test_importing_the_whole_package_leaves_the_backend_alone(tmp_path):
     code = """
-import importlib, pkgutil, matplotlib
+import importlib, importlib.util, pkgutil, matplotlib
 import torchrl_hgat, torchrl_hgat.envs
+# torchrl_hgat.benchmarl needs the BenchMARL extra (its import says how to install it)
+optional = () if importlib.util.find_spec("benchmarl") else ("torchrl_hgat.benchmarl",)
 for pkg in (torchrl_hgat, torchrl_hgat.envs):
-    for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
-        if not m.name.endswith("__main__"):
+    for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + ".", onerror=lambda name: None):
+        if not m.name.endswith("__main__") and not m.name.startswith(optional):
             importlib.import_module(m.name)
 print(matplotlib.get_backend())
 """
