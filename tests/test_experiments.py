@@ -125,3 +125,13 @@ def test_bad_grid_and_set_items_are_refused_before_anything_runs(capsys, tmp_pat
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith("torchrl-hgat: error:") and expected in err, err
     assert not out.exists()
+
+
+def test_one_at_a_time_plans_the_base_and_one_point_per_value():
+    runs, configs = sweep_plan(["model.heads=2,8", "training.lr=3e-4"], TINY, 2, one_at_a_time=True)
+    assert list(configs) == ["base", "model.heads-2", "model.heads-8", "training.lr-3e-4"]
+    assert [r.name for r in runs[:2]] == ["base__seed-0", "base__seed-1"] and len(runs) == 8
+    base, lr = configs["base"], configs["training.lr-3e-4"]
+    assert (lr.training.lr, lr.model.heads) == (3e-4, base.model.heads)
+    assert (configs["model.heads-8"].model.heads, configs["model.heads-8"].training.lr) == (8, base.training.lr)
+    assert [r.overrides for r in runs if r.point == "base"] == [tuple(TINY)] * 2

@@ -177,7 +177,8 @@ def _sweep(args) -> int:
     from .experiments import metrics_of, sweep, sweep_plan
     from .paths import writable_dir
 
-    runs, configs = sweep_plan(_overrides(args.grid or []), _overrides(args.set or []), args.seeds)
+    runs, configs = sweep_plan(_overrides(args.grid or []), _overrides(args.set or []), args.seeds,
+                               args.one_at_a_time)
     if args.episodes < 1:
         raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
     bad = [e for e in args.epsilons if not 0.0 <= e <= 1.0]
@@ -252,6 +253,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     sw = sub.add_parser("sweep", help="train a grid of overrides × seeds, evaluate, rank the points by a metric")
     sw.add_argument("--grid", nargs="*", help="KEY=V1,V2,... items; the points are their Cartesian product")
+    sw.add_argument("--one-at-a-time", action="store_true",
+                    help="points: the base (--set alone) and one per --grid value, the other keys at the base's")
     sw.add_argument("--seeds", type=int, default=2, help="seeds 0..S-1 of every point (training.seed)")
     sw.add_argument("--set", nargs="*", help="config overrides of every run, e.g. env=uav_recon_drgn model.hidden=128")
     sw.add_argument("--episodes", type=int, default=64, help="evaluation episodes per run and epsilon")

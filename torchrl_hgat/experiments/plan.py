@@ -64,9 +64,12 @@ def parse_grid(items: list[str]) -> dict[str, list[str]]:
     return grid
 
 
-def sweep_plan(grid: list[str], sets: list[str], seeds: int) -> tuple[list[Run], dict[str, Config]]:
+def sweep_plan(grid: list[str], sets: list[str], seeds: int, one_at_a_time: bool = False
+               ) -> tuple[list[Run], dict[str, Config]]:
     """The runs of a sweep: every point of the Cartesian product of ``grid`` (``KEY=V1,V2,...`` items) after
-    the ``sets`` overrides, each at seeds ``0..seeds-1``; with the parsed config of each point.
+    the ``sets`` overrides, each at seeds ``0..seeds-1``; with the parsed config of each point. With
+    ``one_at_a_time`` the points are the base (``sets`` alone, named ``base``) and one point per grid value,
+    the other keys left at the base's values (a screen of many knobs at the cost of one run per value).
 
     Everything is checked before it is returned: each ``--set`` item, each grid value (with the ``--set`` items),
     then each point's whole config, once (:func:`torchrl_hgat.train.check_config`). A failure raises one :class:`ConfigError`
@@ -92,9 +95,12 @@ def sweep_plan(grid: list[str], sets: list[str], seeds: int) -> tuple[list[Run],
                 parse_overrides([*sets, f"{key}={value}"])
             except ValueError as err:
                 raise ConfigError(f"--grid {key}={value}: {err}") from None
+    if one_at_a_time:
+        points = [[]] + [[f"{k}={v}"] for k, options in values.items() for v in options]
+    else:
+        points = [[f"{k}={v}" for k, v in zip(values, combo)] for combo in itertools.product(*values.values())]
     runs, configs = [], {}
-    for combo in itertools.product(*values.values()):
-        point = [f"{k}={v}" for k, v in zip(values, combo)]
+    for point in points:
         name = point_name(point)
         if name in configs:
             raise ConfigError(f"--grid points {point} and another share the folder name {name!r}: use other values")
