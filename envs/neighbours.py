@@ -3,9 +3,12 @@
 An edge list is a :class:`Edges` ``(world, recv, send)`` of int64 ``[E]`` tensors: receiver ``recv`` of world
 ``world`` is within range of sender ``send`` (indices inside their groups). :func:`radius_edges` finds them from
 positions; :func:`edges_to_mask` and :func:`mask_to_edges` convert to and from the dense boolean masks.
+:class:`RangeNeighbours` is a mask rule of distance thresholds as neighbour lists (predator–prey, VMAS), and
+:func:`resolve_masks` an env's ``masks="auto"|"dense"|"none"`` argument.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import torch
@@ -87,3 +90,62 @@ def edges_to_mask(edges: Edges, batch: int, n: int, m: int) -> torch.Tensor:
     mask = torch.zeros(batch, n, m, dtype=torch.bool, device=edges.world.device)
     mask[edges.world, edges.recv, edges.send] = True
     return mask
+
+
+def self_edges(batch: int, n: int, device) -> Edges:
+    """The self-loops ``(w, i, i)`` of ``n`` entities in each of ``batch`` worlds (the identity mask as edges)."""
+    i = torch.arange(n, device=device)
+    return Edges(torch.arange(batch, device=device).repeat_interleave(n), i.repeat(batch), i.repeat(batch))
+
+
+@dataclass(frozen=True)
+class RangeNeighbours:
+    """A mask rule of distance thresholds as neighbour lists:
+    ``rule({(g, "state"): [B, n_g, d_g], (g, "alive"): bool [B, n_g]}) -> {mask key: Edges}``.
+
+    ``ranges``: ``((a, kind, g), r)`` per mask key: agent i of a links entity j of g when ``|x_i - x_j| < r``
+    (positions: the first two state entries; ``r`` may be ``math.inf``), or, where ``r`` is None, when j is i itself
+    (the identity; g = a). ``alive``: the groups with a bool ``(g, "alive")`` ``[B, n_g]``; a dead entity is at
+    neither end of any edge. The edges are exactly the True entries of the dense masks an env builds by this rule.
+    """
+
+    ranges: tuple[tuple[tuple[str, str, str], float | None], ...]
+    alive: tuple[str, ...] = ()
+
+    @property
+    def mask_keys(self) -> tuple:
+        return tuple(key for key, _ in self.ranges)
+
+    @property
+    def in_keys(self) -> tuple:
+        groups = dict.fromkeys(g for (a, _, s), _ in self.ranges for g in (a, s))
+        return (*((g, "state") for g in groups), *((g, "alive") for g in self.alive))
+
+    def __call__(self, tensors) -> dict[tuple, Edges]:
+        out = {}
+        for (a, kind, g), radius in self.ranges:
+            recv, send = tensors[(a, "state")], tensors[(g, "state")]
+            if radius is None:
+                edges = self_edges(recv.shape[0], recv.shape[-2], recv.device)
+            else:
+                edges = radius_edges(recv[..., :2], send[..., :2], radius)
+            keep = None  # the edges whose two ends are alive
+            for group, index in zip((a, g), edges.flat(recv.shape[-2], send.shape[-2])):
+                if group in self.alive:
+                    alive = tensors[(group, "alive")].reshape(-1)[index]
+                    keep = alive if keep is None else keep & alive
+            out[(a, kind, g)] = edges if keep is None else edges.keep(keep)
+        return out
+
+
+def resolve_masks(masks: str, entries: int) -> str:
+    """An env's ``masks`` argument as ``"dense"`` or ``"none"``: ``"auto"`` is dense while ``entries`` (agents ×
+    entities of one world, the size of its observation masks) is at most UAV recon's ``AUTO_DENSE_MAX`` (2^18), none
+    above. ``ValueError`` naming ``masks`` and the allowed values for any other value."""
+    from .uav_recon import AUTO_DENSE_MAX, MASK_MODES  # that module imports this one
+
+    if masks not in MASK_MODES:
+        raise ValueError(f"masks must be one of {MASK_MODES}, got {masks!r}")
+    if masks == "auto":
+        return "dense" if entries <= AUTO_DENSE_MAX else "none"
+    return masks

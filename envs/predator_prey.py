@@ -14,6 +14,10 @@ Predators chase faster prey in an ``area_size``² square for ``episode_length`` 
 Masks: a predator observes live prey at distance ``< obs_range`` and itself; it hears predators at
 distance ``< comm_range``. A live prey observes predators at distance ``< obs_range`` and itself; it hears
 live prey at distance ``< comm_range``.
+
+``masks="none"`` (for thousands of agents) emits no masks and finds the attacks with a cell list
+(:mod:`~torchrl_hgat.envs.neighbours`), so no ``[B, P, Q]`` tensor is built: the rules are the same, and the networks
+rebuild the masks' neighbour lists from the states and ``("prey","alive")`` with :meth:`PredatorPreyEnv.neighbour_rule`.
 """
 from __future__ import annotations
 
@@ -23,6 +27,7 @@ from torchrl.data import Binary, Composite
 from torchrl.envs import EnvBase
 
 from . import _common as C
+from .neighbours import RangeNeighbours, radius_edges, resolve_masks
 
 ELIMINATION_REWARD = 10.0
 METRICS = ("score",)
@@ -39,6 +44,9 @@ class PredatorPreyEnv(EnvBase):
     ``env.reset(td)`` draws new worlds for those named by ``td["_reset"]`` (all without it) and keeps the
     others; ``env.reset(td, set_state=True)`` starts them from the states ``("predator","state")``,
     ``("prey","state")`` and ``("prey","alive")`` in ``td`` (a group not given is drawn at random).
+
+    ``masks``: ``"dense"`` emits the masks, ``"none"`` the states only (:meth:`neighbour_rule` gives the masks as
+    neighbour lists), ``"auto"`` dense while ``(P + Q)²`` is at most 2^18 (UAV recon's threshold), none above.
     """
 
     _supports_set_state = True  # reset(td, set_state=True) starts from the states in td
@@ -46,7 +54,7 @@ class PredatorPreyEnv(EnvBase):
     def __init__(self, num_envs: int = 1, n_predators: int = 5, n_prey: int = 5, area_size: float = 100.0,
                  attack_range: float = 8.0, obs_range: float = 30.0, comm_range: float = 100.0,
                  predator_max_speed: float = 10.0, prey_max_speed: float = 12.0, episode_length: int = 100,
-                 seed: int | None = None, device="cpu"):
+                 masks: str = "auto", seed: int | None = None, device="cpu"):
         self.num_envs = C.check_int("num_envs", num_envs, 1)
         self.n_predators = C.check_int("n_predators", n_predators, 1)
         self.n_prey = C.check_int("n_prey", n_prey, 1)
@@ -54,6 +62,7 @@ class PredatorPreyEnv(EnvBase):
         for name in ("area_size", "attack_range", "obs_range", "comm_range", "predator_max_speed",
                      "prey_max_speed"):
             setattr(self, name, C.check_positive(name, locals()[name]))
+        self.masks = resolve_masks(masks, (self.n_predators + self.n_prey) ** 2)
         super().__init__(batch_size=torch.Size([self.num_envs]), device=C.check_device(device))
         self._directions = torch.tensor(C.ACTION_DIRECTIONS, device=self.device)
         self._make_specs()
@@ -70,6 +79,16 @@ class PredatorPreyEnv(EnvBase):
         return {"predator": [f"predator_{i}" for i in range(self.n_predators)],
                 "prey": [f"prey_{i}" for i in range(self.n_prey)]}
 
+    def neighbour_rule(self) -> RangeNeighbours:
+        """The mask rule as neighbour lists (what a network reads when ``masks="none"``): the observation range
+        across the groups, self-loops within them, the communication range inside each group; dead prey in none."""
+        obs, comm = self.obs_range, self.comm_range
+        return RangeNeighbours((
+            (("predator", "obs_mask", "predator"), None), (("predator", "obs_mask", "prey"), obs),
+            (("predator", "comm_mask", "predator"), comm),
+            (("prey", "obs_mask", "predator"), obs), (("prey", "obs_mask", "prey"), None),
+            (("prey", "comm_mask", "prey"), comm)), alive=("prey",))
+
     def state_scale(self) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
         """``{group: (loc, scale)}`` that map each group's state to about [-1, 1] (centre, half side, max speed)."""
         half = self.area_size / 2
@@ -81,9 +100,11 @@ class PredatorPreyEnv(EnvBase):
         sizes = {"predator": P, "prey": Q}
         groups = {}
         for a, n in sizes.items():
-            entries = dict(state=C.state_spec(B, n, 4, dev),
-                           obs_mask=C.group_spec(B, n, dev, **{g: C.mask_spec(B, n, m, dev) for g, m in sizes.items()}),
-                           comm_mask=C.group_spec(B, n, dev, **{a: C.mask_spec(B, n, n, dev)}))
+            entries = dict(state=C.state_spec(B, n, 4, dev))
+            if self.masks == "dense":
+                entries.update(
+                    obs_mask=C.group_spec(B, n, dev, **{g: C.mask_spec(B, n, m, dev) for g, m in sizes.items()}),
+                    comm_mask=C.group_spec(B, n, dev, **{a: C.mask_spec(B, n, n, dev)}))
             if a == "prey":
                 entries["alive"] = Binary(shape=(B, Q), dtype=torch.bool, device=dev)
             groups[a] = C.group_spec(B, n, dev, **entries)
@@ -133,15 +154,14 @@ class PredatorPreyEnv(EnvBase):
                           self.area_size, self._directions)
         self._prey = torch.where(self._alive.unsqueeze(-1), moved, self._prey)
 
-        in_range = C.within(self._predator[..., :2], self._prey[..., :2], self.attack_range) & self._alive.unsqueeze(1)
-        eliminated = in_range.any(1)  # [B, Q]
+        kills, eliminated = self._attacks()
         self._alive = self._alive & ~eliminated
         self._prey[..., 2:] *= self._alive.unsqueeze(-1)
         self._t += 1
         terminated = ~self._alive.any(-1)  # [B]: the last prey fell this timeslot
         score = torch.where(terminated, (self.episode_length - self._t).clamp_min(0).float() / self.episode_length,
                             torch.zeros_like(self._t, dtype=torch.float32))
-        pred_reward = ELIMINATION_REWARD * (in_range.sum(-1).float() + score.unsqueeze(-1))
+        pred_reward = ELIMINATION_REWARD * (kills + score.unsqueeze(-1))
         prey_reward = -ELIMINATION_REWARD * eliminated.float()
         truncated = (self._t >= self.episode_length) & ~terminated
 
@@ -151,10 +171,33 @@ class PredatorPreyEnv(EnvBase):
                     "truncated": truncated.unsqueeze(-1)})
         return out
 
+    def _attacks(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Rule 2: ``kills`` float ``[B, P]``, the live prey within attack range of each predator, and
+        ``eliminated`` bool ``[B, Q]``, the live prey within attack range of some predator."""
+        B, P, Q = self.num_envs, self.n_predators, self.n_prey
+        pred_pos, prey_pos = self._predator[..., :2], self._prey[..., :2]
+        if self.masks == "dense":
+            in_range = C.within(pred_pos, prey_pos, self.attack_range) & self._alive.unsqueeze(1)  # [B, P, Q]
+            return in_range.sum(-1).float(), in_range.any(1)
+        edges = radius_edges(pred_pos, prey_pos, self.attack_range)
+        pred, prey = edges.flat(P, Q)
+        live = self._alive.reshape(-1)[prey]
+        pred, prey = pred[live], prey[live]
+        kills = torch.zeros(B * P, device=self.device).index_add_(0, pred, torch.ones_like(pred, dtype=torch.float32))
+        eliminated = torch.zeros(B * Q, dtype=torch.bool, device=self.device).index_fill_(0, prey, True)
+        return kills.view(B, P), eliminated.view(B, Q)
+
     def _observation(self, score: torch.Tensor) -> TensorDict:
-        """States, masks and the score ``[B]`` of every world, from the current positions."""
+        """States, masks (``masks="dense"``) and the score ``[B]`` of every world, from the current positions."""
         B, P, Q = self.num_envs, self.n_predators, self.n_prey
         alive = self._alive
+        out = TensorDict({
+            "predator": TensorDict({"state": self._predator.clone()}, batch_size=(B, P)),
+            "prey": TensorDict({"state": self._prey.clone(), "alive": alive.clone()}, batch_size=(B, Q)),
+            "metrics": TensorDict({"score": score.unsqueeze(-1)}, batch_size=(B,)),
+        }, batch_size=(B,), device=self.device)
+        if self.masks == "none":
+            return out
         pred_pos, prey_pos = self._predator[..., :2], self._prey[..., :2]
         pred_prey = C.squared_distance(pred_pos, prey_pos)
         sees_prey = (pred_prey < self.obs_range ** 2) & alive.unsqueeze(1)
@@ -162,20 +205,12 @@ class PredatorPreyEnv(EnvBase):
         prey_self = torch.diag_embed(alive)
         prey_comm = C.within(prey_pos, prey_pos, self.comm_range) & alive.unsqueeze(1) & alive.unsqueeze(-1)
         pred_self = torch.eye(P, dtype=torch.bool, device=self.device).expand(B, P, P).clone()
-        return TensorDict({
-            "predator": TensorDict({
-                "state": self._predator.clone(),
-                "obs_mask": TensorDict({"predator": pred_self, "prey": sees_prey}, batch_size=(B, P)),
-                "comm_mask": TensorDict({"predator": C.within(pred_pos, pred_pos, self.comm_range)}, batch_size=(B, P)),
-            }, batch_size=(B, P)),
-            "prey": TensorDict({
-                "state": self._prey.clone(),
-                "alive": alive.clone(),
-                "obs_mask": TensorDict({"predator": sees_predator, "prey": prey_self}, batch_size=(B, Q)),
-                "comm_mask": TensorDict({"prey": prey_comm}, batch_size=(B, Q)),
-            }, batch_size=(B, Q)),
-            "metrics": TensorDict({"score": score.unsqueeze(-1)}, batch_size=(B,)),
-        }, batch_size=(B,), device=self.device)
+        out["predator", "obs_mask"] = TensorDict({"predator": pred_self, "prey": sees_prey}, batch_size=(B, P))
+        out["predator", "comm_mask"] = TensorDict({"predator": C.within(pred_pos, pred_pos, self.comm_range)},
+                                                  batch_size=(B, P))
+        out["prey", "obs_mask"] = TensorDict({"predator": sees_predator, "prey": prey_self}, batch_size=(B, Q))
+        out["prey", "comm_mask"] = TensorDict({"prey": prey_comm}, batch_size=(B, Q))
+        return out
 
     def render(self, world: int = 0):
         """RGB array ``[H, W, 3]`` uint8 of one world (world 0 by default)."""

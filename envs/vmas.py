@@ -44,6 +44,11 @@ The episode is truncated after ``max_steps`` steps (VMAS runs without its own ho
 is termination only). VMAS's per-agent ``(g, "observation")`` and ``(g, "info")`` stay as TorchRL's
 ``VmasEnv`` writes them. Worlds that end are reset with VMAS's ``reset_at``, one world at a time (VMAS's
 scenarios reset a single index).
+
+``masks="none"`` (for thousands of agents) emits no masks: the networks rebuild their neighbour lists from the states
+with :meth:`VmasEntityEnv.neighbour_rule`, the same rule; discovery without respawning targets then writes
+``("target","alive")`` ``[B, n_targets]`` (False once covered), which the rule reads. ``"auto"`` (the default) is
+dense while agents × entities of a world is at most 2^18 (UAV recon's threshold), none above.
 """
 from __future__ import annotations
 
@@ -58,6 +63,7 @@ from torchrl.data import Binary, Categorical, Composite, Unbounded
 from torchrl.envs.libs.vmas import VmasEnv
 
 from . import _common as C
+from .neighbours import RangeNeighbours, resolve_masks
 
 METRICS = {"discovery": ("covered",), "simple_tag": ("catches",)}
 #: scenario -> its attributes holding the default (obs_range, comm_range); other scenarios: infinite.
@@ -112,19 +118,21 @@ class VmasEntityEnv(VmasEnv):
         num_envs: B, worlds stepped together.
         obs_range, comm_range: ranges of the masks; None -> the scenario's (module docstring).
         max_steps: episode length (truncation).
+        masks: ``"dense"`` (emit the masks), ``"none"`` (states only; :meth:`neighbour_rule`) or ``"auto"``.
         device, seed: VMAS's device and seed (None: drawn from torch's global RNG).
         **scenario_kwargs: passed to the VMAS scenario (e.g. ``n_agents``, ``n_targets``, ``num_adversaries``).
     """
 
     def __init__(self, scenario: str, num_envs: int = 32, obs_range: float | None = None,
-                 comm_range: float | None = None, max_steps: int = 100, device="cpu", seed: int | None = None,
-                 **scenario_kwargs):
+                 comm_range: float | None = None, max_steps: int = 100, masks: str = "auto", device="cpu",
+                 seed: int | None = None, **scenario_kwargs):
         if scenario not in scenario_names():
             raise ValueError(f"scenario must be one of {scenario_names()}, got {scenario!r}")
         num_envs = C.check_int("num_envs", num_envs, 1)
         self.episode_length = self.max_steps = C.check_int("max_steps", max_steps, 1)
         self._ranges = {"obs_range": None if obs_range is None else C.check_positive("obs_range", obs_range),
                         "comm_range": None if comm_range is None else C.check_positive("comm_range", comm_range)}
+        self._masks_arg = masks  # resolved in _make_specs, once the world's sizes are known
         if seed is None:
             seed = int(torch.randint(0, 2**31 - 1, (1,)).item())
         super().__init__(scenario, num_envs=num_envs, continuous_actions=False, categorical_actions=True,
@@ -156,6 +164,9 @@ class VmasEntityEnv(VmasEnv):
         self._moving = [g for g, ents in self._landmarks.items() if any(e.movable for e in ents)]
         self._action_table = {a: self._actions_of(world, a, agents) for a, agents in self._agents.items()}
         sizes = {g: len(v) for g, v in (*self._agents.items(), *self._landmarks.items())}
+        self.masks = resolve_masks(self._masks_arg, sum(sizes[a] for a in self._agents) * sum(sizes.values()))
+        # groups whose entities leave the world (discovery: a covered target that does not respawn)
+        self._vanishing = ("target",) if self.scenario_name == "discovery" and not env.scenario.targets_respawn else ()
         if self.scenario_name == "simple_tag":  # [P, Q] distance of an adversary-agent collision (VMAS's rule)
             radius = {a: torch.tensor([e.shape.radius for e in self._agents[a]], device=self.device)
                       for a in ("adversary", "agent")}
@@ -164,15 +175,18 @@ class VmasEntityEnv(VmasEnv):
         act = self.full_action_spec_unbatched.clone()
         for a, n in ((a, sizes[a]) for a in self._agents):
             obs[a, "state"] = Unbounded(shape=(n, 4), dtype=torch.float32, device=self.device)
-            obs[a, "obs_mask"] = Composite({g: Binary(shape=(n, m), dtype=torch.bool, device=self.device)
-                                            for g, m in sizes.items()}, shape=(n,), device=self.device)
-            obs[a, "comm_mask"] = Composite({a: Binary(shape=(n, n), dtype=torch.bool, device=self.device)},
-                                            shape=(n,), device=self.device)
+            if self.masks == "dense":
+                obs[a, "obs_mask"] = Composite({g: Binary(shape=(n, m), dtype=torch.bool, device=self.device)
+                                                for g, m in sizes.items()}, shape=(n,), device=self.device)
+                obs[a, "comm_mask"] = Composite({a: Binary(shape=(n, n), dtype=torch.bool, device=self.device)},
+                                                shape=(n,), device=self.device)
             act[a, "action"] = Categorical(C.N_ACTIONS, shape=(n,), dtype=torch.int64, device=self.device)
         for g in self._landmarks:
             d = 4 if g in self._moving else 2
             obs[g] = Composite(state=Unbounded(shape=(sizes[g], d), dtype=torch.float32, device=self.device),
                                shape=(sizes[g],), device=self.device)
+            if self.masks == "none" and g in self._vanishing:
+                obs[g, "alive"] = Binary(shape=(sizes[g],), dtype=torch.bool, device=self.device)
         obs["metrics"] = Composite({m: Unbounded(shape=(1,), device=self.device)
                                     for m in METRICS.get(self.scenario_name, ())}, device=self.device)
         flag = Categorical(2, shape=(1,), dtype=torch.bool, device=self.device)
@@ -193,6 +207,16 @@ class VmasEntityEnv(VmasEnv):
                                  f"holonomic forces on x and y with an odd number (>= 3) of choices each")
             rows.append(vmas_actions(nvec))
         return torch.tensor(rows, device=self.device)
+
+    def neighbour_rule(self) -> RangeNeighbours:
+        """The mask rule as neighbour lists (what a network reads when ``masks="none"``): every agent links the
+        entities of every group within ``obs_range`` and its own group's agents within ``comm_range``; discovery
+        without respawning targets also reads ``("target","alive")`` (written under ``masks="none"``)."""
+        ranges = []
+        for a in self._agents:
+            ranges += [((a, "obs_mask", g), self.obs_range) for g in self.entity_groups]
+            ranges.append(((a, "comm_mask", a), self.comm_range))
+        return RangeNeighbours(tuple(ranges), alive=self._vanishing)
 
     @property
     def entity_groups(self) -> list[str]:
@@ -257,12 +281,13 @@ class VmasEntityEnv(VmasEnv):
         B = self.num_envs
         pos = {g: self._positions(ents) for g, ents in (*self._agents.items(), *self._landmarks.items())}
         visible = {g: torch.ones(B, p.shape[1], dtype=torch.bool, device=self.device) for g, p in pos.items()}
-        left = getattr(self._env.scenario, "all_time_covered_targets", None)  # discovery: covered, moved away
-        if left is not None and not self._env.scenario.targets_respawn:
-            visible["target"] = ~left
+        for g in self._vanishing:  # discovery: covered, moved away
+            visible[g] = ~self._env.scenario.all_time_covered_targets
         for a, agents in self._agents.items():
             n = len(agents)
             out.set((a, "state"), torch.cat([pos[a], self._velocities(agents)], dim=-1))
+            if self.masks == "none":
+                continue
             out.set((a, "obs_mask"), TensorDict(
                 {g: (C.squared_distance(pos[a], p) < self.obs_range ** 2) & visible[g].unsqueeze(1)
                  for g, p in pos.items()}, batch_size=(B, n)))
@@ -271,6 +296,8 @@ class VmasEntityEnv(VmasEnv):
         for g, ents in self._landmarks.items():
             state = torch.cat([pos[g], self._velocities(ents)], -1) if g in self._moving else pos[g].clone()
             out.set(g, TensorDict({"state": state}, batch_size=(B, pos[g].shape[1])))
+            if self.masks == "none" and g in self._vanishing:
+                out.set((g, "alive"), visible[g].clone())
         metrics = {}
         if self.scenario_name == "discovery":
             metrics["covered"] = self._count / len(self._landmarks["target"])

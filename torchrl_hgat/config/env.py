@@ -54,6 +54,9 @@ class PredatorPreyConfig:
     predator_max_speed: float = option(10.0, "maximum predator speed (acceleration = half of it)", gt=0)
     prey_max_speed: float = option(12.0, "maximum prey speed (acceleration = half of it)", gt=0)
     episode_length: int = option(100, "T, timeslots per episode", min=1)
+    masks: str = option("auto", "dense: emit the obs/comm masks; none: emit none (the networks rebuild neighbour "
+                                "lists from the states and prey alive flags; thousands of agents); auto: dense while "
+                                "(P+Q)^2 <= 2^18", choices=("auto", "dense", "none"))
 
     def make(self, num_envs: int | None = None, seed: int | None = None, device="cpu"):
         """The :class:`~torchrl_hgat.envs.PredatorPreyEnv` this config describes."""
@@ -119,6 +122,9 @@ class VmasConfig:
     comm_range: float = option(0.0, "agents hear companions closer than this; 0: the scenario's "
                                      "(discovery: its comms range = lidar range, 0.35; every other: everyone)", min=0)
     max_steps: int = option(100, "episode length in steps (truncation)", min=1)
+    masks: str = option("auto", "dense: emit the obs/comm masks; none: emit none (the networks rebuild neighbour "
+                                "lists from the states; thousands of agents); auto: dense while agents*entities "
+                                "<= 2^18", choices=("auto", "dense", "none"))
 
     def scenario_kwargs(self) -> dict:
         """The VMAS scenario's kwargs: those of the fields for this scenario, then ``kwargs`` parsed."""
@@ -152,8 +158,8 @@ class VmasConfig:
         from torchrl_hgat.envs import VmasEntityEnv
 
         return VmasEntityEnv(self.scenario, num_envs=num_envs or self.num_envs, obs_range=self.obs_range or None,
-                             comm_range=self.comm_range or None, max_steps=self.max_steps, device=device, seed=seed,
-                             **self.scenario_kwargs())
+                             comm_range=self.comm_range or None, max_steps=self.max_steps, masks=self.masks,
+                             device=device, seed=seed, **self.scenario_kwargs())
 
 ENVS = {"uav_recon": UAVReconConfig, "uav_recon_drgn": UAVReconDRGNConfig, "predator_prey": PredatorPreyConfig,
         "vmas": VmasConfig}
