@@ -178,6 +178,7 @@ def check_config(cfg: Config) -> Algorithm:
     check_extras(cfg)
     check_schedule(cfg)
     algorithm = get_algorithm(cfg)
+    algorithm.check_model()
     algorithm.check()
     algorithm.check_dtype()
     algorithm.check_frame()
@@ -369,8 +370,9 @@ def _train(cfg: Config) -> dict:
                 buffer.extend(algorithm.process_batch(data.exclude(*scratch), groups).reshape(-1))
             # update
             losses, owed, done = {}, t.updates_per_batch if counters["frames"] >= t.warmup_frames else 0, 0
-            saved = copy.deepcopy(learner_states(learners)) if owed else None
             with watch("update"):
+                with watch("update/snapshot"):  # what a batch cut short rolls back to
+                    saved = copy.deepcopy(learner_states(learners)) if owed else None
                 while done < owed and not stop:
                     try:
                         losses = update(learners, buffer, t.reward_scale, t.grad_clip, watch)
@@ -396,7 +398,7 @@ def _train(cfg: Config) -> dict:
             timers = {"time/batch": time.perf_counter() - batch_start, "time/collect": seconds.get("collect", 0.0),
                       "time/store": seconds.get("store", 0.0), "time/update": seconds.get("update", 0.0),
                       **{f"time/update_{k}": seconds.get(f"update/{k}", 0.0)
-                         for k in ("sample", "forward", "backward", "optim")}}
+                         for k in ("snapshot", "sample", "forward", "backward", "optim")}}
             if timed_parts:
                 timers["time/collect_policy"] = seconds.get("collect/policy", 0.0)
                 timers["time/collect_env"] = seconds.get("collect/env", 0.0)

@@ -7,6 +7,12 @@ advantages need the batch in time order, so :meth:`PPO.process_batch` computes G
 flattens it into the buffer; the losses then read the stored ``(a, "advantage")`` and ``(a, "value_target")``.
 ``training.updates_per_batch`` minibatches of ``training.batch_size`` transitions are drawn without
 replacement: ``epochs = updates_per_batch * batch_size / frames_per_batch``.
+
+``model=hgat`` (:func:`hgat_actor_critic`) replaces the MLPs with HGAT networks that read the entity states and
+masks, at any N: the actor is an :class:`~torchrl_hgat.modules.HGATActor` (its GRU state carried by the env, stored
+with each transition: the loss recomputes each transition's log-probability from it, one step); the critic is
+:class:`HGATFeatures` (``gru=False``) then :class:`ValueHead`, centralised for MAPPO by the mean over the world's
+agents of the critic's last hidden layer (docs/training.md, "Algorithm × model").
 """
 from __future__ import annotations
 
@@ -15,11 +21,12 @@ from typing import ClassVar
 
 import torch
 from tensordict.nn import InteractionType, TensorDictModule, TensorDictSequential
+from torch import nn
 from torchrl.modules import ProbabilisticActor
 from torchrl.objectives import ValueEstimators
 
 from ..config import option
-from ..modules import eps_categorical_policy
+from ..modules import HGATActor, HGATCritic, eps_categorical_policy
 from ._marl import agent_done, agent_mlp, flat_obs, flat_obs_transforms, group_sizes
 from .base import Algorithm
 from .hgat_ac import ActorCritic
@@ -68,22 +75,72 @@ def categorical_sampler(actor: TensorDictModule) -> ProbabilisticActor:
                               default_interaction_type=InteractionType.RANDOM)
 
 
+class HGATFeatures(HGATCritic):
+    """:class:`~torchrl_hgat.modules.HGATCritic` without its output layer: writes its last hidden layer (the GRU
+    state, or with ``gru=False`` the ReLU of the FC layer) ``(a, "critic_features")`` ``[*, n_a, H]``."""
+
+    out_name = "critic_features"
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.core.recurrent.head = nn.Identity()
+
+
+class ValueHead(nn.Module):
+    """``features [*, n_a, H] -> [*, n_a, 1]``: a ``Linear`` of each agent's features; ``centralised``: of the
+    agent's features concatenated to their mean over the world's ``n_a`` agents ``[*, 1, H]``."""
+
+    def __init__(self, hidden: int, centralised: bool) -> None:
+        super().__init__()
+        self.centralised = centralised
+        self.linear = nn.Linear(hidden * (2 if centralised else 1), 1)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        if self.centralised:
+            features = torch.cat([features, features.mean(-2, keepdim=True).expand_as(features)], -1)
+        return self.linear(features)
+
+
+def hgat_actor_critic(env, group: str, centralised: bool, model: dict) -> ActorCritic:
+    """``model=hgat``: :class:`ActorCritic` of an :class:`~torchrl_hgat.modules.HGATActor` ``-> (g, "logits")``
+    ``[*, n_a, n_actions]`` (hidden key ``"actor_hidden"``) and the critic :class:`HGATFeatures` (``gru=False``:
+    GAE runs it on each stored transition and its next state with no carried state) ``->`` :class:`ValueHead`
+    ``-> (g, "state_value")`` ``[*, n_a, 1]``; ``model``: the HGAT keyword arguments (``cfg.model.kwargs()``)."""
+    actor = HGATActor.from_env(env, group=group, hidden_key="actor_hidden", **model)
+    features = HGATFeatures.from_env(env, group=group, **{**model, "gru": False})
+    head = TensorDictModule(ValueHead(model["hidden"], centralised), in_keys=[(group, "critic_features")],
+                            out_keys=[(group, "state_value")])
+    critic = TensorDictSequential(features, head)
+    critic.group = group
+    return ActorCritic(actor, critic)
+
+
 class PPO(Algorithm):
     """Per group: :class:`ActorCritic` of two ``MultiAgentMLP``\\s on the flat observation
-    (:func:`~torchrl_hgat.algorithms._marl.flat_obs`): actor ``-> (g, "logits")`` ``[*, n_a, n_actions]``, critic
+    (:func:`~torchrl_hgat.algorithms._marl.flat_obs`; ``model=auto|mlp``) or of HGAT networks on the entity states
+    (``model=hgat``, :func:`hgat_actor_critic`): actor ``-> (g, "logits")`` ``[*, n_a, n_actions]``, critic
     ``-> (g, "state_value")`` ``[*, n_a, 1]`` (centralised when ``centralised_critic``); ``loss_class`` with
     ``MultiAgentGAE``; no target network. Collection samples pi; evaluation is epsilon-categorical (as HGAT-AC)."""
 
     on_policy = True
     scratch_keys = ("logits",)
+    models = ("auto", "mlp", "hgat")  # auto and mlp: the same MLPs
     centralised_critic: ClassVar[bool]
     loss_class: ClassVar[type]
 
     def __init__(self, cfg) -> None:
         super().__init__(cfg)
+        self.hgat = cfg.model.name == "hgat"
         self.losses = {}  # group -> its loss, whose critic process_batch runs
 
+    @property
+    def egocentric(self) -> bool:
+        """``model.frame=egocentric`` runs with ``model=hgat`` (the HGAT networks read it), not on the MLPs."""
+        return self.hgat
+
     def make_network(self, env, group):
+        if self.hgat:
+            return hgat_actor_critic(env, group, self.centralised_critic, self.model_kwargs())
         obs, size = flat_obs(env, group)
         n_agents, n_actions = group_sizes(env, group)
         width = dict(n_agents=n_agents, hidden=self.cfg.model.hidden, depth=self.config.depth,
@@ -97,7 +154,8 @@ class PPO(Algorithm):
         return ActorCritic(actor, critic)
 
     def env_transforms(self, env, groups):
-        return flat_obs_transforms(env, groups, self.cfg.model.normalize_states)
+        """The padded vector for the MLPs; none for ``model=hgat`` (it reads the entity states and masks)."""
+        return [] if self.hgat else flat_obs_transforms(env, groups, self.cfg.model.normalize_states)
 
     def env_modules(self, net):
         return [net.actor]
@@ -117,7 +175,9 @@ class PPO(Algorithm):
                       value=(group, "state_value"), advantage=(group, "advantage"),
                       value_target=(group, "value_target"), reward=(group, "reward"), done=(group, "done"),
                       terminated=(group, "terminated"))
-        loss.make_value_estimator(ValueEstimators.MAGAE, gamma=a.gamma, lmbda=a.lmbda)
+        # the HGAT drops the entities nobody observes (data-dependent shapes, which torch.vmap cannot batch): GAE
+        # then runs the critic on the transitions and on their next states one after the other
+        loss.make_value_estimator(ValueEstimators.MAGAE, gamma=a.gamma, lmbda=a.lmbda, deactivate_vmap=self.hgat)
         loss.loss_mask_key = (group, "alive")  # dead prey take no part in the loss; no mask where absent
         self.losses[group] = loss
         return loss

@@ -22,6 +22,7 @@ from torchrl.data import LazyTensorStorage, SamplerWithoutReplacement, TensorDic
 from torchrl.objectives import LossModule
 from torchrl.objectives.utils import TargetNetUpdater
 
+from ..config import ConfigError
 from ..environment import make_env
 from ..objectives import AgentMultiStep
 
@@ -45,6 +46,9 @@ class Algorithm(ABC):
     :meth:`policy`), :meth:`env_modules` (the TensorDict modules inside a network that run in the env, whose
     recurrent state the env must carry), :meth:`env_transforms` (what else the networks read), :meth:`train_parameters`, :meth:`process_batch` (n-step returns when
     the config has ``n_steps > 1``), :meth:`replay_buffer` and :meth:`epsilon_at`.
+
+    ``models`` names the ``model=NAME`` values the algorithm trains (``cfg.model.name``, which its builders
+    read); :meth:`check_model` refuses the others with ``models_note`` as the reason.
     """
 
     config_class: ClassVar[type]
@@ -55,6 +59,10 @@ class Algorithm(ABC):
     bf16: ClassVar[bool] = False
     #: whether every network reads ``model.frame=egocentric`` (else the algorithm runs in the absolute frame only)
     egocentric: ClassVar[bool] = False
+    #: the ``model=NAME`` values it trains (``auto``: its own network; another name may be that same network)
+    models: ClassVar[tuple[str, ...]] = ("auto",)
+    #: why it trains no other model (the end of :meth:`check_model`'s refusal)
+    models_note: ClassVar[str] = "it trains its own network only"
 
     def __init__(self, cfg) -> None:
         if not isinstance(cfg.algo, self.config_class):
@@ -119,8 +127,15 @@ class Algorithm(ABC):
         """Raise ``ValueError`` for ``model.frame=egocentric`` on an algorithm whose networks read absolute states."""
         if getattr(self.cfg.model, "frame", "absolute") == "egocentric" and not self.egocentric:
             raise ValueError(f"model.frame=egocentric: algo={self.config.name} has networks that read absolute states "
-                             f"(the egocentric frame exists for the HGAT networks of hgat_vb and hgat_ac); "
-                             f"set model.frame=absolute")
+                             f"(the egocentric frame exists for the HGAT networks of hgat_vb, hgat_ac and of "
+                             f"model=hgat under mappo and ippo); set model.frame=absolute")
+
+    def check_model(self) -> None:
+        """Raise :class:`~torchrl_hgat.config.ConfigError` for a ``model=NAME`` not among :attr:`models`."""
+        name = self.cfg.model.name
+        if name not in self.models:
+            raise ConfigError(f"model={name}: algo={self.config.name} trains model={'|'.join(self.models)} only "
+                              f"({self.models_note})")
 
     def train_parameters(self, loss: LossModule) -> list[nn.Parameter]:
         """What the group's optimiser trains: the loss's parameters that take gradients (not the targets)."""

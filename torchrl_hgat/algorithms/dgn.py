@@ -87,6 +87,8 @@ class DGN(DQN):
     :class:`DGNLoss` (DQN's loss, plus the temporal relation regulariser when ``relation_coef > 0``)."""
 
     config_class = DGNConfig
+    models = ("auto",)
+    models_note = "its Q-network is DGN's own graph convolution on the padded vector"
 
     def make_network(self, env, group):
         n_actions = env.full_action_spec[(group, "action")].space.n

@@ -46,6 +46,8 @@ class DQN(HGATVB):
     config_class = DQNConfig
     bf16 = False  # TorchRL's MultiAgentMLP, no compute dtype
     egocentric = False  # the padded vector of absolute states
+    models = ("auto", "mlp")  # the same network
+    models_note = "dqn is the MLP baseline; Q-learning on the HGAT is algo=hgat_vb"
 
     def make_network(self, env, group):
         n_agents = env.full_observation_spec[(group, "state")].shape[-2]

@@ -76,6 +76,8 @@ class HAMA(MADDPG):
     """MADDPG's loss, policy and target updates on size-free HGAT actors and critics (no padded vector)."""
 
     config_class = HAMAConfig
+    models = ("auto",)
+    models_note = "its networks are HAMA's own: the HGAT actor without communication, the HAMA critic"
 
     def make_network(self, env, group):
         m = self.model_kwargs()  # fp32: the critic has no bf16 path

@@ -52,6 +52,8 @@ class HGATAC(Algorithm):
     scratch_keys = ("logits", "action_value")
     bf16 = True
     egocentric = True
+    models = ("auto", "hgat")  # the same networks
+    models_note = "its actor and critic are the HGAT; PPO on an MLP or the HGAT is algo=mappo or ippo"
 
     def make_network(self, env, group):
         kwargs = self.model_kwargs()

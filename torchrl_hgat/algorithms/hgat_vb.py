@@ -39,6 +39,8 @@ class HGATVB(Algorithm):
     scratch_keys = ("action_value", "chosen_action_value")
     bf16 = True
     egocentric = True
+    models = ("auto", "hgat")  # the same network
+    models_note = "its Q-network is the HGAT; Q-learning on an MLP is algo=dqn or iql"
 
     def make_network(self, env, group):
         return HGATQNet.from_env(env, group=group, **self.model_kwargs())

@@ -76,6 +76,8 @@ class IQL(Algorithm):
     target network) on ``(a, "reward")`` and the per-agent done flags of :func:`agent_done`; ``HardUpdate``."""
 
     config_class = IQLConfig
+    models = ("auto", "mlp")  # the same network
+    models_note = "iql is the TorchRL MLP baseline; Q-learning on the HGAT is algo=hgat_vb"
     scratch_keys = ("action_value", "chosen_action_value")
 
     def make_network(self, env, group):

@@ -79,6 +79,8 @@ class MADDPG(Algorithm):
     :class:`MADDPGLoss`; ``SoftUpdate(tau)``. The env gets :class:`PaddedObservation`."""
 
     config_class = MADDPGConfig
+    models = ("auto", "mlp")  # the same networks
+    models_note = "maddpg's centralised critic reads every agent's padded vector and action, of fixed size"
     scratch_keys = ("logits",)
 
     def make_network(self, env, group):

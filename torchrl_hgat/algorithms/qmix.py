@@ -87,6 +87,8 @@ class QMIX(Algorithm):
     :class:`TeamQMixerLoss` (TD(0), target Q-network and mixer); ``HardUpdate``."""
 
     config_class = QMIXConfig
+    models = ("auto", "mlp")  # the same network
+    models_note = "qmix's mixer reads fixed-size agent inputs"
     scratch_keys = ("action_value", "chosen_action_value")
 
     def make_network(self, env, group):

@@ -3,7 +3,8 @@
 Components (one file each): ``env`` (:mod:`.env`), ``model`` (:mod:`.model`), ``training`` (:mod:`.training`),
 ``collector`` (:mod:`.collector`);
 each algorithm's config dataclass lives in its own file beside the algorithm (``torchrl_hgat/algorithms/``)
-and is found through the registry (:data:`torchrl_hgat.algorithms.ALGORITHMS`). ``env=NAME`` and ``algo=NAME`` pick the variant; every other override is
+and is found through the registry (:data:`torchrl_hgat.algorithms.ALGORITHMS`). ``env=NAME`` and ``algo=NAME`` pick the
+variant, ``model=NAME`` the network (``model.name``: :data:`~.model.MODELS`); every other override is
 ``component.field=value`` (e.g. ``env.n_uavs=30 training.total_frames=200000 model.dtype=bf16``).
 Each field's help text is in its ``metadata["help"]``; ``torchrl-hgat train --help`` prints them all.
 """
@@ -20,10 +21,10 @@ from typing import Any, get_type_hints
 from ._field import option
 from .collector import CollectorConfig
 from .env import ENVS, UAVReconConfig
-from .model import ModelConfig
+from .model import MODELS, ModelConfig
 from .training import TrainingConfig
 
-__all__ = ["Config", "ConfigError", "SECTIONS", "algo_configs", "check", "check_extras", "installed", "option", "parse_overrides", "describe", "to_dict",
+__all__ = ["Config", "ConfigError", "MODELS", "SECTIONS", "algo_configs", "check", "check_extras", "installed", "option", "parse_overrides", "describe", "to_dict",
            "from_dict"]
 
 #: the components of a :class:`Config`, in order
@@ -147,8 +148,12 @@ def parse_overrides(overrides: list[str], base: Config | None = None) -> Config:
                 raise ConfigError(f"algo must be one of {tuple(algos)}, got {value!r}")
             if type(cfg.algo) is not algos[value]:
                 cfg.algo = algos[value]()
+        elif key == "model":
+            if value not in MODELS:
+                raise ConfigError(f"model must be one of {MODELS}, got {value!r}")
+            cfg.model.name = value
     for key, value in pairs:
-        if key in ("env", "algo"):
+        if key in ("env", "algo", "model"):
             continue
         if key.count(".") != 1:
             raise ConfigError(f"unknown config key {key!r}: use component.field with component in {SECTIONS}")
@@ -157,7 +162,7 @@ def parse_overrides(overrides: list[str], base: Config | None = None) -> Config:
             raise ConfigError(f"unknown config section {section!r} in {key!r}: allowed "
                               + ", ".join(map(repr, SECTIONS)))
         component = getattr(cfg, section)
-        if name == "name" and section in ("env", "algo"):
+        if name == "name" and section in ("env", "algo", "model"):
             raise ConfigError(f"{key} cannot be set: choose the variant with {section}=NAME")
         hints = get_type_hints(type(component))
         if name not in hints:
@@ -170,7 +175,7 @@ def parse_overrides(overrides: list[str], base: Config | None = None) -> Config:
 
 
 def to_dict(cfg: Config) -> dict:
-    """Plain dict of the config, with the variant names under ``env.name`` / ``algo.name``."""
+    """Plain dict of the config, with the variant names under ``env.name`` / ``algo.name`` / ``model.name``."""
     return {name: dataclasses.asdict(getattr(cfg, name)) for name in SECTIONS}
 
 
@@ -178,7 +183,8 @@ def from_dict(data: dict) -> Config:
     """Inverse of :func:`to_dict`; a dict without a ``collector`` section (older checkpoints) gets its defaults."""
     env = ENVS[data["env"]["name"]](**data["env"])
     algo = algo_configs()[data["algo"]["name"]](**data["algo"])
-    model = {"frame": "absolute", **data["model"]}  # stored before model.frame existed: the absolute frame
+    # stored before model.frame / model.name existed: the absolute frame, the algorithm's own network
+    model = {"frame": "absolute", "name": "auto", **data["model"]}
     return Config(env=env, algo=algo, model=ModelConfig(**model), training=TrainingConfig(**data["training"]),
                   collector=CollectorConfig(**data.get("collector", {})))
 
@@ -186,7 +192,8 @@ def from_dict(data: dict) -> Config:
 def describe() -> str:
     """Every component's fields with type, default and help, for ``--help``."""
     algos = algo_configs()
-    lines = ["Variants: env=" + "|".join(ENVS) + "   algo=" + "|".join(algos)]
+    lines = ["Variants: env=" + "|".join(ENVS) + "   algo=" + "|".join(algos) + "   model=" + "|".join(MODELS)
+             + " (auto: the algorithm's own network; which algorithm takes which: docs/training.md)"]
     sections = [("env", cls) for cls in ENVS.values()] + [("algo", cls) for cls in algos.values()]
     sections += [("model", ModelConfig), ("training", TrainingConfig), ("collector", CollectorConfig)]
     for section, cls in sections:

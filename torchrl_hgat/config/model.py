@@ -10,11 +10,17 @@ from ._field import option
 BF16_MIN_SPEEDUP = 1.3
 """``model.dtype=auto`` picks bf16 on a CPU only where a bf16 matmul runs at least this many times as fast as fp32."""
 
+MODELS = ("auto", "hgat", "mlp")
+"""``model=NAME``: ``auto`` the algorithm's own network, ``hgat`` the HGAT networks, ``mlp`` a parameter-shared MLP on
+the flat observation; each algorithm declares the names it trains (``Algorithm.models``, docs/training.md)."""
+
 
 @dataclass
 class ModelConfig:
     """HGAT encoder, observation and communication attention, GRU core."""
 
+    name: str = option("auto", "network (set with model=NAME): auto = the algorithm's own, hgat, mlp",
+                       choices=MODELS)
     hidden: int = option(256, "width of the encoders, attention, GRU and FC layers", min=1)
     heads: int = option(4, "attention heads per HGAT layer", min=1)
     n_hops: int = option(1, "stacked communication layers (message hops)", min=1)
@@ -38,8 +44,10 @@ class ModelConfig:
                         choices=("absolute", "egocentric"))
 
     def kwargs(self, device: str = "cpu") -> dict:
-        """Keyword arguments of :class:`~torchrl_hgat.modules.HGATQNet` and friends, ``dtype`` resolved."""
-        return {**asdict(self), "dtype": resolve_dtype(self.dtype, device)}
+        """Keyword arguments of :class:`~torchrl_hgat.modules.HGATQNet` and friends (every field but ``name``),
+        ``dtype`` resolved."""
+        kwargs = {k: v for k, v in asdict(self).items() if k != "name"}
+        return {**kwargs, "dtype": resolve_dtype(self.dtype, device)}
 
 
 def bf16_speedup() -> float:
