@@ -24,7 +24,7 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-TIMERS = ("collect_policy", "collect_env", "collect_other", "store", "update_sample", "update_forward",
+TIMERS = ("collect_policy", "collect_env", "collect_other", "store", "update_snapshot", "update_sample", "update_forward",
           "update_backward", "update_optim")
 
 # Imports the package of the tree at argv[1] (its `envs/` folder is the package `torchrl_hgat.envs`, as

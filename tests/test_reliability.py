@@ -145,7 +145,7 @@ def test_timers_add_up_to_each_batch_and_the_summary_has_rates(tmp_path):
         assert row["time/collect_policy"] + row["time/collect_env"] + row["time/collect_other"] == \
             pytest.approx(row["time/collect"])
         assert min(row["time/collect_policy"], row["time/collect_env"], row["time/collect_other"]) >= 0
-        update_parts = sum(row[f"time/update_{k}"] for k in ("sample", "forward", "backward", "optim"))
+        update_parts = sum(row[f"time/update_{k}"] for k in ("snapshot", "sample", "forward", "backward", "optim"))
         assert update_parts <= row["time/update"] + 1e-9
         if row["updates"]:
             assert update_parts >= 0.95 * row["time/update"]
