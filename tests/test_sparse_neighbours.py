@@ -130,6 +130,30 @@ def test_hgat_q_network_gives_the_same_outputs_with_and_without_masks_vmas():
     _same_outputs(dense, none, td_d, td_n)
 
 
+@pytest.mark.parametrize("algo", ["hgat_vb", "hgat_ac"])
+def test_predator_prey_losses_on_rebuilt_neighbours_equal_those_on_stored_masks(algo):
+    """The replay of a masks="none" world holds states and alive flags only; both groups' losses equal dense's."""
+    from torchrl_hgat.algorithms import get_algorithm
+
+    losses = {}
+    for masks in ("dense", "none"):
+        cfg = parse_overrides([f"algo={algo}", "env=predator_prey", f"env.masks={masks}", "env.n_predators=3",
+                               "env.n_prey=4", "env.area_size=40", "env.num_envs=4", "model.hidden=16"])
+        algorithm = get_algorithm(cfg)
+        torch.manual_seed(0)
+        nets = algorithm.build_networks(cfg.env.make(num_envs=1))
+        env = algorithm.make_env(nets, seed=0)
+        torch.manual_seed(1)
+        with torch.no_grad():
+            data = env.rollout(6, algorithm.collection_policy(nets, 0.5), break_when_any_done=False).reshape(-1)
+        assert any("mask" in str(k) for k in data.keys(True, True)) == (masks == "dense")
+        losses[masks] = {(g, k): v.detach() for g in nets
+                         for k, v in algorithm.make_loss(g, nets[g])(data).items() if k.startswith("loss_")}
+    assert losses["none"].keys() == losses["dense"].keys()
+    for key, value in losses["dense"].items():
+        torch.testing.assert_close(losses["none"][key], value, atol=1e-5, rtol=1e-5, msg=str(key))
+
+
 def test_a_thousand_predators_and_prey_step_without_any_mask(monkeypatch):
     """1,000 v 1,000 in one world (masks="none" by auto): 3 greedy steps of HGAT Q-networks of both groups, with
     the dense distance matrix of the env and the dense mask of the networks made to fail if anything built them."""
