@@ -135,3 +135,19 @@ def test_one_at_a_time_plans_the_base_and_one_point_per_value():
     assert (lr.training.lr, lr.model.heads) == (3e-4, base.model.heads)
     assert (configs["model.heads-8"].model.heads, configs["model.heads-8"].training.lr) == (8, base.training.lr)
     assert [r.overrides for r in runs if r.point == "base"] == [tuple(TINY)] * 2
+
+
+def test_a_seconds_budget_stops_each_run_by_training_time_and_a_second_call_trains_nothing(tmp_path, capsys):
+    torch.set_num_threads(1)
+    capped = [o for o in TINY if "total_frames" not in o and "hidden" not in o] + ["training.total_frames=160000"]
+    argv = ["sweep", "--grid", "model.hidden=16", "--seeds", "1", "--seconds", "1.5", "--set", *capped,
+            "--episodes", "2", "--epsilons", "0", "--workers", "0", "--out", str(tmp_path)]
+    assert cli_main(argv) == 0
+    summary = json.loads((tmp_path / "runs" / "model.hidden-16__seed-0" / "summary.json").read_text())
+    assert summary["time_limit_reached"] and summary["config"]["training"]["time_limit_minutes"] == 1.5 / 60
+    assert 1.5 <= summary["counters"]["train_seconds"] and summary["counters"]["frames"] < 160000
+    capsys.readouterr()
+    assert cli_main(argv) == 0
+    assert "training 0 of 1 runs" in capsys.readouterr().out
+    assert cli_main([*argv, "--set", *capped, "training.time_limit_minutes=1"]) == 2
+    assert "--seconds sets training.time_limit_minutes" in capsys.readouterr().err

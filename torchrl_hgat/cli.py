@@ -177,8 +177,14 @@ def _sweep(args) -> int:
     from .experiments import metrics_of, sweep, sweep_plan
     from .paths import writable_dir
 
-    runs, configs = sweep_plan(_overrides(args.grid or []), _overrides(args.set or []), args.seeds,
-                               args.one_at_a_time)
+    sets = _overrides(args.set or [])
+    if args.seconds is not None:
+        if args.seconds <= 0:
+            raise ConfigError(f"--seconds must be > 0, got {args.seconds}")
+        if any(o.partition("=")[0].strip() == "training.time_limit_minutes" for o in sets + _overrides(args.grid or [])):
+            raise ConfigError("--seconds sets training.time_limit_minutes: give one of them")
+        sets.append(f"training.time_limit_minutes={args.seconds / 60!r}")
+    runs, configs = sweep_plan(_overrides(args.grid or []), sets, args.seeds, args.one_at_a_time)
     if args.episodes < 1:
         raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
     bad = [e for e in args.epsilons if not 0.0 <= e <= 1.0]
@@ -255,6 +261,9 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--grid", nargs="*", help="KEY=V1,V2,... items; the points are their Cartesian product")
     sw.add_argument("--one-at-a-time", action="store_true",
                     help="points: the base (--set alone) and one per --grid value, the other keys at the base's")
+    sw.add_argument("--seconds", type=float, default=None,
+                    help="budget of every run in training seconds (training.time_limit_minutes; collection and updates "
+                         "count, checkpoints and evaluation do not); training.total_frames stays the cap")
     sw.add_argument("--seeds", type=int, default=2, help="seeds 0..S-1 of every point (training.seed)")
     sw.add_argument("--set", nargs="*", help="config overrides of every run, e.g. env=uav_recon_drgn model.hidden=128")
     sw.add_argument("--episodes", type=int, default=64, help="evaluation episodes per run and epsilon")

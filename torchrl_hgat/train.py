@@ -258,6 +258,13 @@ def update(learners: dict[str, Learner], buffer, reward_scale: float = 1.0, grad
     return logs
 
 
+def time_limit_reached(cfg: Config, counters: dict) -> bool:
+    """Whether ``training.time_limit_minutes`` (0: none) is spent by ``counters["train_seconds"]`` (collection and
+    updates; neither checkpoint writing nor the final evaluation counts)."""
+    limit = cfg.training.time_limit_minutes
+    return bool(limit) and counters["train_seconds"] >= 60 * limit
+
+
 def learner_states(learners: dict[str, Learner]) -> dict:
     """Every group's loss (networks and targets) and optimiser state, as live references."""
     return {g: (ln.loss.state_dict(), ln.optimizer.state_dict()) for g, ln in learners.items()}
@@ -408,11 +415,13 @@ def _train(cfg: Config) -> dict:
                        "frames_per_second": counters["frames"] / max(counters["train_seconds"], 1e-9), **stats,
                        **{f"train/{g}_{k}": v for g, d in losses.items() for k, v in d.items()}, **timers},
                       data.numel())
+            writing = time.time()
             if t.checkpoint_every and counters["iterations"] % t.checkpoint_every == 0:
                 checkpoint()
             if name := snapshots.due(counters["train_seconds"]):
                 checkpoint(name)
-            if stop or (t.time_limit_minutes and counters["train_seconds"] >= 60 * t.time_limit_minutes):
+            start += time.time() - writing  # writing checkpoints is not training time (training.time_limit_minutes)
+            if stop or time_limit_reached(cfg, counters):
                 break
     finally:
         stop.restore()
@@ -422,7 +431,8 @@ def _train(cfg: Config) -> dict:
     summary = {"checkpoint": str(checkpoint()), "history": str(log.history_path), "counters": counters,
                "throughput": {"frames_per_second": counters["frames"] / seconds,
                               "updates_per_second": counters["updates"] / seconds},
-               "interrupted": bool(stop), "versions": versions(), "config": to_dict(cfg)}
+               "interrupted": bool(stop), "time_limit_reached": time_limit_reached(cfg, counters),
+               "versions": versions(), "config": to_dict(cfg)}
     if failure is not None:
         summary["stopped"] = str(failure)
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))

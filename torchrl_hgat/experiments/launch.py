@@ -12,6 +12,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from ..config import Config, ConfigError, parse_overrides, to_dict
+from ..train import time_limit_reached
 from .plan import Run
 
 
@@ -50,7 +51,8 @@ def _differences(trained: dict, planned: dict, skip_out_dir: bool) -> list[str]:
 
 
 def run_state(run: Run, cfg: Config, out) -> tuple[str, int]:
-    """``("finished", frames)`` (its ``summary.json`` shows the planned frames, not interrupted), ``("resume",
+    """``("finished", frames)`` (its ``summary.json`` shows the planned frames or the planned
+    ``training.time_limit_minutes`` spent, not interrupted), ``("resume",
     frames)`` (a ``checkpoint.pt`` short of them) or ``("new", 0)``; raises :class:`ConfigError` where the folder
     holds a run trained with other settings than ``cfg`` (a full launch config, :func:`launch_config`)."""
     from ..checkpoint import load_checkpoint
@@ -58,7 +60,7 @@ def run_state(run: Run, cfg: Config, out) -> tuple[str, int]:
     folder = run.folder(out)
     summary = read_json(folder / "summary.json")
     if summary is not None and "config" in summary and not summary.get("interrupted") and "stopped" not in summary \
-            and summary["counters"]["frames"] >= planned_frames(cfg):
+            and (summary["counters"]["frames"] >= planned_frames(cfg) or time_limit_reached(cfg, summary["counters"])):
         state, trained, frames = "finished", summary["config"], summary["counters"]["frames"]
     elif (folder / "checkpoint.pt").exists():  # the config resume_config gives, and the frames done
         checkpoint = load_checkpoint(folder / "checkpoint.pt")
