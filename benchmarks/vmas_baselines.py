@@ -1,5 +1,5 @@
-"""HGAT-VB and HGAT-AC against TorchRL's multi-agent baselines (MAPPO, IPPO, IQL, QMIX) on VMAS discovery, VMAS
-simple_tag and UAV recon (N = 20), at equal frame budgets (issue #11).
+"""HGAT-VB, HGAT-AC and HGAT-MAPPO (``algo=mappo model=hgat``) against TorchRL's multi-agent baselines (MAPPO, IPPO,
+IQL, QMIX) on VMAS discovery, VMAS simple_tag and UAV recon (N = 20), at equal frame budgets (issues #11, #19).
 
     python benchmarks/vmas_baselines.py --frames F [--seeds 3] [--episodes 64] [--out DIR] [--workers 2]
         [--tasks discovery simple_tag uav_recon] [--methods hgat_vb ... qmix] [--epsilon 0] [--set key=value ...]
@@ -80,9 +80,12 @@ if str(ROOT) not in sys.path:  # run as a script from anywhere
 from torchrl_hgat.algorithms import ALGORITHMS, register  # noqa: E402
 from torchrl_hgat.config import option  # noqa: E402
 
-METHODS = ("hgat_vb", "hgat_ac", "mappo", "ippo", "iql", "qmix")
-HGAT = ("hgat_vb", "hgat_ac")
-LABELS = {"hgat_vb": "HGAT-VB", "hgat_ac": "HGAT-AC", "mappo": "MAPPO", "ippo": "IPPO", "iql": "IQL", "qmix": "QMIX"}
+METHODS = ("hgat_vb", "hgat_ac", "hgat_mappo", "mappo", "ippo", "iql", "qmix")
+HGAT = ("hgat_vb", "hgat_ac", "hgat_mappo")
+LABELS = {"hgat_vb": "HGAT-VB", "hgat_ac": "HGAT-AC", "hgat_mappo": "HGAT-MAPPO", "mappo": "MAPPO", "ippo": "IPPO",
+          "iql": "IQL", "qmix": "QMIX"}
+#: methods that are an algorithm with another model than its own (``algo=A model=M``); the others are ``algo=METHOD``
+COMBINED = {"hgat_mappo": ("mappo", "hgat")}
 FIXED_SUFFIX = "_vs_flee"
 EVAL_SEED = 1000  # the evaluate CLI's default
 
@@ -171,9 +174,9 @@ def with_fixed_prey(base: type) -> type:
     return register(cls)
 
 
-for _method in METHODS:
-    if _method in ALGORITHMS:
-        with_fixed_prey(ALGORITHMS[_method])
+for _algo in {COMBINED.get(m, (m,))[0] for m in METHODS}:
+    if _algo in ALGORITHMS:
+        with_fixed_prey(ALGORITHMS[_algo])
 
 
 # ------------------------------------------------------------------------------------------------ the runs
@@ -191,7 +194,12 @@ class Run:
 
     @property
     def algo(self) -> str:
-        return self.method + (FIXED_SUFFIX if TASKS[self.task].fixed_prey else "")
+        return COMBINED.get(self.method, (self.method,))[0] + (FIXED_SUFFIX if TASKS[self.task].fixed_prey else "")
+
+    @property
+    def model(self) -> list[str]:
+        """``["model=M"]`` for a combined method, else none (the algorithm's own network)."""
+        return [f"model={COMBINED[self.method][1]}"] if self.method in COMBINED else []
 
 
 def plan(tasks, methods, seeds: int) -> list[Run]:
@@ -209,7 +217,7 @@ def recipe(run: Run, frames: int, out: Path, dtype: str = "fp32", extra=()) -> l
     batch = min(3200, frames)
     algo_fields = ALGORITHMS[run.algo].config_class.__dataclass_fields__
     eps = [f"algo.eps_decay_frames={max(batch, min(200_000, frames // 2))}"] if "eps_decay_frames" in algo_fields else []
-    return [*task.env, f"env.{task.n_field}={task.n}", f"algo={run.algo}", "model.hidden=128", f"model.dtype={dtype}",
+    return [*task.env, f"env.{task.n_field}={task.n}", f"algo={run.algo}", *run.model, "model.hidden=128", f"model.dtype={dtype}",
             "env.num_envs=32", f"training.frames_per_batch={batch}", "training.updates_per_batch=32",
             f"training.warmup_frames={batch}", *eps, f"training.total_frames={frames}", f"training.seed={run.seed}",
             "training.threads=1", "training.progress=false", "training.eval_episodes=0", "training.checkpoint_every=10",

@@ -84,7 +84,7 @@ def test_vs_flee_algorithms_learn_for_the_adversaries_only():
     from torchrl_hgat.algorithms import ALGORITHMS, get_algorithm
     from torchrl_hgat.config import parse_overrides
 
-    assert {m + "_vs_flee" for m in vb.METHODS} <= set(ALGORITHMS)
+    assert {vb.Run("simple_tag", m, 0).algo for m in vb.METHODS} <= set(ALGORITHMS)
     cfg = parse_overrides(["env=vmas", "env.scenario=simple_tag", "algo=iql_vs_flee", "model.hidden=16"])
     algo = get_algorithm(cfg)
     nets = algo.build_networks(cfg.env.make(num_envs=1, seed=0))
@@ -92,3 +92,15 @@ def test_vs_flee_algorithms_learn_for_the_adversaries_only():
     env = algo.make_env(nets, num_envs=2, seed=0)
     td = algo.policy(nets, 0.0)(env.reset())
     assert td["adversary", "action"].shape == (2, 3) and td["agent", "action"].shape == (2, 1)
+
+
+def test_hgat_mappo_runs_as_mappo_with_the_hgat_model_on_every_task(tmp_path):
+    from torchrl_hgat.config import parse_overrides
+
+    for task in ("discovery", "simple_tag", "uav_recon"):
+        argv = vb.recipe(vb.Run(task, "hgat_mappo", 0), 3200, tmp_path)
+        algo = "mappo_vs_flee" if task == "simple_tag" else "mappo"
+        assert f"algo={algo}" in argv and "model=hgat" in argv
+        cfg = parse_overrides(argv)
+        assert (cfg.algo.name, cfg.model.name) == (algo, "hgat")
+    assert "model=hgat" not in vb.recipe(vb.Run("discovery", "mappo", 0), 3200, tmp_path)
