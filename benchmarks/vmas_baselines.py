@@ -30,7 +30,8 @@ agents (``RewardSum``'s ``(group, "episode_reward")``):
   network for and has no option to fix a group, so each method runs here as ``algo=METHOD_vs_flee``: the
   registered algorithm with networks for ``adversary`` only and that heuristic appended to its policies
   (:func:`with_fixed_prey`, registered when this file is imported: the runs go through
-  ``python benchmarks/vmas_baselines.py _cli train ...``, the same CLI with these algorithms registered).
+  ``python benchmarks/vmas_baselines.py _train key=value ...``, the training of ``torchrl-hgat train``
+  (:func:`torchrl_hgat.train.train_from_overrides`) with these algorithms registered).
   Metric ``catches`` (adversary–agent collisions per step); return: the adversary's (VMAS shares +10 per catch
   among the adversaries); the good agent's return is recorded beside it (``agent_return``).
 - ``uav_recon`` (``env=uav_recon env.n_uavs=20``, paper Table 1): group ``uav``; metrics coverage, fairness,
@@ -224,12 +225,12 @@ def recipe(run: Run, frames: int, out: Path, dtype: str = "fp32", extra=()) -> l
             "training.logger=none", *extra, f"training.out_dir={out / 'runs' / run.name}"]
 
 
-def cli_prefix(run: Run) -> list[str]:
-    """How ``run`` calls the CLI: ``python -m torchrl_hgat``, or this file's ``_cli`` (the ``_vs_flee``
-    algorithms registered) for simple_tag."""
+def train_command(run: Run) -> list[str]:
+    """The command that trains ``run`` on overrides: ``python -m torchrl_hgat train``, or this file's ``_train``
+    (the same training, the ``_vs_flee`` algorithms registered) for simple_tag."""
     if TASKS[run.task].fixed_prey:
-        return [sys.executable, str(Path(__file__).resolve()), "_cli"]
-    return [sys.executable, "-m", "torchrl_hgat"]
+        return [sys.executable, str(Path(__file__).resolve()), "_train"]
+    return [sys.executable, "-m", "torchrl_hgat", "train"]
 
 
 def _read(path: Path) -> dict | None:
@@ -265,12 +266,12 @@ def train_runs(runs: list[Run], frames: int, out: Path, workers: int, dtype: str
     def one(i_run):
         i, run = i_run
         folder = out / "runs" / run.name
-        argv = ["train", *recipe(run, frames, out, dtype, extra)]
+        overrides = recipe(run, frames, out, dtype, extra)
         if (folder / "checkpoint.pt").exists():  # interrupted, or trained to fewer frames: continue it
-            argv = ["train", f"resume={folder / 'checkpoint.pt'}", f"training.total_frames={frames}"]
+            overrides = [f"training.resume={folder / 'checkpoint.pt'}", f"training.total_frames={frames}"]
         print(f"  [{i}/{len(pending)}] start {run.name}", flush=True)
         start = time.time()
-        proc = _launch([*cli_prefix(run), *argv], folder / "train.log")
+        proc = _launch([*train_command(run), *overrides], folder / "train.log")
         if proc.returncode != 0:
             print(f"  [{i}/{len(pending)}] FAILED {run.name} (exit {proc.returncode}); see {folder / 'train.log'}",
                   flush=True)
@@ -643,10 +644,14 @@ def report(runs: list[Run], args, out: Path) -> dict:
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if argv[:1] == ["_cli"]:  # the CLI with the _vs_flee algorithms registered
-        from torchrl_hgat.cli import main as cli_main
+    if argv[:1] == ["_train"]:  # OVERRIDES...: torchrl-hgat train with the _vs_flee algorithms registered
+        from torchrl_hgat.train import train_from_overrides
 
-        return cli_main(argv[1:])
+        summary = train_from_overrides(argv[1:])
+        c = summary["counters"]
+        print(f"trained {c['frames']} frames, {c['updates']} updates in {c['train_seconds']:.0f} s; "
+              f"checkpoint: {summary['checkpoint']}")
+        return 0
     if argv[:1] == ["_evaluate"]:  # CHECKPOINT OUT EPISODES EPSILON [env.k=v ...]
         torch.set_num_threads(1)
         ckpt, dest, episodes, eps, *overrides = argv[1:]
