@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 
 from torchrl_hgat.bookkeeping import versions
-from torchrl_hgat.reproduce import METRICS, Run, _cell, aggregate, eval_cases, run_evaluations, train_runs
+from torchrl_hgat.reproduce import METRICS, Run, aggregate, eval_cases, mean_std_cell, run_evaluations, train_runs
 
 
 def main() -> None:
@@ -47,7 +47,7 @@ def main() -> None:
     for eps in ("0.3", "0"):
         for label, method in (("HGAT-VB", "hgat_vb"), ("without C", "hgat_vb_no_c")):
             e = table[f"{method}|uav_recon_drgn|20|20|{eps}"]
-            lines.append(f"| {label} | {eps} | " + " | ".join(_cell(e, m) for m in METRICS) + " |")
+            lines.append(f"| {label} | {eps} | " + " | ".join(mean_std_cell(e, m) for m in METRICS) + " |")
     print("\n".join(lines))
 
     (results / "evals").mkdir(parents=True, exist_ok=True)

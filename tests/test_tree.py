@@ -1,4 +1,6 @@
-"""The tracked tree: no absolute path of the machine it was made on, in any text file (issue 19)."""
+"""The tracked tree (issue 19): no absolute path of the machine it was made on, in any text file; the import
+structure (the CLI is a leaf, config and modules import no algorithm or env, benchmarks use public names)."""
+import ast
 import re
 import shutil
 import subprocess
@@ -35,11 +37,81 @@ def test_the_pattern_catches_machine_paths_and_leaves_others():
     assert not ABSOLUTE.search("training.out_dir=/proc/x")  # the tests' unwritable folder, on every Linux
 
 
-def test_the_library_never_calls_the_cli():
-    """The CLI is a leaf: the library calls library functions (train_from_overrides, evaluate_checkpoint, ...)."""
-    package = ROOT / "torchrl_hgat"
-    pattern = re.compile(r"^\s*(from\s+(\.+|torchrl_hgat\.)cli\s+import|import\s+torchrl_hgat\.cli|from\s+\.+\s+import\s+cli\b)",
-                         re.MULTILINE)
-    offenders = [str(p.relative_to(ROOT)) for p in package.rglob("*.py")
-                 if p.name not in ("cli.py", "__main__.py") and pattern.search(p.read_text())]
-    assert not offenders, offenders
+def tracked_python(*folders: str):
+    """``(path, ast tree)`` of every tracked ``.py`` file under ``folders`` (paths relative to the repo)."""
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout")
+    names = subprocess.run(["git", "ls-files", "-z", "--", *folders], cwd=ROOT, capture_output=True, text=True,
+                           check=True).stdout
+    for name in filter(None, names.split("\0")):
+        if name.endswith(".py") and (ROOT / name).exists():
+            yield name, ast.parse((ROOT / name).read_text(), filename=name)
+
+
+def module_name(path: str) -> str:
+    """The dotted name the file ``path`` is imported as (``envs/`` is installed as ``torchrl_hgat.envs``)."""
+    parts = list(Path(path).with_suffix("").parts)
+    if parts[0] == "envs":
+        parts.insert(0, "torchrl_hgat")
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imports(path: str, tree: ast.AST):
+    """``(line, module, names)`` of every import statement of ``path``, at any depth (function-local ones
+    included), relative modules made absolute; ``names`` are those of ``from module import names``."""
+    package = module_name(path).split(".")
+    if not path.endswith("__init__.py"):
+        package = package[:-1]
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                yield node.lineno, alias.name, ()
+        elif isinstance(node, ast.ImportFrom):
+            base = ".".join(package[:len(package) - node.level + 1]) if node.level else ""
+            module = ".".join(filter(None, (base, node.module)))
+            yield node.lineno, module, tuple(alias.name for alias in node.names)
+
+
+def offending_imports(folders, forbidden, skip=()):
+    """``"path:line: import"`` of every import, in the tracked files under ``folders`` but ``skip``, of a module
+    in ``forbidden`` or inside one (``from torchrl_hgat import cli`` imports ``torchrl_hgat.cli``)."""
+    found = []
+    for path, tree in tracked_python(*folders):
+        if path in skip:
+            continue
+        for line, module, names in imports(path, tree):
+            targets = [module, *(f"{module}.{name}" for name in names)]
+            if any(t == f or t.startswith(f + ".") for t in targets for f in forbidden):
+                found.append(f"{path}:{line}: from {module} import {', '.join(names)}" if names
+                             else f"{path}:{line}: import {module}")
+    return found
+
+
+def test_the_import_resolver_reads_relative_and_nested_imports():
+    tree = ast.parse("from ..algorithms import ALGORITHMS\ndef f():\n    from . import cli\n    import torchrl_hgat.envs")
+    assert list(imports("torchrl_hgat/config/env.py", tree)) == [
+        (1, "torchrl_hgat.algorithms", ("ALGORITHMS",)), (3, "torchrl_hgat.config", ("cli",)),
+        (4, "torchrl_hgat.envs", ())]
+    assert module_name("envs/neighbours.py") == "torchrl_hgat.envs.neighbours"
+    assert [m for _, m, _ in imports("envs/__init__.py", ast.parse("from .neighbours import Edges"))] == [
+        "torchrl_hgat.envs.neighbours"]
+
+
+def test_the_cli_is_a_leaf():
+    """The library and the benchmarks call library functions (train_from_overrides, evaluate_checkpoint, ...),
+    never the CLI; only its own entry point (``python -m torchrl_hgat``) imports it."""
+    found = offending_imports(("torchrl_hgat", "envs", "benchmarks"), ["torchrl_hgat.cli"],
+                              skip=("torchrl_hgat/cli.py", "torchrl_hgat/__main__.py"))
+    assert not found, "imports of the CLI (call the library function it calls):\n" + "\n".join(found)
+
+
+def test_benchmarks_import_no_private_name_of_the_package():
+    found = []
+    for path, tree in tracked_python("benchmarks"):
+        for line, module, names in imports(path, tree):
+            if module.split(".")[0] != "torchrl_hgat":
+                continue
+            private = [part for part in (*module.split("."), *names) if part.startswith("_") and not part.endswith("__")]
+            if private:
+                found.append(f"{path}:{line}: from {module} import {', '.join(names)} ({', '.join(private)} is private)")
+    assert not found, "benchmarks importing private names (make them public, with a docstring):\n" + "\n".join(found)

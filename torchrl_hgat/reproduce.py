@@ -253,7 +253,8 @@ def replay_bytes(n_uavs: int = 20) -> dict:
             "padded_over_hgat": out["dqn"] / out["hgat_vb"]}
 
 
-def _cell(entry: dict | None, metric: str) -> str:
+def mean_std_cell(entry: dict | None, metric: str) -> str:
+    """``"mean ± std"`` of ``metric`` in an :func:`aggregate` entry, for a markdown table; ``"–"`` without one."""
     if entry is None:
         return "–"
     e = entry[metric]
@@ -390,13 +391,14 @@ def write_report(runs: list[Run], table: dict, tournament: dict | None, replay: 
             if e is not None:
                 e0 = table.get(f"{m}|uav_recon|{trained}|{n}|0")
                 lines.append(f"| {LABELS[m]}{' (from 20)' if trained != n else ''} | {n} | "
-                             + " | ".join(_cell(e, k) for k in METRICS) + f" | {_cell(e0, 'coverage')} |")
+                             + " | ".join(mean_std_cell(e, k) for k in METRICS)
+                             + f" | {mean_std_cell(e0, 'coverage')} |")
     _curve_figure(table, present, out / "fig5.png", "UAV recon, eps = 0.3: every method against N")
     lines += ["", "## Figure 6: HGAT-VB transferred from N = 20 against trained at N", "", "![fig6](fig6.png)", "",
               "| N | transferred from 20: coverage | trained at N: coverage |", "|---|---|---|"]
     for n in SIZES:
-        lines.append(f"| {n} | {_cell(table.get(f'hgat_vb|uav_recon|20|{n}|0.3'), 'coverage')} | "
-                     f"{_cell(table.get(f'hgat_vb|uav_recon|{n}|{n}|0.3'), 'coverage')} |")
+        lines.append(f"| {n} | {mean_std_cell(table.get(f'hgat_vb|uav_recon|20|{n}|0.3'), 'coverage')} | "
+                     f"{mean_std_cell(table.get(f'hgat_vb|uav_recon|{n}|{n}|0.3'), 'coverage')} |")
     _curve_figure(table, ["hgat_vb"], out / "fig6.png", "HGAT-VB: transferred from N = 20 and trained at N",
                   trained_at=True)
     lines += ["", "## Table A1: ablation at N = 20 (eps = 0.3), next to the paper", "",
@@ -404,11 +406,11 @@ def write_report(runs: list[Run], table: dict, tournament: dict | None, replay: 
     for m in ("hgat_vb", *ABLATIONS):
         e = table.get(f"{m}|uav_recon|20|20|0.3")
         if e is not None:
-            lines.append(f"| {LABELS[m]} | " + " | ".join(_cell(e, k) for k in METRICS)
+            lines.append(f"| {LABELS[m]} | " + " | ".join(mean_std_cell(e, k) for k in METRICS)
                          + " | " + " / ".join(f"{v:.3f}" for v in PAPER_A1[m]) + " |")
     e = table.get("hgat_vb|uav_recon_drgn|20|20|0.3")
     if e is not None:
-        lines.append("| HGAT-VB, `env=uav_recon_drgn` | " + " | ".join(_cell(e, k) for k in METRICS)
+        lines.append("| HGAT-VB, `env=uav_recon_drgn` | " + " | ".join(mean_std_cell(e, k) for k in METRICS)
                      + " | " + " / ".join(f"{v:.3f}" for v in PAPER_A1["hgat_vb"]) + " |")
     if tournament is not None:
         from .plots import score_heatmap
