@@ -105,6 +105,13 @@ def test_the_cli_is_a_leaf():
     assert not found, "imports of the CLI (call the library function it calls):\n" + "\n".join(found)
 
 
+def test_the_config_imports_no_algorithm_and_no_env():
+    """The algorithms register their config dataclasses (config.ALGO_CONFIGS); the env configs reach their envs by
+    ``"module:name"`` paths; so the config imports neither, not even inside a function."""
+    found = offending_imports(("torchrl_hgat/config",), ["torchrl_hgat.algorithms", "torchrl_hgat.envs"])
+    assert not found, "the config imports an algorithm or an env:\n" + "\n".join(found)
+
+
 def test_benchmarks_import_no_private_name_of_the_package():
     found = []
     for path, tree in tracked_python("benchmarks"):

@@ -1,14 +1,18 @@
-"""``algo=NAME`` -> the algorithm class (and through it, its config dataclass)."""
+"""``algo=NAME`` -> the algorithm class; its config dataclass goes to :data:`torchrl_hgat.config.ALGO_CONFIGS`."""
 from __future__ import annotations
+
+from ..config import ALGO_CONFIGS
 
 ALGORITHMS: dict[str, type] = {}
 
 
 def register(cls: type) -> type:
     """Class decorator: registers an :class:`~torchrl_hgat.algorithms.Algorithm` under the default ``name``
-    of its ``config_class``, so that ``algo=NAME`` selects it in training, evaluation, tournament and CLI."""
+    of its ``config_class``, so that ``algo=NAME`` selects it in training, evaluation, tournament and CLI (and the
+    config parses its fields)."""
     name = cls.config_class.__dataclass_fields__["name"].default
     if name in ALGORITHMS and ALGORITHMS[name].__qualname__ != cls.__qualname__:
         raise ValueError(f"algorithm name {name!r} is already registered by {ALGORITHMS[name].__name__}")
     ALGORITHMS[name] = cls
+    ALGO_CONFIGS[name] = cls.config_class
     return cls

@@ -3,9 +3,10 @@
 Components (one file each): ``env`` (:mod:`.env`), ``model`` (:mod:`.model`), ``training`` (:mod:`.training`),
 ``collector`` (:mod:`.collector`);
 each algorithm's config dataclass lives in its own file beside the algorithm (``torchrl_hgat/algorithms/``)
-and is found through the registry (:data:`torchrl_hgat.algorithms.ALGORITHMS`). ``env=NAME`` and ``algo=NAME`` pick the
-variant, ``model=NAME`` the network (``model.name``: :data:`~.model.MODELS`); every other override is
-``component.field=value`` (e.g. ``env.n_uavs=30 training.total_frames=200000 model.dtype=bf16``).
+and is found through :data:`ALGO_CONFIGS`, which :func:`torchrl_hgat.algorithms.register` fills: this package
+imports no algorithm and no env (it reaches the envs by ``"module:name"`` paths, :mod:`.env`). ``env=NAME`` and
+``algo=NAME`` pick the variant, ``model=NAME`` the network (``model.name``: :data:`~.model.MODELS`); every other
+override is ``component.field=value`` (e.g. ``env.n_uavs=30 training.total_frames=200000 model.dtype=bf16``).
 Each field's help text is in its ``metadata["help"]``; ``torchrl-hgat train --help`` prints them all.
 """
 from __future__ import annotations
@@ -24,7 +25,7 @@ from .env import ENVS, UAVReconConfig
 from .model import MODELS, ModelConfig
 from .training import TrainingConfig
 
-__all__ = ["Config", "ConfigError", "MODELS", "SECTIONS", "algo_configs", "check", "check_extras", "installed", "option", "parse_overrides", "describe", "to_dict",
+__all__ = ["ALGO_CONFIGS", "Config", "ConfigError", "MODELS", "SECTIONS", "algo_configs", "check", "check_extras", "installed", "option", "parse_overrides", "describe", "to_dict",
            "from_dict"]
 
 #: the components of a :class:`Config`, in order
@@ -35,12 +36,17 @@ class ConfigError(ValueError):
     """A bad configuration key or value; the message names it and what is allowed."""
 
 
-def algo_configs() -> dict[str, type]:
-    """``{algo name: config dataclass}`` of every registered algorithm (imported on first use: the algorithms
-    import this package)."""
-    from ..algorithms import ALGORITHMS
+#: ``{algo name: config dataclass}`` of every registered algorithm, filled by :func:`torchrl_hgat.algorithms.register`
+ALGO_CONFIGS: dict[str, type] = {}
+#: the package whose import registers the built-in algorithms, imported by this name (the algorithms import this
+#: package, which imports none of them)
+ALGORITHMS_PACKAGE = "torchrl_hgat.algorithms"
 
-    return {name: cls.config_class for name, cls in ALGORITHMS.items()}
+
+def algo_configs() -> dict[str, type]:
+    """:data:`ALGO_CONFIGS`, the built-in algorithms registered (on first use)."""
+    importlib.import_module(ALGORITHMS_PACKAGE)
+    return ALGO_CONFIGS
 
 
 def _default_algo():

@@ -1,9 +1,17 @@
 """Env component: which scenario, how many parallel worlds, and its rules (defaults = paper Tables 1–2)."""
 from __future__ import annotations
 
+import importlib.util
 from dataclasses import dataclass
 
 from ._field import option
+
+
+def _resolve(path: str):
+    """The object at ``"module:name"`` of the envs, imported by that name when first needed: the config describes
+    the envs and imports none of them."""
+    module, name = path.split(":")
+    return getattr(importlib.import_module(module), name)
 
 
 @dataclass
@@ -33,10 +41,9 @@ class UAVReconConfig:
 
     def make(self, num_envs: int | None = None, seed: int | None = None, device="cpu"):
         """The :class:`~torchrl_hgat.envs.UAVReconEnv` this config describes."""
-        from torchrl_hgat.envs import UAVReconEnv
-
+        env_class = _resolve("torchrl_hgat.envs:UAVReconEnv")
         kwargs = {k: v for k, v in self.__dict__.items() if k not in ("name", "num_envs")}
-        return UAVReconEnv(num_envs=num_envs or self.num_envs, seed=seed, device=device, **kwargs)
+        return env_class(num_envs=num_envs or self.num_envs, seed=seed, device=device, **kwargs)
 
 
 @dataclass
@@ -60,10 +67,9 @@ class PredatorPreyConfig:
 
     def make(self, num_envs: int | None = None, seed: int | None = None, device="cpu"):
         """The :class:`~torchrl_hgat.envs.PredatorPreyEnv` this config describes."""
-        from torchrl_hgat.envs import PredatorPreyEnv
-
+        env_class = _resolve("torchrl_hgat.envs:PredatorPreyEnv")
         kwargs = {k: v for k, v in self.__dict__.items() if k not in ("name", "num_envs")}
-        return PredatorPreyEnv(num_envs=num_envs or self.num_envs, seed=seed, device=device, **kwargs)
+        return env_class(num_envs=num_envs or self.num_envs, seed=seed, device=device, **kwargs)
 
 
 @dataclass
@@ -90,17 +96,13 @@ class VmasConfig:
         config does not import vmas; empty (no check, the missing extra is reported) without vmas."""
 
         def __bool__(self) -> bool:
-            import importlib.util
-
             return importlib.util.find_spec("vmas") is not None
 
         def __contains__(self, name) -> bool:
             return name in tuple(self)
 
         def __iter__(self):
-            from torchrl_hgat.envs.vmas import scenario_names
-
-            return iter(scenario_names())
+            return iter(_resolve("torchrl_hgat.envs.vmas:scenario_names")())
 
     name: str = option("vmas", "scenario name (set with env=NAME)")
     scenario: str = option("discovery", "the VMAS scenario: any of vmas.scenarios, mpe_scenarios, debug_scenarios "
@@ -131,7 +133,6 @@ class VmasConfig:
         import ast
 
         from torchrl_hgat.config import ConfigError
-        from torchrl_hgat.envs.vmas import scenario_takes
 
         if self.scenario == "discovery":
             out = dict(n_agents=self.n_agents, n_targets=self.n_targets, targets_respawn=self.targets_respawn)
@@ -139,7 +140,8 @@ class VmasConfig:
             out = dict(num_adversaries=self.num_adversaries, num_good_agents=self.num_good,
                        num_landmarks=self.n_landmarks)
         else:
-            out = dict(n_agents=self.n_agents) if scenario_takes(self.scenario, "n_agents") else {}
+            takes = _resolve("torchrl_hgat.envs.vmas:scenario_takes")
+            out = dict(n_agents=self.n_agents) if takes(self.scenario, "n_agents") else {}
         for item in filter(None, (part.strip() for part in self.kwargs.split(","))):
             key, sep, text = (x.strip() for x in item.partition("="))
             try:
@@ -155,11 +157,10 @@ class VmasConfig:
 
     def make(self, num_envs: int | None = None, seed: int | None = None, device="cpu"):
         """The :class:`~torchrl_hgat.envs.VmasEntityEnv` this config describes (other scenarios' fields unused)."""
-        from torchrl_hgat.envs import VmasEntityEnv
-
-        return VmasEntityEnv(self.scenario, num_envs=num_envs or self.num_envs, obs_range=self.obs_range or None,
-                             comm_range=self.comm_range or None, max_steps=self.max_steps, masks=self.masks,
-                             device=device, seed=seed, **self.scenario_kwargs())
+        env_class = _resolve("torchrl_hgat.envs:VmasEntityEnv")
+        return env_class(self.scenario, num_envs=num_envs or self.num_envs, obs_range=self.obs_range or None,
+                         comm_range=self.comm_range or None, max_steps=self.max_steps, masks=self.masks,
+                         device=device, seed=seed, **self.scenario_kwargs())
 
 ENVS = {"uav_recon": UAVReconConfig, "uav_recon_drgn": UAVReconDRGNConfig, "predator_prey": PredatorPreyConfig,
         "vmas": VmasConfig}
