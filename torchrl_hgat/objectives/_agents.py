@@ -1,8 +1,14 @@
-"""Per-agent termination and loss weights shared by the losses of this package."""
+"""What the per-group losses of this package share: argument checks, per-agent termination and loss weights in
+the TD(0) target, and their base class :class:`GroupLoss`."""
 from __future__ import annotations
+
+from dataclasses import dataclass, fields
 
 import torch
 from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from tensordict.utils import NestedKey
+from torchrl.objectives import LossModule
 from torchrl.objectives.utils import ValueEstimators
 
 
@@ -66,3 +72,64 @@ class TD0Target:
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         """No separate value estimator to forward keys to."""
+
+
+class GroupLoss(TD0Target, LossModule):
+    """The base of the per-group losses here: networks of one agent group, each with a target copy (TorchRL's
+    ``<name>_params`` and ``target_<name>_params``; the entries it reads in ``<name>_in_keys``), and the keys of a
+    transition, prefixed with the group.
+
+    A subclass passes its networks by attribute name (``{"value_network": net}``) and extends ``_AcceptedKeys``
+    with the keys its networks write (and sets ``default_keys`` to it).
+    """
+
+    @dataclass
+    class _AcceptedKeys:
+        """Keys of the loss (``set_keys``); the constructor prefixes the group to every key but ``terminated``.
+
+        Attributes:
+            action: the actions taken, int64 ``[*, n_a]``.
+            reward: the rewards, read under ``"next"``, ``[*, n_a, 1]``.
+            alive: which agents are present, bool ``[*, n_a]``; optional.
+            discount: the factor on the bootstrapped next value, read under ``"next"``, ``[*, n_a, 1]``;
+                optional (written by :class:`AgentMultiStep`); where absent, ``gamma · (1 − terminated)``.
+            terminated: the root termination flag, read under ``"next"``, ``[*, 1]``.
+        """
+
+        action: NestedKey = "action"
+        reward: NestedKey = "reward"
+        alive: NestedKey = "alive"
+        discount: NestedKey = "discount"
+        terminated: NestedKey = "terminated"
+
+    default_keys = _AcceptedKeys
+    tensor_keys: _AcceptedKeys
+
+    def __init__(self, networks: dict[str, TensorDictModuleBase], group: str, gamma: float,
+                 loss_function: str) -> None:
+        check_loss_args(gamma, loss_function)
+        super().__init__()
+        self.group, self.gamma, self.loss_function = group, float(gamma), loss_function
+        self.network_names = tuple(networks)
+        for name, net in networks.items():
+            setattr(self, f"{name}_in_keys", list(net.in_keys))
+            self.convert_to_functional(net, name, create_target_params=True)
+        self.set_keys(**{f.name: (group, f.default) for f in fields(self._AcceptedKeys) if f.name != "terminated"})
+
+    def network_keys(self) -> list:
+        """The entries the networks read, from a transition's root and from its ``"next"``."""
+        return list(dict.fromkeys(k for name in self.network_names for k in getattr(self, f"{name}_in_keys")))
+
+    @property
+    def in_keys(self) -> list:
+        keys = self.tensor_keys
+        net_keys = self.network_keys()
+        return [*net_keys, keys.action, ("next", keys.reward), ("next", keys.terminated),
+                *[("next", k) for k in net_keys]]
+
+    def _run(self, name: str, params, tensordict: TensorDictBase, out_key: NestedKey) -> torch.Tensor:
+        """Network ``name`` with ``params`` on the entries of ``tensordict`` it reads; its ``out_key``."""
+        td = tensordict.select(*getattr(self, f"{name}_in_keys"), strict=False)
+        with params.to_module(getattr(self, name)):
+            getattr(self, name)(td)
+        return td.get(out_key)

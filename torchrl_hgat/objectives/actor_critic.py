@@ -7,13 +7,12 @@ import torch
 from tensordict import TensorDict, TensorDictBase, TensorDictParams
 from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
-from torchrl.objectives import LossModule
 from torchrl.objectives.utils import distance_loss
 
-from ._agents import TD0Target, check_loss_args, td_target
+from ._agents import GroupLoss, td_target
 
 
-class HGATActorCriticLoss(TD0Target, LossModule):
+class HGATActorCriticLoss(GroupLoss):
     """Actor–critic per agent group, trained one step from the GRU states stored with each transition.
 
     The actor pi writes logits ``(group, "logits")`` and the critic Q writes ``(group, "action_value")``,
@@ -62,27 +61,16 @@ class HGATActorCriticLoss(TD0Target, LossModule):
     """
 
     @dataclass
-    class _AcceptedKeys:
-        """Keys of the loss (``set_keys``); the constructor prefixes the group to the first six.
+    class _AcceptedKeys(GroupLoss._AcceptedKeys):
+        """:class:`GroupLoss`'s keys and those the networks write.
 
         Attributes:
             logits: the actor's logits, ``[*, n_a, n_actions]``.
             action_value: the critic's Q-values, ``[*, n_a, n_actions]``.
-            action: the actions taken, int64 ``[*, n_a]``.
-            reward: the rewards, read under ``"next"``, ``[*, n_a, 1]``.
-            alive: which agents are present, bool ``[*, n_a]``; optional.
-            discount: the factor on the bootstrapped next value, read under ``"next"``, ``[*, n_a, 1]``;
-                optional (written by :class:`AgentMultiStep`); where absent, ``gamma · (1 − terminated)``.
-            terminated: the root termination flag, read under ``"next"``, ``[*, 1]``.
         """
 
         logits: NestedKey = "logits"
         action_value: NestedKey = "action_value"
-        action: NestedKey = "action"
-        reward: NestedKey = "reward"
-        alive: NestedKey = "alive"
-        discount: NestedKey = "discount"
-        terminated: NestedKey = "terminated"
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
@@ -97,7 +85,6 @@ class HGATActorCriticLoss(TD0Target, LossModule):
     def __init__(self, actor: TensorDictModuleBase, critic: TensorDictModuleBase, group: str | None = None, *,
                  gamma: float = 0.95, loss_function: str = "l2", entropy_coef: float = 0.0,
                  normalize_advantage: bool = False) -> None:
-        check_loss_args(gamma, loss_function)
         if not entropy_coef >= 0.0:
             raise ValueError(f"entropy_coef must be >= 0, got {entropy_coef!r}")
         if group is None:
@@ -108,30 +95,8 @@ class HGATActorCriticLoss(TD0Target, LossModule):
             net_group = getattr(net, "group", None)
             if net_group is not None and net_group != group:
                 raise ValueError(f"the {name} serves group {net_group!r}, the loss group {group!r}")
-        super().__init__()
-        self.group, self.gamma, self.loss_function = group, float(gamma), loss_function
+        super().__init__({"actor_network": actor, "critic_network": critic}, group, gamma, loss_function)
         self.entropy_coef, self.normalize_advantage = float(entropy_coef), bool(normalize_advantage)
-        self.actor_network_in_keys = list(actor.in_keys)
-        self.critic_network_in_keys = list(critic.in_keys)
-        self.convert_to_functional(actor, "actor_network", create_target_params=True)
-        self.convert_to_functional(critic, "critic_network", create_target_params=True)
-        g = self.group
-        self.set_keys(logits=(g, "logits"), action_value=(g, "action_value"), action=(g, "action"),
-                      reward=(g, "reward"), alive=(g, "alive"), discount=(g, "discount"))
-
-    @property
-    def in_keys(self) -> list:
-        keys = self.tensor_keys
-        net_keys = list(dict.fromkeys([*self.actor_network_in_keys, *self.critic_network_in_keys]))
-        return [*net_keys, keys.action, ("next", keys.reward), ("next", keys.terminated),
-                *[("next", k) for k in net_keys]]
-
-    def _run(self, net: str, params, tensordict: TensorDictBase, out_key: NestedKey) -> torch.Tensor:
-        """``net`` (``"actor_network"``/``"critic_network"``) with ``params`` on the entries it reads."""
-        td = tensordict.select(*getattr(self, f"{net}_in_keys"), strict=False)
-        with params.to_module(getattr(self, net)):
-            getattr(self, net)(td)
-        return td.get(out_key)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         keys = self.tensor_keys

@@ -7,12 +7,12 @@ import torch
 from tensordict import TensorDict, TensorDictBase, TensorDictParams
 from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
-from torchrl.objectives import LossModule
 from torchrl.objectives.utils import distance_loss
 
-from ._agents import TD0Target, check_loss_args, td_target
+from ._agents import GroupLoss, td_target
 
-class RecurrentDQNLoss(TD0Target, LossModule):
+
+class RecurrentDQNLoss(GroupLoss):
     """DQN per agent group, trained one step from the GRU state stored with each transition.
 
     For each agent i of ``group`` in a sampled transition (Q-values ``[*, n_a, n_actions]``):
@@ -38,25 +38,11 @@ class RecurrentDQNLoss(TD0Target, LossModule):
     """
 
     @dataclass
-    class _AcceptedKeys:
-        """Keys of the loss (``set_keys``); the constructor prefixes the group to the first five.
-
-        Attributes:
-            action_value: Q-values written by the value network, ``[*, n_a, n_actions]``.
-            action: the actions taken, int64 ``[*, n_a]``.
-            reward: the rewards, read under ``"next"``, ``[*, n_a, 1]``.
-            alive: which agents are present, bool ``[*, n_a]``; optional.
-            discount: the factor on the bootstrapped next value, read under ``"next"``, ``[*, n_a, 1]``;
-                optional (written by :class:`AgentMultiStep`); where absent, ``gamma · (1 − terminated)``.
-            terminated: the root termination flag, read under ``"next"``, ``[*, 1]``.
-        """
+    class _AcceptedKeys(GroupLoss._AcceptedKeys):
+        """:class:`GroupLoss`'s keys and ``action_value``, the Q-values written by the value network,
+        ``[*, n_a, n_actions]``."""
 
         action_value: NestedKey = "action_value"
-        action: NestedKey = "action"
-        reward: NestedKey = "reward"
-        alive: NestedKey = "alive"
-        discount: NestedKey = "discount"
-        terminated: NestedKey = "terminated"
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
@@ -67,27 +53,12 @@ class RecurrentDQNLoss(TD0Target, LossModule):
 
     def __init__(self, value_network: TensorDictModuleBase, group: str | None = None, *, gamma: float = 0.95,
                  double_dqn: bool = False, loss_function: str = "l2") -> None:
-        check_loss_args(gamma, loss_function)
-        super().__init__()
-        self.group = group if group is not None else value_network.group
-        self.gamma, self.double_dqn, self.loss_function = float(gamma), bool(double_dqn), loss_function
-        self.value_network_in_keys = list(value_network.in_keys)
-        self.convert_to_functional(value_network, "value_network", create_target_params=True)
-        g = self.group
-        self.set_keys(action_value=(g, "action_value"), action=(g, "action"), reward=(g, "reward"), alive=(g, "alive"),
-                      discount=(g, "discount"))
-
-    @property
-    def in_keys(self) -> list:
-        keys = self.tensor_keys
-        return [*self.value_network_in_keys, keys.action, ("next", keys.reward), ("next", keys.terminated),
-                *[("next", k) for k in self.value_network_in_keys]]
+        super().__init__({"value_network": value_network}, group if group is not None else value_network.group,
+                         gamma, loss_function)
+        self.double_dqn = bool(double_dqn)
 
     def _q_values(self, params, tensordict: TensorDictBase) -> torch.Tensor:
-        td = tensordict.select(*self.value_network_in_keys, strict=False)
-        with params.to_module(self.value_network):
-            self.value_network(td)
-        return td.get(self.tensor_keys.action_value)
+        return self._run("value_network", params, tensordict, self.tensor_keys.action_value)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         keys = self.tensor_keys

@@ -9,13 +9,12 @@ import torch.nn.functional as F
 from tensordict import TensorDict, TensorDictBase, TensorDictParams
 from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
-from torchrl.objectives import LossModule
 from torchrl.objectives.utils import distance_loss
 
-from ._agents import TD0Target, check_loss_args, td_target
+from ._agents import GroupLoss, td_target
 
 
-class MADDPGLoss(TD0Target, LossModule):
+class MADDPGLoss(GroupLoss):
     """Centralised critic, decentralised actors, discrete actions through straight-through Gumbel-softmax.
 
     The actor writes logits ``(group, "logits")`` ``[*, n_a, n_actions]``; the critic reads every agent's
@@ -41,28 +40,18 @@ class MADDPGLoss(TD0Target, LossModule):
     """
 
     @dataclass
-    class _AcceptedKeys:
-        """Keys of the loss (``set_keys``); the constructor prefixes the group to the first six.
+    class _AcceptedKeys(GroupLoss._AcceptedKeys):
+        """:class:`GroupLoss`'s keys and those of the networks.
 
         Attributes:
             logits: the actor's logits, ``[*, n_a, n_actions]``.
             action_onehot: the joint action the critic reads, ``[*, n_a, n_actions]``.
             state_action_value: the critic's Q_i, ``[*, n_a, 1]``.
-            action: the actions taken, int64 ``[*, n_a]``.
-            reward: the rewards, read under ``"next"``, ``[*, n_a, 1]``.
-            alive: which agents are present, bool ``[*, n_a]``; optional.
-            discount: the factor on the bootstrapped value under ``"next"`` (:class:`AgentMultiStep`); optional.
-            terminated: the root termination flag, read under ``"next"``, ``[*, 1]``.
         """
 
         logits: NestedKey = "logits"
         action_onehot: NestedKey = "action_onehot"
         state_action_value: NestedKey = "state_action_value"
-        action: NestedKey = "action"
-        reward: NestedKey = "reward"
-        alive: NestedKey = "alive"
-        discount: NestedKey = "discount"
-        terminated: NestedKey = "terminated"
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
@@ -77,35 +66,18 @@ class MADDPGLoss(TD0Target, LossModule):
     def __init__(self, actor: TensorDictModuleBase, critic: TensorDictModuleBase, group: str | None = None, *,
                  gamma: float = 0.95, loss_function: str = "l2", tau_gumbel: float = 1.0,
                  logit_reg: float = 1e-3) -> None:
-        check_loss_args(gamma, loss_function)
         if not tau_gumbel > 0:
             raise ValueError(f"tau_gumbel must be > 0, got {tau_gumbel!r}")
-        super().__init__()
-        self.group = group if group is not None else actor.group
-        self.gamma, self.loss_function = float(gamma), loss_function
+        super().__init__({"actor_network": actor, "critic_network": critic},
+                         group if group is not None else actor.group, gamma, loss_function)
         self.tau_gumbel, self.logit_reg = float(tau_gumbel), float(logit_reg)
-        self.actor_network_in_keys = list(actor.in_keys)
-        self.critic_network_in_keys = list(critic.in_keys)
-        self.convert_to_functional(actor, "actor_network", create_target_params=True)
-        self.convert_to_functional(critic, "critic_network", create_target_params=True)
-        g = self.group
-        self.set_keys(logits=(g, "logits"), action_onehot=(g, "action_onehot"),
-                      state_action_value=(g, "state_action_value"), action=(g, "action"), reward=(g, "reward"),
-                      alive=(g, "alive"), discount=(g, "discount"))
 
-    @property
-    def in_keys(self) -> list:
-        keys = self.tensor_keys
-        net_keys = [k for k in dict.fromkeys([*self.actor_network_in_keys, *self.critic_network_in_keys])
-                    if k != keys.action_onehot]
-        return [*net_keys, keys.action, ("next", keys.reward), ("next", keys.terminated),
-                *[("next", k) for k in net_keys]]
+    def network_keys(self) -> list:
+        """The entries the networks read but ``action_onehot``, which the loss writes for the critic."""
+        return [k for k in super().network_keys() if k != self.tensor_keys.action_onehot]
 
     def _logits(self, params, td: TensorDictBase) -> torch.Tensor:
-        td = td.select(*self.actor_network_in_keys, strict=False)
-        with params.to_module(self.actor_network):
-            self.actor_network(td)
-        return td.get(self.tensor_keys.logits)
+        return self._run("actor_network", params, td, self.tensor_keys.logits)
 
     def _q(self, params, td: TensorDictBase, action_onehot: torch.Tensor) -> torch.Tensor:
         td = td.select(*self.critic_network_in_keys, strict=False)
