@@ -241,13 +241,15 @@ def _read(path: Path) -> dict | None:
 
 
 def _launch(argv: list[str], log: Path) -> subprocess.CompletedProcess:
-    """``argv`` in a subprocess with one thread, its output appended to ``log``."""
+    """``argv`` in a subprocess with one thread, its output appended to ``log``; it imports the package from this
+    tree, as this script does, and runs in the caller's working directory, where a relative ``--out`` means what
+    it means here."""
     log.parent.mkdir(parents=True, exist_ok=True)
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
     with open(log, "a") as f:
         f.write(f"$ {shlex.join(argv)}\n")
         f.flush()
-        return subprocess.run(argv, stdout=f, stderr=subprocess.STDOUT, env=env, cwd=ROOT)
+        return subprocess.run(argv, stdout=f, stderr=subprocess.STDOUT, env=env)
 
 
 def finished(run: Run, frames: int, out: Path) -> bool:
