@@ -174,30 +174,37 @@ def _reproduce(args) -> int:
 
 def _sweep(args) -> int:
     from .config import ConfigError
-    from .experiments import metrics_of, sweep, sweep_plan
+    from .experiments import PLANS, Plan, metrics_of, plan_runs, sweep, with_options
     from .paths import writable_dir
 
-    sets = _overrides(args.set or [])
-    if args.seconds is not None:
-        if args.seconds <= 0:
-            raise ConfigError(f"--seconds must be > 0, got {args.seconds}")
-        if any(o.partition("=")[0].strip() == "training.time_limit_minutes" for o in sets + _overrides(args.grid or [])):
-            raise ConfigError("--seconds sets training.time_limit_minutes: give one of them")
-        sets.append(f"training.time_limit_minutes={args.seconds / 60!r}")
-    runs, configs = sweep_plan(_overrides(args.grid or []), sets, args.seeds, args.one_at_a_time)
-    if args.episodes < 1:
-        raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
-    bad = [e for e in args.epsilons if not 0.0 <= e <= 1.0]
-    if bad or len(set(args.epsilons)) < len(args.epsilons):
-        raise ConfigError(f"--epsilons must be distinct values in [0, 1], got {args.epsilons}")
+    if args.list_plans:
+        print("\n".join(f"{name}: {plan.description}" for name, plan in PLANS.items()))
+        return 0
+    if args.plan is not None and args.plan not in PLANS:
+        raise ConfigError(f"--plan must be one of {', '.join(PLANS)}, got {args.plan!r}")
+    if args.out is None and args.plan is None:
+        args.usage_error("the following arguments are required: --out")
+    plan = with_options(PLANS[args.plan] if args.plan else Plan(""),
+                        sets=None if args.set is None else _overrides(args.set),
+                        grid=None if args.grid is None else _overrides(args.grid), one_at_a_time=args.one_at_a_time,
+                        seeds=args.seeds, seconds=args.seconds, episodes=args.episodes, epsilons=args.epsilons,
+                        rank=args.rank)
+    runs, configs = plan_runs(plan)
+    if plan.episodes < 1:
+        raise ConfigError(f"--episodes must be >= 1, got {plan.episodes}")
+    epsilons = list(plan.epsilons)
+    bad = [e for e in epsilons if not 0.0 <= e <= 1.0]
+    if bad or len(set(epsilons)) < len(epsilons):
+        raise ConfigError(f"--epsilons must be distinct values in [0, 1], got {epsilons}")
     if args.workers < 0:
         raise ConfigError(f"--workers must be >= 0, got {args.workers}")
     metrics = [metrics_of(cfg) for cfg in configs.values()]
     common = tuple(m for m in metrics[0] if all(m in ms for ms in metrics))
-    if args.rank not in common:
-        raise ConfigError(f"--rank must be an evaluation metric of every point, one of {common}, got {args.rank!r}")
-    writable_dir(args.out, "--out")
-    result = sweep(runs, configs, args.out, args.episodes, args.epsilons, args.eval_seed, args.workers, args.rank,
+    if plan.rank not in common:
+        raise ConfigError(f"--rank must be an evaluation metric of every point, one of {common}, got {plan.rank!r}")
+    out = args.out or f"runs/{args.plan}"
+    writable_dir(out, "--out")
+    result = sweep(runs, configs, out, plan.episodes, epsilons, args.eval_seed, args.workers, plan.rank,
                    args.ascending, _command())
     if result["failed"]:
         print(f"torchrl-hgat: error: {len(result['failed'])} runs or evaluations failed: "
@@ -258,24 +265,28 @@ def build_parser() -> argparse.ArgumentParser:
     rep.set_defaults(func=_reproduce)
 
     sw = sub.add_parser("sweep", help="train a grid of overrides × seeds, evaluate, rank the points by a metric")
+    sw.add_argument("--plan", help="a named plan (--list-plans names them): it fills the options not given; --set "
+                                   "items replace its items of their keys, --grid its grid")
+    sw.add_argument("--list-plans", action="store_true", help="print each named plan and what it reproduces")
     sw.add_argument("--grid", nargs="*", help="KEY=V1,V2,... items; the points are their Cartesian product")
-    sw.add_argument("--one-at-a-time", action="store_true",
+    sw.add_argument("--one-at-a-time", action=argparse.BooleanOptionalAction, default=None,
                     help="points: the base (--set alone) and one per --grid value, the other keys at the base's")
     sw.add_argument("--seconds", type=float, default=None,
                     help="budget of every run in training seconds (training.time_limit_minutes; collection and updates "
                          "count, checkpoints and evaluation do not); training.total_frames stays the cap")
-    sw.add_argument("--seeds", type=int, default=2, help="seeds 0..S-1 of every point (training.seed)")
+    sw.add_argument("--seeds", type=int, help="seeds 0..S-1 of every point (training.seed; default 2)")
     sw.add_argument("--set", nargs="*", help="config overrides of every run, e.g. env=uav_recon_drgn model.hidden=128")
-    sw.add_argument("--episodes", type=int, default=64, help="evaluation episodes per run and epsilon")
-    sw.add_argument("--epsilons", type=float, nargs="+", default=[0.3, 0.0],
-                    help="test epsilons of the evaluation grid; the first ranks")
+    sw.add_argument("--episodes", type=int, help="evaluation episodes per run and epsilon (default 64)")
+    sw.add_argument("--epsilons", type=float, nargs="+",
+                    help="test epsilons of the evaluation grid; the first ranks (default 0.3 0)")
     sw.add_argument("--eval-seed", type=int, default=1000, help="seed of the evaluation worlds and policy draws")
     sw.add_argument("--workers", type=int, default=2,
                     help="runs and evaluations at once (subprocesses, one thread each); 0: in this process")
-    sw.add_argument("--out", required=True, help="folder of the runs, evaluations and results (reused)")
-    sw.add_argument("--rank", default="coverage", help="evaluation metric that ranks the points")
+    sw.add_argument("--out", help="folder of the runs, evaluations and results (reused; with --plan NAME, default "
+                                  "runs/NAME)")
+    sw.add_argument("--rank", help="evaluation metric that ranks the points (default coverage)")
     sw.add_argument("--ascending", action="store_true", help="rank lowest first (e.g. --rank energy)")
-    sw.set_defaults(func=_sweep)
+    sw.set_defaults(func=_sweep, usage_error=sw.error)
     return parser
 
 

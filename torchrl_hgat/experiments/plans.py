@@ -1,0 +1,135 @@
+"""Named plans: the arguments of a ``torchrl-hgat sweep`` call that reproduces a committed benchmark result,
+run by ``torchrl-hgat sweep --plan NAME`` (docs/experiments.md, "Named plans")."""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from ..config import Config, ConfigError
+from .plan import Run, sweep_plan
+
+
+@dataclass(frozen=True)
+class Plan:
+    """What a sweep call holds, each field as the sweep option of its name (docs/experiments.md).
+
+    description: one line: the benchmark section or committed result it reproduces, and how it differs from the
+        script that made it.
+    sets: overrides of every run (``--set``).
+    grid: ``KEY=V1,V2,...`` items (``--grid``); none: one point, ``base``.
+    one_at_a_time: the base and one point per grid value instead of the product (``--one-at-a-time``).
+    seeds: seeds ``0..seeds-1`` of every point (``--seeds``).
+    seconds: every run's budget in training seconds, or None (``--seconds``).
+    episodes: evaluation episodes per run and epsilon (``--episodes``).
+    epsilons: test epsilons of the evaluation grid, the first ranks (``--epsilons``).
+    rank: the evaluation metric that ranks the points (``--rank``).
+    """
+
+    description: str
+    sets: tuple[str, ...] = ()
+    grid: tuple[str, ...] = ()
+    one_at_a_time: bool = False
+    seeds: int = 2
+    seconds: float | None = None
+    episodes: int = 64
+    epsilons: tuple[float, ...] = (0.3, 0.0)
+    rank: str = "coverage"
+
+
+def _key(item: str) -> str:
+    return item.partition("=")[0].strip()
+
+
+def with_options(plan: Plan, sets: list[str] | None = None, grid: list[str] | None = None, **fields) -> Plan:
+    """``plan`` with a command line's options (None: not given). ``sets`` items replace the plan's items of
+    their keys, in its sets or its grid, and add the others; ``grid`` (even empty) replaces the plan's grid and
+    drops the plan's set items of the grid's keys; each other field replaces the plan's. A
+    ``training.time_limit_minutes`` item given drops the plan's ``seconds``. A key in both ``sets`` and ``grid``
+    stays in both (the sweep refuses it)."""
+    given_sets, given_grid = {_key(o) for o in sets or ()}, {_key(g) for g in grid or ()}
+    new_sets = [o for o in plan.sets if _key(o) not in given_sets | given_grid] + list(sets or ())
+    new_grid = list(grid) if grid is not None else [g for g in plan.grid if _key(g) not in given_sets]
+    fields = {k: v for k, v in fields.items() if v is not None}
+    if fields.get("seconds") is None and "training.time_limit_minutes" in given_sets | given_grid:
+        fields["seconds"] = None
+    if "epsilons" in fields:
+        fields["epsilons"] = tuple(fields["epsilons"])
+    return dataclasses.replace(plan, sets=tuple(new_sets), grid=tuple(new_grid), **fields)
+
+
+def plan_runs(plan: Plan) -> tuple[list[Run], dict[str, Config]]:
+    """The runs and the config of each point of ``plan`` (:func:`~torchrl_hgat.experiments.plan.sweep_plan`, its
+    ``seconds`` as ``training.time_limit_minutes``), every config checked; a failure raises one
+    :class:`ConfigError` line."""
+    sets = list(plan.sets)
+    if plan.seconds is not None:
+        if plan.seconds <= 0:
+            raise ConfigError(f"--seconds must be > 0, got {plan.seconds}")
+        if any(_key(o) == "training.time_limit_minutes" for o in sets + list(plan.grid)):
+            raise ConfigError("--seconds sets training.time_limit_minutes: give one of them")
+        sets.append(f"training.time_limit_minutes={plan.seconds / 60!r}")
+    return sweep_plan(list(plan.grid), sets, plan.seeds, plan.one_at_a_time)
+
+
+# benchmarks/budget_runs.sh's recipe: hidden 128, 32 worlds, 32 updates per 3,200 frames, epsilon 0.9 -> 0.3 over
+# 200K frames, stopped by time (--seconds), not frames
+_BUDGET = ("model.hidden=128", "env.num_envs=32", "training.frames_per_batch=3200", "training.updates_per_batch=32",
+           "training.total_frames=100000000", "training.warmup_frames=3200", "algo.eps_decay_frames=200000",
+           "training.checkpoint_every=10")
+# benchmarks/ac_runs.sh's: the same at equal frames, fp32, no end-of-run evaluation
+_AC = ("model.hidden=128", "model.dtype=fp32", "env.num_envs=32", "training.frames_per_batch=3200",
+       "training.updates_per_batch=32", "training.warmup_frames=3200", "algo.eps_decay_frames=200000",
+       "training.checkpoint_every=10", "training.eval_episodes=0")
+# benchmarks/headline_runs.sh's: bf16, 3-step returns, a checkpoint every 33 minutes of training
+_HEADLINE = ("model.hidden=128", "model.dtype=bf16", "algo.n_steps=3", "env.num_envs=32",
+             "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.total_frames=100000000",
+             "training.warmup_frames=3200", "algo.eps_decay_frames=200000", "training.checkpoint_every=10",
+             "training.snapshot_minutes=33")
+#: every named plan, by name (``torchrl-hgat sweep --plan NAME``, ``--list-plans``)
+PLANS: dict[str, Plan] = {
+    "headline": Plan(
+        "benchmarks/README.md 'Headline run': HGAT-VB, UAV recon N = 20, bf16, 100 min, snapshots every 33 min "
+        "(headline_runs.sh's N = 20 run; folders are the sweep's)",
+        sets=(*_HEADLINE, "env.n_uavs=20"), seeds=1, seconds=6000, episodes=200),
+    "budget33": Plan(
+        "benchmarks/README.md 'Equal budgets, 33 min': HGAT-VB at N = 10, 30, 40, 33 min each (headline_runs.sh's "
+        "other runs; folders are the sweep's; N = 20 is the headline's 33-min snapshot)",
+        sets=_HEADLINE, grid=("env.n_uavs=10,30,40",), seeds=1, seconds=1980, episodes=200),
+    "budget10_uav": Plan(
+        "benchmarks/README.md 10-minute budget: HGAT-VB fp32 at N = 20 (base), 10, 30, 40 and HGAT-AC fp32 at N = 20, "
+        "10 min each (budget_runs.sh's vb_uav_n*, ac_uav_n20; folders are the sweep's)",
+        sets=(*_BUDGET, "model.dtype=fp32"), grid=("env.n_uavs=10,30,40", "algo=hgat_ac"), one_at_a_time=True,
+        seeds=1, seconds=600, episodes=200),
+    "budget10_variants": Plan(
+        "benchmarks/README.md 'bf16 vs fp32' and 'Recipe variants': HGAT-VB N = 20 bf16 (base) and double DQN, 3-, "
+        "5-step, 64 updates per batch, 10 min each (budget_runs.sh's vb_uav_n20_bf16*; folders are the sweep's)",
+        sets=(*(o for o in _BUDGET if _key(o) != "training.updates_per_batch"), "env.n_uavs=20", "model.dtype=bf16"),
+        grid=("algo.double_dqn=true", "algo.n_steps=3,5", "training.updates_per_batch=64"), one_at_a_time=True,
+        seeds=1, seconds=600, episodes=200),
+    "budget10_h256": Plan(
+        "benchmarks/README.md 'Recipe variants', hidden 256: HGAT-VB N = 20 bf16, 10 min (budget_runs.sh's "
+        "vb_uav_n20_bf16_h256; folders are the sweep's)",
+        sets=(*(o for o in _BUDGET if _key(o) != "model.hidden"), "model.hidden=256", "env.n_uavs=20",
+              "model.dtype=bf16"), seeds=1, seconds=600, episodes=200),
+    "budget10_pp": Plan(
+        "benchmarks/README.md predator-prey: HGAT-VB and HGAT-AC, both sides learning, bf16, 10 min each "
+        "(budget_runs.sh's vb_pp, ac_pp; folders are the sweep's; the cross-play table is the tournament's)",
+        sets=(*_BUDGET, "env=predator_prey", "model.dtype=bf16"), grid=("algo=hgat_vb,hgat_ac",), seeds=1,
+        seconds=600, episodes=200, epsilons=(0.0,), rank="score"),
+    "ac_uav": Plan(
+        "benchmarks/README.md HGAT-AC 'Equal frames': HGAT-AC and HGAT-VB, UAV recon N = 20, fp32, 320,000 frames "
+        "each (ac_runs.sh's first two runs; folders are the sweep's)",
+        sets=(*_AC, "training.total_frames=320000"), grid=("algo=hgat_ac,hgat_vb",), seeds=1, episodes=200),
+    "ac_pp": Plan(
+        "benchmarks/README.md predator-prey: HGAT-AC, both sides learning, fp32, 755,200 frames (ac_runs.sh's "
+        "frames755k_ac_pp; folders are the sweep's; the cross-play table is the tournament's)",
+        sets=(*_AC, "algo=hgat_ac", "env=predator_prey", "training.total_frames=755200"), seeds=1, episodes=200,
+        epsilons=(0.0,), rank="score"),
+    "drgn": Plan(
+        "benchmarks/README.md 'HGAT-VB in the authors' earlier setting': env=uav_recon_drgn, fp32, 3-step, seeds 0, "
+        "1, 640,000 frames or 25 min, 200 episodes at epsilon 0.3, 0 (drgn_runs.sh; folders are the sweep's)",
+        sets=("env=uav_recon_drgn", "model.hidden=128", "model.dtype=fp32", "algo.n_steps=3", "env.num_envs=32",
+              "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.total_frames=640000",
+              "training.warmup_frames=3200", "algo.eps_decay_frames=200000", "training.checkpoint_every=10",
+              "training.eval_episodes=0", "training.logger=none"), seeds=2, seconds=1500, episodes=200),
+}
