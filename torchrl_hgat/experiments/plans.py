@@ -71,6 +71,7 @@ def plan_runs(plan: Plan) -> tuple[list[Run], dict[str, Config]]:
     return sweep_plan(list(plan.grid), sets, plan.seeds, plan.one_at_a_time)
 
 
+# the benchmarks/*.sh scripts named below are gone, these plans replaced them (docs/experiments.md, "Named plans")
 # benchmarks/budget_runs.sh's recipe: hidden 128, 32 worlds, 32 updates per 3,200 frames, epsilon 0.9 -> 0.3 over
 # 200K frames, stopped by time (--seconds), not frames
 _BUDGET = ("model.hidden=128", "env.num_envs=32", "training.frames_per_batch=3200", "training.updates_per_batch=32",
