@@ -11,7 +11,8 @@ from .plan import Run, sweep_plan
 
 @dataclass(frozen=True)
 class Plan:
-    """What a sweep call holds, each field as the sweep option of its name (docs/experiments.md).
+    """What a sweep call holds, each field as the sweep option of its name (docs/experiments.md); the defaults are
+    the sweep's, so ``Plan("")`` is a call without ``--plan``.
 
     description: one line: the benchmark section or committed result it reproduces, and how it differs from the
         script that made it.
