@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# Do two commits train the same? Runs the same seeded short HGAT-VB trainings (UAV recon; predator-prey with
-# 3-step returns) with the library of each commit and compares their history.jsonl row by row, timing columns
-# (seconds, frames_per_second) left out.
+# Do two commits train the same? Runs the same seeded short trainings (HGAT-VB on UAV recon and on predator-prey
+# with 3-step returns; DQN and HGAT-AC on UAV recon) with the library of each commit and compares their
+# history.jsonl row by row, timing columns (seconds, frames_per_second, time/*) left out.
 # Usage: bash benchmarks/same_history.sh OLD_COMMIT [NEW_COMMIT=HEAD]    (run from the repository root)
 set -euo pipefail
 old=$1; new=${2:-HEAD}
@@ -16,14 +16,19 @@ for rev in "$old" "$new"; do
    python -m torchrl_hgat train env.num_envs=16 env.n_uavs=4 env.n_pois=12 env.area_size=80 env.episode_length=20 \
      "${common[@]}" "training.out_dir=$work/$rev/vb_uav" > /dev/null &&
    python -m torchrl_hgat train env=predator_prey env.num_envs=16 env.episode_length=20 algo.n_steps=3 \
-     "${common[@]}" "training.out_dir=$work/$rev/vb_pp" > /dev/null)
+     "${common[@]}" "training.out_dir=$work/$rev/vb_pp" > /dev/null &&
+   for algo in dqn hgat_ac; do
+     python -m torchrl_hgat train algo=$algo env.num_envs=16 env.n_uavs=4 env.n_pois=12 env.area_size=80 \
+       env.episode_length=20 "${common[@]}" "training.out_dir=$work/$rev/${algo}_uav" > /dev/null
+   done)
 done
 python - "$work/$old" "$work/$new" <<'PY'
 import json, sys
 same = True
-for run in ("vb_uav", "vb_pp"):
+for run in ("vb_uav", "vb_pp", "dqn_uav", "hgat_ac_uav"):
     rows = [[json.loads(line) for line in open(f"{d}/{run}/history.jsonl")] for d in sys.argv[1:]]
-    strip = lambda r: {k: v for k, v in r.items() if k not in ("seconds", "frames_per_second")}
+    strip = lambda r: {k: v for k, v in r.items()
+                       if k not in ("seconds", "frames_per_second") and not k.startswith("time/")}
     equal = len(rows[0]) == len(rows[1]) and all(strip(a) == strip(b) for a, b in zip(*rows))
     same &= equal
     print(f"{run}: {len(rows[0])} rows, {'identical' if equal else 'DIFFERENT'}")
