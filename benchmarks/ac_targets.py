@@ -1,4 +1,4 @@
-"""HGAT-AC against issue #9's targets, from the committed results of ``collect_ac.sh``.
+"""HGAT-AC against issue #9's targets, from the committed results of ``collect_ac.sh`` (at 2c17c9b; docs/experiments.md).
 
     python benchmarks/ac_targets.py --out benchmarks/results/ac_targets
 
