@@ -46,11 +46,22 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     return state
 
 
+#: the suffix of benchmarks/vmas_baselines.py's former ``algo=NAME_vs_flee`` (``algo=NAME`` with the good agents
+#: fleeing, now ``training.fixed_groups=agent=flee_nearest_adversary``)
+VS_FLEE = "_vs_flee"
+
+
 def checkpoint_config(state: dict) -> Config:
-    """The :class:`Config` a checkpoint was trained with; one stored before ``model.frame`` existed is absolute."""
+    """The :class:`Config` a checkpoint was trained with; one stored before ``model.frame`` existed is absolute,
+    one before ``training.fixed_groups`` existed has every group learn, and one of ``algo=NAME_vs_flee`` reads as
+    ``algo=NAME training.fixed_groups=agent=flee_nearest_adversary``."""
     data = state["config"]
     if "frame" not in data["model"]:
         data = {**data, "model": {**data["model"], "frame": "absolute"}}
+    name = data["algo"]["name"]
+    if name.endswith(VS_FLEE):
+        data = {**data, "algo": {**data["algo"], "name": name[:-len(VS_FLEE)]},
+                "training": {**data["training"], "fixed_groups": "agent=flee_nearest_adversary"}}
     return from_dict(data)
 
 

@@ -85,19 +85,24 @@ def evaluate_checkpoint(checkpoint, episodes: int, epsilon: float = 0.3, seed: i
                         env_overrides=(), progress=False) -> dict:
     """A checkpoint's policy over ``episodes`` seeded episodes (``chunk`` worlds at a time) in its env, changed by
     ``env_overrides`` (``["env.n_uavs=30", ...]``): ``{"metrics": {name: {"mean", "std", "n"}}, "episodes", "seed",
-    "checkpoint", "epsilon", "env", "versions"}``, what ``torchrl-hgat evaluate --checkpoint`` writes."""
+    "checkpoint", "epsilon", "env", "versions"}``, what ``torchrl-hgat evaluate --checkpoint`` writes. The groups of
+    the checkpoint's ``training.fixed_groups`` run their fixed policies, as in its training."""
     from .algorithms import get_algorithm
     from .bookkeeping import versions
     from .checkpoint import checkpoint_config, load_checkpoint, load_networks
     from .config import parse_overrides
+    from .heuristics import check_fixed_groups
 
     state = load_checkpoint(checkpoint)
     cfg = parse_overrides(list(env_overrides), base=checkpoint_config(state))
     algorithm = get_algorithm(cfg)
-    nets = load_networks(state, cfg.env.make(num_envs=1))
+    base = cfg.env.make(num_envs=1)
+    check_fixed_groups(cfg, base)
+    nets = load_networks(state, base)
     for net in nets.values():
         net.eval()
     metrics = evaluate(lambda n, c: algorithm.make_env(nets, num_envs=n, seed=seed + c),
-                       lambda env: algorithm.policy(nets, epsilon), episodes, chunk=chunk, seed=seed, progress=progress)
+                       lambda env: algorithm.with_fixed(algorithm.policy(nets, epsilon)), episodes, chunk=chunk,
+                       seed=seed, progress=progress)
     return {"metrics": metrics, "episodes": episodes, "seed": seed, "checkpoint": str(checkpoint), "epsilon": epsilon,
             "env": vars(cfg.env), "versions": versions()}

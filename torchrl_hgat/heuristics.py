@@ -5,13 +5,20 @@ vectorised over worlds and agents. Actions are the accelerations ``acc·ACTION_D
 ``0:(+acc,0) 1:(-acc,0) 2:(0,+acc) 3:(0,-acc) 4:(0,0)``; each controller forms a desired
 velocity per agent and picks the action whose next velocity (``v + a·dt``, scaled back to
 ``max_speed``) lands closest to it, so "brake" and "hover" fall out of the same rule.
+
+:data:`FIXED_POLICIES` are those that ``training.fixed_groups`` can give a group instead of a learned policy
+(:func:`check_fixed_groups`, :func:`make_fixed_policies`).
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
 
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
+from .config import ConfigError
 from .envs import ACTION_DIRECTIONS, squared_distance
 
 __all__ = [
@@ -20,6 +27,12 @@ __all__ = [
     "TeamMemoryGreedyPolicy",
     "ChaseNearestPredator",
     "FleeNearestPrey",
+    "FleeNearestAdversary",
+    "FixedPolicy",
+    "FIXED_POLICIES",
+    "parse_fixed_groups",
+    "check_fixed_groups",
+    "make_fixed_policies",
     "choose_action",
 ]
 
@@ -294,3 +307,102 @@ class FleeNearestPrey(TensorDictModuleBase):
         desired = _cap(flee + walls, self.max_speed)
         tensordict.set((g, "action"), choose_action(vel, desired, self.acc, self.max_speed, self.dt))
         return tensordict
+
+
+class FleeNearestAdversary(TensorDictModuleBase):
+    """The good agents' fixed policy in VMAS simple_tag: each picks, of the 4 moves (+x, -x, +y, -y), the one
+    closest in direction to ``away from its nearest adversary + wall push`` (the push grows linearly from 0 at
+    ``margin`` of the bound to 2 at the bound, pointing inwards; ``bound`` 1 is VMAS simple_tag's default, which
+    VmasConfig keeps). Deterministic; landmarks are ignored. Reads ``(group, "state")`` ``[B, n, 4]`` and
+    ``(threat_group, "state")`` ``[B, m, 4]`` (x, y, vx, vy), writes ``(group, "action")`` int64 ``[B, n]``."""
+
+    def __init__(self, group: str = "agent", threat_group: str = "adversary", bound: float = 1.0,
+                 margin: float = 0.8):
+        super().__init__()
+        self.group, self.threat_group, self.bound, self.margin = group, threat_group, float(bound), float(margin)
+        self.in_keys = [(group, "state"), (threat_group, "state")]
+        self.out_keys = [(group, "action")]
+        self.register_buffer("directions", torch.tensor([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]))
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        me = tensordict.get((self.group, "state"))[..., :2]  # [*, n, 2]
+        threat = tensordict.get((self.threat_group, "state"))[..., :2]  # [*, m, 2]
+        diff = me.unsqueeze(-2) - threat.unsqueeze(-3)  # [*, n, m, 2]
+        nearest = diff.square().sum(-1).argmin(-1, keepdim=True)  # [*, n, 1]
+        away = torch.take_along_dim(diff, nearest.unsqueeze(-1), dim=-2).squeeze(-2)
+        away = away / away.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+        edge = self.margin * self.bound
+        push = -torch.sign(me) * ((me.abs() - edge).clamp_min(0) / max(self.bound - edge, 1e-6)) * 2.0
+        desired = away + push
+        action = (desired @ self.directions.to(desired).T).argmax(-1)
+        tensordict.set((self.group, "action"), action)
+        return tensordict
+
+
+# ------------------------------------------------------------------------ training.fixed_groups policies
+@dataclass(frozen=True)
+class FixedPolicy:
+    """A policy ``training.fixed_groups`` can give a group: it plays ``group`` of ``env=ENV``; ``make(env_cfg)``
+    builds it, a TensorDictModule writing ``(group, "action")``."""
+
+    env: str
+    group: str
+    make: Callable[[object], TensorDictModuleBase]
+
+
+def _predator_prey(cls, speed_field: str):
+    def make(env_cfg):
+        speed = getattr(env_cfg, speed_field)
+        return cls(max_speed=speed, acc=speed / 2, area_size=env_cfg.area_size)  # the env's acc: half the speed
+    return make
+
+
+#: ``training.fixed_groups`` policy name -> :class:`FixedPolicy`
+FIXED_POLICIES: dict[str, FixedPolicy] = {
+    "flee_nearest_adversary": FixedPolicy("vmas", "agent", lambda env_cfg: FleeNearestAdversary()),
+    "chase_nearest_prey": FixedPolicy("predator_prey", "predator",
+                                      _predator_prey(ChaseNearestPredator, "predator_max_speed")),
+    "flee_nearest_predator": FixedPolicy("predator_prey", "prey", _predator_prey(FleeNearestPrey, "prey_max_speed")),
+}
+
+
+def parse_fixed_groups(text: str) -> dict[str, str]:
+    """``"GROUP=POLICY[,GROUP=POLICY]"`` -> ``{group: policy name}`` (``""``: ``{}``, every group learns);
+    :class:`ConfigError` for a malformed item or a group named twice."""
+    out: dict[str, str] = {}
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        group, sep, name = (x.strip() for x in item.partition("="))
+        if not (sep and group and name):
+            raise ConfigError(f"training.fixed_groups must be GROUP=POLICY[,GROUP=POLICY] (policies: "
+                              f"{', '.join(FIXED_POLICIES)}), got {item!r}")
+        if group in out:
+            raise ConfigError(f"training.fixed_groups names group {group!r} twice")
+        out[group] = name
+    return out
+
+
+def check_fixed_groups(cfg, env) -> None:
+    """Raise :class:`ConfigError` (one line naming the group or policy and the allowed values) unless every
+    item of ``cfg.training.fixed_groups`` gives an agent group of ``env`` (the base env of ``cfg.env``) a
+    registered policy of that group and env whose inputs the env emits, and some group still learns."""
+    fixed, groups = parse_fixed_groups(cfg.training.fixed_groups), list(env.group_map)
+    keys = set(env.full_observation_spec.keys(True, True))
+    for group, name in fixed.items():
+        if group not in groups:
+            raise ConfigError(f"training.fixed_groups: {group!r} is no agent group of env={cfg.env.name}; its "
+                              f"groups: {', '.join(groups)}")
+        fits = [n for n, p in FIXED_POLICIES.items() if (p.env, p.group) == (cfg.env.name, group)]
+        if name not in fits:
+            raise ConfigError(f"training.fixed_groups: {group}={name}: the fixed policies of group {group!r} of "
+                              f"env={cfg.env.name} are {', '.join(fits) or 'none'} (registered: "
+                              f"{', '.join(FIXED_POLICIES)})")
+        missing = [k for k in FIXED_POLICIES[name].make(cfg.env).in_keys if k not in keys]
+        if missing:
+            raise ConfigError(f"training.fixed_groups: {group}={name} reads {missing}, which this env does not emit")
+    if fixed and all(g in fixed for g in groups):
+        raise ConfigError(f"training.fixed_groups fixes every group ({', '.join(groups)}): at least one must learn")
+
+
+def make_fixed_policies(cfg) -> list[TensorDictModuleBase]:
+    """The policies of ``cfg.training.fixed_groups`` (checked by :func:`check_fixed_groups`), one per fixed group."""
+    return [FIXED_POLICIES[name].make(cfg.env) for name in parse_fixed_groups(cfg.training.fixed_groups).values()]

@@ -5,7 +5,9 @@ collection policy, the loss, the target updater and the replay buffer; this loop
 per agent group (UAV recon: ``uav``; predator–prey: ``predator`` and ``prey``), each with its own networks,
 loss, target updater and optimiser; all share one TorchRL ``Collector`` and one buffer of whole world
 transitions, from which each group samples its own minibatches. The GRU state before and after each step is
-stored with the transition and the losses train one step from it (the authors' recipe).
+stored with the transition and the losses train one step from it (the authors' recipe). The groups of
+``training.fixed_groups`` learn nothing: no network, learner or checkpoint entry; their fixed policies
+(:data:`~torchrl_hgat.heuristics.FIXED_POLICIES`) act after the learning groups' (``Algorithm.with_fixed``).
 
 Schedule, in frames (a frame = one world-step, every agent of that world): collect
 ``training.frames_per_batch`` frames, store them (after the algorithm's ``process_batch``, e.g. n-step
@@ -38,10 +40,11 @@ from torchrl.objectives import LossModule
 from .algorithms import Algorithm, get_algorithm
 from .bookkeeping import (GracefulStop, RunLog, Snapshots, Stopwatch, choose_threads, episode_stats, quiet_torchrl,
                           rng_state, seed_everything, set_rng_state, versions)
-from .checkpoint import load_checkpoint, save_checkpoint
-from .config import Config, ConfigError, check, check_extras, from_dict, parse_overrides, to_dict
+from .checkpoint import checkpoint_config, load_checkpoint, save_checkpoint
+from .config import Config, ConfigError, check, check_extras, parse_overrides, to_dict
 from .config.model import describe_dtype_choice
 from .evaluation import evaluate
+from .heuristics import check_fixed_groups
 from .modules import set_epsilon
 from .paths import readable_file, writable_dir
 
@@ -169,7 +172,7 @@ def make_collector(cfg: Config, env_fn, policy, total_frames: int, seed: int):
 
 def resume_config(path) -> Config:
     """The config of the checkpoint at ``path``: the base on which a resumed run's changes are made."""
-    return from_dict(load_checkpoint(path)["config"])
+    return checkpoint_config(load_checkpoint(path))
 
 
 def check_config(cfg: Config) -> Algorithm:
@@ -182,6 +185,8 @@ def check_config(cfg: Config) -> Algorithm:
     algorithm.check()
     algorithm.check_dtype()
     algorithm.check_frame()
+    if cfg.training.fixed_groups:
+        check_fixed_groups(cfg, cfg.env.make(num_envs=1))
     return algorithm
 
 
@@ -197,7 +202,7 @@ def train_from_overrides(overrides: list[str]) -> dict:
 
 def _check_resume(cfg: Config, state: dict) -> None:
     """Refuse every change to the checkpoint's config that a resumed run cannot honour."""
-    trained = from_dict(state["config"])
+    trained = checkpoint_config(state)
     if "losses" not in state:
         raise ConfigError(f"{cfg.training.resume!r} holds a policy only (torchrl-hgat export): it cannot resume training")
     changed = []
@@ -320,8 +325,9 @@ def _train(cfg: Config) -> dict:
               f"model.dtype=auto -> fp32 (algo={cfg.algo.name} runs in fp32 only)", file=sys.stderr)
     seed_everything(t.seed)
 
-    nets = algorithm.build_networks(cfg.env.make(num_envs=1, seed=t.seed))
-    groups = list(nets)
+    env = cfg.env.make(num_envs=1, seed=t.seed)
+    nets = algorithm.build_networks(env)  # the learning groups' (none for training.fixed_groups)
+    groups, all_groups = list(nets), list(env.group_map)
     learners = build_learners(algorithm, nets)
     counters = {"frames": 0, "updates": 0, "iterations": 0, "episodes": 0, "train_seconds": 0.0}
     if state is not None:
@@ -335,10 +341,10 @@ def _train(cfg: Config) -> dict:
         raise ConfigError(f"training.total_frames ({t.total_frames}) is already reached by the checkpoint "
                           f"({counters['frames']} frames): raise it to continue")
 
-    policy = algorithm.collection_policy(nets, algorithm.epsilon_at(counters["frames"]))
+    policy = algorithm.with_fixed(algorithm.collection_policy(nets, algorithm.epsilon_at(counters["frames"])))
     buffer = algorithm.replay_buffer()
-    scratch = [(g, k) for g in groups for k in (*algorithm.scratch_keys, "episode_reward")]
-    scratch += [("next", g, "episode_reward") for g in groups] + [("next", "metrics"), "metrics", "collector"]
+    scratch = [(g, k) for g in all_groups for k in (*algorithm.scratch_keys, "episode_reward")]
+    scratch += [("next", g, "episode_reward") for g in all_groups] + [("next", "metrics"), "metrics", "collector"]
     log = RunLog(out_dir, t, to_dict(cfg), counters["frames"], state.get("logger") if state else None,
                  resumed=state is not None)
     snapshots = Snapshots(t.snapshot_minutes, counters["train_seconds"])
@@ -370,7 +376,7 @@ def _train(cfg: Config) -> dict:
                     break
                 counters["frames"] += data.numel()
                 counters["iterations"] += 1
-                stats = episode_stats(data, groups)
+                stats = episode_stats(data, all_groups)
                 counters["episodes"] += stats.get("episode/count", 0)
             # store
             with watch("store"):
@@ -449,7 +455,8 @@ def _train(cfg: Config) -> dict:
             net.eval()
         summary["evaluation"] = {"epsilon": t.eval_epsilon, "episodes": t.eval_episodes, "seed": 10_000,
                                  "metrics": evaluate(lambda n, s: algorithm.make_env(nets, num_envs=n, seed=10_000 + s),
-                                                     lambda env: algorithm.policy(nets, t.eval_epsilon),
+                                                     lambda env: algorithm.with_fixed(
+                                                         algorithm.policy(nets, t.eval_epsilon)),
                                                      t.eval_episodes, seed=10_000, progress=t.progress)}
         print("evaluation (eps={}): ".format(t.eval_epsilon) + "  ".join(
             f"{k} {v['mean']:.3f} ± {v['std']:.3f}" for k, v in summary["evaluation"]["metrics"].items()))

@@ -24,6 +24,7 @@ from torchrl.objectives.utils import TargetNetUpdater
 
 from ..config import ConfigError
 from ..environment import make_env
+from ..heuristics import make_fixed_policies, parse_fixed_groups
 from ..objectives import AgentMultiStep
 
 
@@ -41,6 +42,9 @@ class Algorithm(ABC):
       ``(group, "action")``, with its exploration epsilon set to ``eps`` (0: greedy);
     - :meth:`make_loss` ``(group, net) -> LossModule`` with ``loss_*`` outputs;
     - :meth:`make_target_updater` ``(loss) -> TargetNetUpdater | None``.
+
+    Groups of ``training.fixed_groups`` get no network (:meth:`build_networks`) and so no loss, learner or
+    checkpoint entry; the loop and the evaluation run :meth:`with_fixed` of the policies, which appends theirs.
 
     Defaults that subclasses may override: :meth:`collection_policy` (the policy run while collecting:
     :meth:`policy`), :meth:`env_modules` (the TensorDict modules inside a network that run in the env, whose
@@ -89,9 +93,18 @@ class Algorithm(ABC):
 
     # ------------------------------------------------------------------------------------------ defaults
     def build_networks(self, env, groups=None) -> dict[str, nn.Module]:
-        """``{group: make_network(env, group)}`` for ``groups`` (all of ``env.group_map`` when None)."""
-        groups = list(env.group_map) if groups is None else list(groups)
+        """``{group: make_network(env, group)}`` for ``groups`` (when None, the groups of ``env.group_map`` that
+        learn: all but those of ``training.fixed_groups``)."""
+        if groups is None:
+            fixed = parse_fixed_groups(self.cfg.training.fixed_groups)
+            groups = [g for g in env.group_map if g not in fixed]
         return {g: self.make_network(env, g).to(self.cfg.training.device) for g in groups}
+
+    def with_fixed(self, policy: TensorDictModuleBase) -> TensorDictModuleBase:
+        """``policy`` (of the learning groups) followed by the fixed policies of ``training.fixed_groups``
+        (:func:`~torchrl_hgat.heuristics.make_fixed_policies`); ``policy`` itself when none is set."""
+        fixed = make_fixed_policies(self.cfg)
+        return TensorDictSequential(policy, *fixed) if fixed else policy
 
     def collection_policy(self, nets: dict, eps: float) -> TensorDictSequential:
         """The policy that collects training data (everything whose output the loss reads from the buffer)."""

@@ -34,6 +34,10 @@ class TrainingConfig:
     eval_episodes: int = option(32, "episodes of the evaluation at the end of training (0 skips it)", min=0)
     eval_epsilon: float = option(0.3, "epsilon of that evaluation (paper protocol: 0.3)", min=0)
     progress: bool = option(True, "show a progress bar")
+    fixed_groups: str = option("", "groups that do not learn but run a fixed policy, GROUP=POLICY[,GROUP=POLICY] (e.g. "
+                                   "agent=flee_nearest_adversary on VMAS simple_tag, prey=flee_nearest_predator or "
+                                   "predator=chase_nearest_prey on predator_prey: torchrl_hgat.heuristics."
+                                   "FIXED_POLICIES); empty: every group learns", empty_ok=True)
     resume: str = option("", "checkpoint to resume from (counters, networks, optimiser, epsilon, RNG; the replay buffer "
                              "refills); the run keeps the checkpoint's config, and only total_frames, time_limit_minutes, "
                              "eval_episodes, eval_epsilon, progress, checkpoint_every, snapshot_minutes, log_every and "
