@@ -26,12 +26,11 @@ agents (``RewardSum``'s ``(group, "episode_reward")``):
   minus collision penalties.
 - ``simple_tag`` (``env=vmas env.scenario=simple_tag``, 3 adversaries, 1 good agent, 2 landmarks): only the
   adversaries learn; the good agent runs a fixed, deterministic flee-the-nearest-adversary policy
-  (:class:`FleeNearestAdversary`, the same for every method). The training loop trains every group it has a
-  network for and has no option to fix a group, so each method runs here as ``algo=METHOD_vs_flee``: the
-  registered algorithm with networks for ``adversary`` only and that heuristic appended to its policies
-  (:func:`with_fixed_prey`, registered when this file is imported: the runs go through
-  ``python benchmarks/vmas_baselines.py _train key=value ...``, the training of ``torchrl-hgat train``
-  (:func:`torchrl_hgat.train.train_from_overrides`) with these algorithms registered).
+  (:class:`~torchrl_hgat.heuristics.FleeNearestAdversary`, the same for every method):
+  ``training.fixed_groups=agent=flee_nearest_adversary``, so networks, losses and checkpoint entries exist for
+  ``adversary`` only. (The committed runs of ``results/vmas_baselines/`` were trained before the option existed,
+  as ``algo=METHOD_vs_flee``, the same training registered by this script then, which their summaries name; a
+  checkpoint of such a run reads as the option's, :func:`torchrl_hgat.checkpoint.checkpoint_config`.)
   Metric ``catches`` (adversary–agent collisions per step); return: the adversary's (VMAS shares +10 per catch
   among the adversaries); the good agent's return is recorded beside it (``agent_return``).
 - ``uav_recon`` (``env=uav_recon env.n_uavs=20``, paper Table 1): group ``uav``; metrics coverage, fairness,
@@ -72,14 +71,12 @@ from pathlib import Path
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(ROOT))
 
-from torchrl_hgat.algorithms import ALGORITHMS, register  # noqa: E402
-from torchrl_hgat.config import option  # noqa: E402
+from torchrl_hgat.algorithms import ALGORITHMS  # noqa: E402
 
 METHODS = ("hgat_vb", "hgat_ac", "hgat_mappo", "mappo", "ippo", "iql", "qmix")
 HGAT = ("hgat_vb", "hgat_ac", "hgat_mappo")
@@ -87,14 +84,13 @@ LABELS = {"hgat_vb": "HGAT-VB", "hgat_ac": "HGAT-AC", "hgat_mappo": "HGAT-MAPPO"
           "iql": "IQL", "qmix": "QMIX"}
 #: methods that are an algorithm with another model than its own (``algo=A model=M``); the others are ``algo=METHOD``
 COMBINED = {"hgat_mappo": ("mappo", "hgat")}
-FIXED_SUFFIX = "_vs_flee"
 EVAL_SEED = 1000  # the evaluate CLI's default
 
 
 @dataclass(frozen=True)
 class Task:
     """One benchmark task: its ``torchrl-hgat train`` env overrides, the learning group, the field holding its
-    number of agents N, the task metrics (the first is the main one) and whether the good agents are fixed."""
+    number of agents N, the task metrics (the first is the main one) and its ``training.fixed_groups``."""
 
     name: str
     env: tuple[str, ...]
@@ -102,82 +98,15 @@ class Task:
     n_field: str
     n: int
     metrics: tuple[str, ...]
-    fixed_prey: bool = False
+    fixed_groups: str = ""
 
 
 TASKS = {
     "discovery": Task("discovery", ("env=vmas", "env.scenario=discovery"), "agent", "n_agents", 5, ("covered",)),
     "simple_tag": Task("simple_tag", ("env=vmas", "env.scenario=simple_tag"), "adversary", "num_adversaries", 3,
-                       ("catches",), fixed_prey=True),
+                       ("catches",), fixed_groups="agent=flee_nearest_adversary"),
     "uav_recon": Task("uav_recon", ("env=uav_recon",), "uav", "n_uavs", 20, ("coverage", "fairness", "energy")),
 }
-
-
-# ----------------------------------------------------------------------------- simple_tag: fixed good agents
-class FleeNearestAdversary(TensorDictModuleBase):
-    """The good agents' fixed policy in VMAS simple_tag: each picks, of the 4 moves (+x, -x, +y, -y), the one
-    closest in direction to ``away from its nearest adversary + wall push`` (the push grows linearly from 0 at
-    ``margin`` of the bound to 2 at the bound, pointing inwards; ``bound`` 1 is VMAS simple_tag's default, which
-    VmasConfig keeps). Deterministic; landmarks are ignored. Reads ``("agent", "state")`` and
-    ``("adversary", "state")`` (x, y, vx, vy), writes ``("agent", "action")`` int64."""
-
-    def __init__(self, group: str = "agent", threat_group: str = "adversary", bound: float = 1.0,
-                 margin: float = 0.8):
-        super().__init__()
-        self.group, self.threat_group, self.bound, self.margin = group, threat_group, float(bound), float(margin)
-        self.in_keys = [(group, "state"), (threat_group, "state")]
-        self.out_keys = [(group, "action")]
-        self.register_buffer("directions", torch.tensor([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]))
-
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        me = tensordict.get((self.group, "state"))[..., :2]  # [*, n, 2]
-        threat = tensordict.get((self.threat_group, "state"))[..., :2]  # [*, m, 2]
-        diff = me.unsqueeze(-2) - threat.unsqueeze(-3)  # [*, n, m, 2]
-        nearest = diff.square().sum(-1).argmin(-1, keepdim=True)  # [*, n, 1]
-        away = torch.take_along_dim(diff, nearest.unsqueeze(-1), dim=-2).squeeze(-2)
-        away = away / away.norm(dim=-1, keepdim=True).clamp_min(1e-6)
-        edge = self.margin * self.bound
-        push = -torch.sign(me) * ((me.abs() - edge).clamp_min(0) / max(self.bound - edge, 1e-6)) * 2.0
-        desired = away + push
-        action = (desired @ self.directions.to(desired).T).argmax(-1)
-        tensordict.set((self.group, "action"), action)
-        return tensordict
-
-
-def with_fixed_prey(base: type) -> type:
-    """The algorithm ``base`` for simple_tag with fixed good agents, registered as ``algo=<base name>_vs_flee``:
-    networks (and so learners, losses, checkpoint entries) for every group but ``agent``; its acting and
-    collection policies are ``base``'s followed by :class:`FleeNearestAdversary` for ``agent``."""
-    base_name = base.config_class.__dataclass_fields__["name"].default
-    name = base_name + FIXED_SUFFIX
-    if name in ALGORITHMS:
-        return ALGORITHMS[name]
-    config = dataclass(type(f"{base.config_class.__name__}VsFlee", (base.config_class,), {
-        "__annotations__": {"name": str}, "__module__": __name__,
-        "__doc__": f"{base_name} for the adversaries; the good agents flee (benchmarks/vmas_baselines.py).",
-        "name": option(name, "algorithm name (set with algo=NAME)")}))
-
-    def build_networks(self, env, groups=None):
-        if groups is None:
-            groups = [g for g in env.group_map if g != "agent"]
-        return base.build_networks(self, env, groups)
-
-    def _fixed(policy):
-        if any(isinstance(m, FleeNearestAdversary) for m in policy.modules()):
-            return policy
-        return TensorDictSequential(policy, FleeNearestAdversary())
-
-    cls = type(f"{base.__name__}VsFlee", (base,), {
-        "__module__": __name__, "__doc__": with_fixed_prey.__doc__, "config_class": config,
-        "build_networks": build_networks,
-        "policy": lambda self, nets, eps: _fixed(base.policy(self, nets, eps)),
-        "collection_policy": lambda self, nets, eps: _fixed(base.collection_policy(self, nets, eps))})
-    return register(cls)
-
-
-for _algo in {COMBINED.get(m, (m,))[0] for m in METHODS}:
-    if _algo in ALGORITHMS:
-        with_fixed_prey(ALGORITHMS[_algo])
 
 
 # ------------------------------------------------------------------------------------------------ the runs
@@ -195,7 +124,7 @@ class Run:
 
     @property
     def algo(self) -> str:
-        return COMBINED.get(self.method, (self.method,))[0] + (FIXED_SUFFIX if TASKS[self.task].fixed_prey else "")
+        return COMBINED.get(self.method, (self.method,))[0]
 
     @property
     def model(self) -> list[str]:
@@ -218,19 +147,12 @@ def recipe(run: Run, frames: int, out: Path, dtype: str = "fp32", extra=()) -> l
     batch = min(3200, frames)
     algo_fields = ALGORITHMS[run.algo].config_class.__dataclass_fields__
     eps = [f"algo.eps_decay_frames={max(batch, min(200_000, frames // 2))}"] if "eps_decay_frames" in algo_fields else []
+    fixed = [f"training.fixed_groups={task.fixed_groups}"] if task.fixed_groups else []
     return [*task.env, f"env.{task.n_field}={task.n}", f"algo={run.algo}", *run.model, "model.hidden=128", f"model.dtype={dtype}",
-            "env.num_envs=32", f"training.frames_per_batch={batch}", "training.updates_per_batch=32",
+            *fixed, "env.num_envs=32", f"training.frames_per_batch={batch}", "training.updates_per_batch=32",
             f"training.warmup_frames={batch}", *eps, f"training.total_frames={frames}", f"training.seed={run.seed}",
             "training.threads=1", "training.progress=false", "training.eval_episodes=0", "training.checkpoint_every=10",
             "training.logger=none", *extra, f"training.out_dir={out / 'runs' / run.name}"]
-
-
-def train_command(run: Run) -> list[str]:
-    """The command that trains ``run`` on overrides: ``python -m torchrl_hgat train``, or this file's ``_train``
-    (the same training, the ``_vs_flee`` algorithms registered) for simple_tag."""
-    if TASKS[run.task].fixed_prey:
-        return [sys.executable, str(Path(__file__).resolve()), "_train"]
-    return [sys.executable, "-m", "torchrl_hgat", "train"]
 
 
 def _read(path: Path) -> dict | None:
@@ -273,7 +195,7 @@ def train_runs(runs: list[Run], frames: int, out: Path, workers: int, dtype: str
             overrides = [f"training.resume={folder / 'checkpoint.pt'}", f"training.total_frames={frames}"]
         print(f"  [{i}/{len(pending)}] start {run.name}", flush=True)
         start = time.time()
-        proc = _launch([*train_command(run), *overrides], folder / "train.log")
+        proc = _launch([sys.executable, "-m", "torchrl_hgat", "train", *overrides], folder / "train.log")
         if proc.returncode != 0:
             print(f"  [{i}/{len(pending)}] FAILED {run.name} (exit {proc.returncode}); see {folder / 'train.log'}",
                   flush=True)
@@ -350,7 +272,7 @@ def evaluate_checkpoint(checkpoint: Path, episodes: int, epsilon: float, overrid
 
     start = time.time()
     with quiet_torchrl():
-        metrics = evaluate(make, lambda env: algorithm.policy(nets, epsilon), episodes, seed=seed)
+        metrics = evaluate(make, lambda env: algorithm.with_fixed(algorithm.policy(nets, epsilon)), episodes, seed=seed)
     return {"metrics": metrics, "seconds": time.time() - start}
 
 
@@ -646,14 +568,6 @@ def report(runs: list[Run], args, out: Path) -> dict:
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if argv[:1] == ["_train"]:  # OVERRIDES...: torchrl-hgat train with the _vs_flee algorithms registered
-        from torchrl_hgat.train import train_from_overrides
-
-        summary = train_from_overrides(argv[1:])
-        c = summary["counters"]
-        print(f"trained {c['frames']} frames, {c['updates']} updates in {c['train_seconds']:.0f} s; "
-              f"checkpoint: {summary['checkpoint']}")
-        return 0
     if argv[:1] == ["_evaluate"]:  # CHECKPOINT OUT EPISODES EPSILON [env.k=v ...]
         torch.set_num_threads(1)
         ckpt, dest, episodes, eps, *overrides = argv[1:]

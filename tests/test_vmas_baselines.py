@@ -1,5 +1,6 @@
 """benchmarks/vmas_baselines.py: the table and the issue's targets on hand-set evaluations, the fixed good-agent
-policy of simple_tag on hand-set states, and the ``_vs_flee`` algorithms (networks for the adversaries only)."""
+policy of simple_tag on hand-set states, and its simple_tag recipe (``training.fixed_groups``: networks for the
+adversaries only)."""
 import importlib.util
 import math
 import sys
@@ -68,7 +69,9 @@ def test_table_and_targets_on_hand_set_evaluations():
 
 
 def test_the_good_agent_flees_its_nearest_adversary_and_the_walls():
-    policy = vb.FleeNearestAdversary()
+    from torchrl_hgat.heuristics import FleeNearestAdversary
+
+    policy = FleeNearestAdversary()
     state = lambda *xy: torch.tensor([[[x, y, 0.0, 0.0] for x, y in xy]])  # noqa: E731
     td = TensorDict({"agent": {"state": state((0.0, 0.0), (0.0, 0.0), (0.95, 0.0))},
                      "adversary": {"state": state((0.1, 0.0), (0.0, -0.5), (0.5, 0.05))}}, batch_size=[1])
@@ -80,18 +83,24 @@ def test_the_good_agent_flees_its_nearest_adversary_and_the_walls():
     assert policy(td)["agent", "action"].tolist() == [[3, 3, 3]]  # away from (0, 0.2): -y
 
 
-def test_vs_flee_algorithms_learn_for_the_adversaries_only():
-    from torchrl_hgat.algorithms import ALGORITHMS, get_algorithm
+def test_simple_tag_runs_learn_for_the_adversaries_only_and_the_good_agent_flees(tmp_path):
+    pytest.importorskip("vmas", reason="simple_tag needs vmas")
+    from torchrl_hgat.algorithms import ALGORITHMS
     from torchrl_hgat.config import parse_overrides
+    from torchrl_hgat.heuristics import FleeNearestAdversary
+    from torchrl_hgat.train import check_config
 
     assert {vb.Run("simple_tag", m, 0).algo for m in vb.METHODS} <= set(ALGORITHMS)
-    cfg = parse_overrides(["env=vmas", "env.scenario=simple_tag", "algo=iql_vs_flee", "model.hidden=16"])
-    algo = get_algorithm(cfg)
+    argv = vb.recipe(vb.Run("simple_tag", "iql", 0), 3200, tmp_path)
+    assert "training.fixed_groups=agent=flee_nearest_adversary" in argv
+    cfg = parse_overrides([*argv, "model.hidden=16"])
+    algo = check_config(cfg)
     nets = algo.build_networks(cfg.env.make(num_envs=1, seed=0))
     assert list(nets) == ["adversary"]
     env = algo.make_env(nets, num_envs=2, seed=0)
-    td = algo.policy(nets, 0.0)(env.reset())
-    assert td["adversary", "action"].shape == (2, 3) and td["agent", "action"].shape == (2, 1)
+    td = algo.with_fixed(algo.policy(nets, 0.0))(env.reset())
+    assert td["adversary", "action"].shape == (2, 3)
+    assert torch.equal(td["agent", "action"], FleeNearestAdversary()(td.clone())["agent", "action"])
 
 
 def test_hgat_mappo_runs_as_mappo_with_the_hgat_model_on_every_task(tmp_path):
@@ -99,8 +108,9 @@ def test_hgat_mappo_runs_as_mappo_with_the_hgat_model_on_every_task(tmp_path):
 
     for task in ("discovery", "simple_tag", "uav_recon"):
         argv = vb.recipe(vb.Run(task, "hgat_mappo", 0), 3200, tmp_path)
-        algo = "mappo_vs_flee" if task == "simple_tag" else "mappo"
-        assert f"algo={algo}" in argv and "model=hgat" in argv
+        assert "algo=mappo" in argv and "model=hgat" in argv
         cfg = parse_overrides(argv)
-        assert (cfg.algo.name, cfg.model.name) == (algo, "hgat")
+        assert (cfg.algo.name, cfg.model.name) == ("mappo", "hgat")
+        fixed = "agent=flee_nearest_adversary" if task == "simple_tag" else ""
+        assert cfg.training.fixed_groups == fixed
     assert "model=hgat" not in vb.recipe(vb.Run("discovery", "mappo", 0), 3200, tmp_path)
