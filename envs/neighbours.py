@@ -2,37 +2,23 @@
 
 An edge list is a :class:`Edges` ``(world, recv, send)`` of int64 ``[E]`` tensors: receiver ``recv`` of world
 ``world`` is within range of sender ``send`` (indices inside their groups). :func:`radius_edges` finds them from
-positions; :func:`edges_to_mask` and :func:`mask_to_edges` convert to and from the dense boolean masks.
+positions; :func:`edges_to_mask` and :func:`mask_to_edges` convert to and from the dense boolean masks (those three
+live in :mod:`torchrl_hgat.edges`, shared with the networks, and are importable from here).
 :class:`RangeNeighbours` is a mask rule of distance thresholds as neighbour lists (predator–prey, VMAS), and
 :func:`resolve_masks` an env's ``masks="auto"|"dense"|"none"`` argument.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import torch
 
+from torchrl_hgat.edges import Edges, edges_to_mask, mask_to_edges
+
+__all__ = ["Edges", "RangeNeighbours", "edges_to_mask", "mask_to_edges", "radius_edges", "resolve_masks",
+           "self_edges"]
+
 _OFFSETS = torch.tensor([(dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1)])
-
-
-class Edges(NamedTuple):
-    """``(world, recv, send)`` int64 ``[E]`` each, sorted by world then receiver."""
-
-    world: torch.Tensor
-    recv: torch.Tensor
-    send: torch.Tensor
-
-    def __len__(self) -> int:  # the number of edges, not of fields
-        return self.world.numel()
-
-    def flat(self, n_recv: int, n_send: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """Receiver and sender indices in the batch-flattened ``[B·n_recv]`` / ``[B·n_send]`` rows."""
-        return self.world * n_recv + self.recv, self.world * n_send + self.send
-
-    def keep(self, selected: torch.Tensor) -> Edges:
-        """The edges where bool ``selected [E]`` is True."""
-        return Edges(self.world[selected], self.recv[selected], self.send[selected])
 
 
 def radius_edges(recv_pos: torch.Tensor, send_pos: torch.Tensor, radius: float) -> Edges:
@@ -77,19 +63,6 @@ def radius_edges(recv_pos: torch.Tensor, send_pos: torch.Tensor, radius: float) 
     a, b = recv_pos[world, recv], send_pos[world, send]
     dx, dy = a[:, 0] - b[:, 0], a[:, 1] - b[:, 1]
     return Edges(world, recv, send).keep(dx * dx + dy * dy < radius * radius)
-
-
-def mask_to_edges(mask: torch.Tensor) -> Edges:
-    """The True entries of a bool mask ``[B, n, m]`` as edges (sorted by world, receiver, sender)."""
-    world, recv, send = mask.nonzero(as_tuple=True)
-    return Edges(world, recv, send)
-
-
-def edges_to_mask(edges: Edges, batch: int, n: int, m: int) -> torch.Tensor:
-    """The dense bool mask ``[batch, n, m]`` of ``edges``."""
-    mask = torch.zeros(batch, n, m, dtype=torch.bool, device=edges.world.device)
-    mask[edges.world, edges.recv, edges.send] = True
-    return mask
 
 
 def self_edges(batch: int, n: int, device) -> Edges:

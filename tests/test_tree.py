@@ -112,6 +112,13 @@ def test_the_config_imports_no_algorithm_and_no_env():
     assert not found, "the config imports an algorithm or an env:\n" + "\n".join(found)
 
 
+def test_the_modules_import_no_env_and_no_algorithm():
+    """The networks read keys and neighbour lists (torchrl_hgat.edges, shared with the envs), never an env or an
+    algorithm (docs/contract.md §1)."""
+    found = offending_imports(("torchrl_hgat/modules",), ["torchrl_hgat.envs", "torchrl_hgat.algorithms"])
+    assert not found, "the modules import an env or an algorithm:\n" + "\n".join(found)
+
+
 def test_benchmarks_import_no_private_name_of_the_package():
     found = []
     for path, tree in tracked_python("benchmarks"):

@@ -13,7 +13,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ..envs.neighbours import Edges
+from ..edges import Edges
 
 ATTN_IMPLS = ("auto", "manual", "sdpa")
 

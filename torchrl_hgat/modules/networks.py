@@ -21,7 +21,7 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
 
-from ..envs.neighbours import Edges, edges_to_mask, mask_to_edges
+from ..edges import Edges, edges_to_mask, mask_to_edges
 from .frame import FRAMES, EgocentricFrame, sensing_range
 from .hgat import (ATTN_IMPLS, CommunicationHGAT, FlatEdges, GroupEncoders, ObservationHGAT, RecurrentUnit,
                    observed_only, observed_senders)
