@@ -83,4 +83,4 @@ def test_envs_render_without_the_models_or_the_plots():
         "print(sorted(m for m in sys.modules if m.startswith('torchrl_hgat.') and not m.startswith('torchrl_hgat.envs')))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == "[]"
+    assert out.strip() == "['torchrl_hgat.edges']"  # the neighbour-list type the envs share with the networks

@@ -203,7 +203,7 @@ class HGATLayer(nn.Module):
         ``rel {l: [B, n_a, n_l, c] | [E, c]}``: the pairs' relative features of the groups of ``rel_dims``, dense
         or one row per edge of the mask (in the order of its :class:`FlatEdges`).
 
-        A mask given as :class:`~torchrl_hgat.envs.neighbours.Edges` (the True entries as ``(world, recv, send)``)
+        A mask given as :class:`~torchrl_hgat.edges.Edges` (the True entries as ``(world, recv, send)``)
         runs :func:`edge_attention` instead of the dense kernel: same result, no ``[B, n_a, n_l]`` tensor; given as
         :class:`FlatEdges`, its senders are a flat ``[S, D_l]`` list (:func:`observed_senders`).
         Returns ``[B, n_a, H]``, and with ``return_weights`` also ``{l: [B, h, n_a, n_l]}``

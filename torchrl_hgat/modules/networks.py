@@ -46,7 +46,7 @@ class HGATCore(nn.Module):
 
     ``forward(states {g: [B, n_g, d_g]}, obs_masks {g: [B, n_a, n_g]}, comm_mask [B, n_a, n_a],
     h [B, n_a, H] | None)`` -> ``(out [B, n_a, n_out], h' [B, n_a, H] | None)``; a mask may instead be the
-    neighbour list :class:`~torchrl_hgat.envs.neighbours.Edges` of its True entries (sparse attention).
+    neighbour list :class:`~torchrl_hgat.edges.Edges` of its True entries (sparse attention).
     """
 
     def __init__(
