@@ -11,7 +11,7 @@ from torchrl_hgat.algorithms import ALGORITHMS, get_algorithm, register
 from torchrl_hgat.algorithms.hgat_vb import HGATVB, HGATVBConfig
 from torchrl_hgat.checkpoint import checkpoint_config, load_checkpoint, load_networks
 from torchrl_hgat.cli import main as cli_main
-from torchrl_hgat.config import ConfigError, parse_overrides
+from torchrl_hgat.config import ALGO_CONFIGS, ConfigError, parse_overrides
 from torchrl_hgat.config import option
 from torchrl_hgat.evaluation import evaluate, run_episodes, summarize
 from torchrl_hgat.heuristics import RandomPolicy
@@ -68,6 +68,7 @@ def on_policy_algorithm():
     OnPolicyVB.seen = []
     yield OnPolicyVB
     ALGORITHMS.pop("test_on_policy_vb")
+    ALGO_CONFIGS.pop("test_on_policy_vb")
 
 
 def test_a_new_algorithm_runs_through_train_evaluate_and_the_on_policy_path(on_policy_algorithm, tmp_path):
