@@ -243,7 +243,8 @@ def update(learners: dict[str, Learner], buffer, reward_scale: float = 1.0, grad
         with watch("update/forward"):
             out = ln.loss(batch)
             total = sum(v for k, v in out.items() if k.startswith("loss_"))
-        if not bool(torch.isfinite(total)):
+            finite = bool(torch.isfinite(total))
+        if not finite:
             terms = ", ".join(f"{k}={v.item():.3g}" for k, v in out.items() if k.startswith("loss_"))
             raise NonFiniteLoss(f"the {g!r} loss turned non-finite ({terms})")
         outs[g] = (out, total)
@@ -259,7 +260,7 @@ def update(learners: dict[str, Learner], buffer, reward_scale: float = 1.0, grad
             ln.optimizer.step()
             if ln.updater is not None:
                 ln.updater.step()
-        logs[g] = {k: v.item() for k, v in out.items()}
+            logs[g] = {k: v.item() for k, v in out.items()}
     return logs
 
 
