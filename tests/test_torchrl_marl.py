@@ -233,15 +233,15 @@ def test_mappo_beats_the_uniform_policy_on_a_tiny_world(tmp_path):
 
 
 def test_iql_with_relu_trains_exactly_as_dqn(tmp_path):
-    """algo=iql is TorchRL's DQNLoss on a Tanh MultiAgentMLP; with algo.activation=relu its network, targets and
-    schedule are algo=dqn's (the paper's loss on a ReLU MultiAgentMLP), so the same seed gives the same losses."""
+    """algo=iql is the DQN loss of algo=dqn on a Tanh MultiAgentMLP; with algo.activation=relu its network, targets
+    and schedule are algo=dqn's (the paper's loss on a ReLU MultiAgentMLP), so the same seed gives the same losses."""
     common = TINY + ENVS["uav_recon"] + ["training.seed=3"]
     losses = {}
     for algo in (["algo=iql", "algo.activation=relu"], ["algo=dqn"], ["algo=iql"]):
         cfg = parse_overrides(common + algo + [f"training.out_dir={tmp_path / '_'.join(algo)}"])
         rows = [json.loads(line) for line in open(train(cfg)["history"])]
         losses[" ".join(algo)] = [r["train/uav_loss_qvalue"] for r in rows]
-    assert losses["algo=iql algo.activation=relu"] == pytest.approx(losses["algo=dqn"], rel=1e-5)
+    assert losses["algo=iql algo.activation=relu"] == losses["algo=dqn"]
     assert losses["algo=iql"] != pytest.approx(losses["algo=dqn"], rel=1e-3)
 
 

@@ -1,26 +1,27 @@
 """IQL: independent Q-learning with a parameter-shared ``MultiAgentMLP`` Q-network per agent group on the flat
-observation (:func:`~torchrl_hgat.algorithms._marl.flat_obs`), TorchRL's ``DQNLoss`` on per-agent rewards and
-done flags (as TorchRL's sota ``multiagent/iql.py``), a hard target copy and the epsilon-greedy protocol of
-HGAT-VB and DQN."""
+observation (:func:`~torchrl_hgat.algorithms._marl.flat_obs`), the package's one DQN loss
+(:class:`~torchrl_hgat.objectives.RecurrentDQNLoss`: TD(0) on per-agent rewards, an agent's return ending where
+it dies, as TorchRL's ``DQNLoss`` computes it in the sota ``multiagent/iql.py``), a hard target copy and the
+epsilon-greedy protocol of HGAT-VB and DQN."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from tensordict import TensorDict
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.modules import QValueModule
-from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
+from torchrl.objectives import HardUpdate
 
 from ..config import option
 from ..modules import egreedy_policy
-from ._marl import agent_done, agent_mlp, flat_obs, flat_obs_transforms, group_sizes
+from ..objectives import RecurrentDQNLoss
+from ._marl import agent_mlp, flat_obs, flat_obs_transforms, group_sizes
 from .base import Algorithm
 from .registry import register
 
 
 @dataclass
 class IQLConfig:
-    """IQL: shared MLP Q-network on each agent's own observation, TorchRL's DQNLoss, epsilon-greedy.
+    """IQL: shared MLP Q-network on each agent's own observation, TD(0) DQN loss, epsilon-greedy.
 
     TorchRL's sota multiagent iql recipe, with the target and epsilon protocol of HGAT-VB/DQN; the schedule
     (recipe: lr 5e-5, 45 epochs of 4,096-transition minibatches per 60,000 frames) comes from training.*."""
@@ -54,26 +55,17 @@ class FlatQNet(TensorDictModule):
 
 def greedy_q(qnet: FlatQNet) -> TensorDictSequential:
     """``qnet -> QValueModule``: also writes the greedy ``(a, "action")`` and ``(a, "chosen_action_value")``
-    ``[*, n_a, 1]`` (the value network TorchRL's Q losses evaluate on the next state)."""
+    ``[*, n_a, 1]`` (the value network TorchRL's Q losses evaluate on the next state; QMIX's mixer loss)."""
     a = qnet.group
     return TensorDictSequential(qnet, QValueModule(action_space="categorical", action_value_key=(a, "action_value"),
                                                    out_keys=[(a, "action"), (a, "action_value"),
                                                              (a, "chosen_action_value")]))
 
 
-class GroupDQNLoss(DQNLoss):
-    """TorchRL's ``DQNLoss`` with its ``loss`` output named ``loss_qvalue`` (the loop sums the ``loss_*``)."""
-
-    out_keys = ["loss_qvalue"]
-
-    def forward(self, tensordict):
-        return TensorDict(loss_qvalue=super().forward(tensordict)["loss"])
-
-
 @register
 class IQL(Algorithm):
-    """Per group: :class:`FlatQNet` -> ``QValueModule`` -> ``EGreedyModule``; :class:`GroupDQNLoss` (TD(0),
-    target network) on ``(a, "reward")`` and the per-agent done flags of :func:`agent_done`; ``HardUpdate``."""
+    """Per group: :class:`FlatQNet` -> ``QValueModule`` -> ``EGreedyModule``; :class:`RecurrentDQNLoss` (TD(0),
+    target network; the network has no memory, so nothing recurrent) on ``(a, "reward")``; ``HardUpdate``."""
 
     config_class = IQLConfig
     models = ("auto", "mlp")  # the same network
@@ -91,18 +83,7 @@ class IQL(Algorithm):
 
     def make_loss(self, group, net):
         a = self.config
-        loss = GroupDQNLoss(greedy_q(net), action_space="categorical", delay_value=True, double_dqn=a.double_dqn,
-                            loss_function=a.loss_function)
-        loss.set_keys(action_value=(group, "action_value"), action=(group, "action"),
-                      value=(group, "chosen_action_value"), reward=(group, "reward"), done=(group, "done"),
-                      terminated=(group, "terminated"), priority=(group, "td_error"))
-        loss.make_value_estimator(ValueEstimators.TD0, gamma=a.gamma)
-        loss.loss_mask_key = (group, "alive")  # dead prey take no part in the loss; no mask where absent
-        return loss
+        return RecurrentDQNLoss(net, group, gamma=a.gamma, double_dqn=a.double_dqn, loss_function=a.loss_function)
 
     def make_target_updater(self, loss):
         return HardUpdate(loss, value_network_update_interval=self.config.target_update_interval)
-
-    def process_batch(self, batch, groups):
-        """Per-agent done flags (:func:`agent_done`)."""
-        return agent_done(batch, groups)
