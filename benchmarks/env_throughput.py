@@ -12,8 +12,9 @@ Measured in one run, at num_envs ∈ {1, 64, 1024, 4096}:
 Each figure is the best of ``--reps`` timed runs (per wall second, or with ``--clock cpu`` per
 CPU second of this process) of at least ``--min-time`` seconds; the entries
 of one num_envs are timed in turn in every round, so that they meet the same machine load (the
-machine may be shared; the load average is recorded). Writes ``results/env_throughput.json`` and
-``results/env_throughput.png`` (``--name`` changes the stem). Run: ``python benchmarks/env_throughput.py``.
+machine may be shared; the load average is recorded). Writes ``results/env_throughput/env_throughput.json``
+and ``results/env_throughput/env_throughput.png`` (``--name`` changes the stem, ``--out`` the folder).
+Run: ``python benchmarks/env_throughput.py``.
 """
 from __future__ import annotations
 
@@ -240,7 +241,7 @@ def main() -> None:
     parser.add_argument("--clock", choices=("wall", "cpu"), default="wall",
                         help="rates per wall second, or per CPU second of this process: with --threads 1 "
                              "the latter is what one free core gives, unaffected by other processes")
-    parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument("--out", type=Path, default=RESULTS / "env_throughput")
     parser.add_argument("--name", default="env_throughput", help="stem of the .json/.png written")
     args = parser.parse_args()
     if args.threads is not None:

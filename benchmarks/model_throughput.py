@@ -13,7 +13,8 @@ weights):
 
 Timings are the median over repeated calls. The machine may be shared: each run records the load
 average, and ``--threads 1`` gives figures that stay stable while another process holds a core.
-``python benchmarks/model_throughput.py [--quick] [--threads 1 2] [--out benchmarks/results/model_throughput.json]``
+``python benchmarks/model_throughput.py [--quick] [--threads 1 2]
+[--out benchmarks/results/model_throughput/model_throughput.json]``
 """
 from __future__ import annotations
 
@@ -231,7 +232,8 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="fewer and shorter repetitions")
     parser.add_argument("--threads", type=int, nargs="+", default=[torch.get_num_threads()],
                         help="torch intra-op thread counts to measure (default: torch's)")
-    parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "model_throughput.json"))
+    parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "model_throughput"
+                                             / "model_throughput.json"))
     args = parser.parse_args()
     args.calls, args.seconds = (3, 0.5) if args.quick else (7, 2.0)
     other_load = os.getloadavg()[0]

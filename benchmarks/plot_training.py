@@ -1,6 +1,6 @@
 """Training curves of one or more runs: episode return, coverage, fairness, energy vs frames and wall-clock.
 
-    python benchmarks/plot_training.py --runs fp32=runs/a bf16=runs/b --out benchmarks/results/curves
+    python benchmarks/plot_training.py --runs fp32=runs/a bf16=runs/b --out benchmarks/results/BENCHMARK/curves
 
 Reads each run's ``history.jsonl`` (written by ``torchrl-hgat train``) and writes ``OUT_frames.png``,
 ``OUT_seconds.png`` and ``OUT.json`` (per run: last frames, wall-clock, frames/s and the mean of each episode

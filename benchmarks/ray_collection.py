@@ -7,7 +7,8 @@ worker before each batch, as in training; no gradient updates run (the networks 
 so the figures are what collection alone costs. The first ``--warmup`` batches are not timed; Ray's start-up
 (``ray.init`` and the workers' construction) is reported apart. Settings: ``local`` (one ``Collector`` in this
 process, ``--threads`` torch threads) and ``ray`` with each of ``--workers`` local workers (``--threads``
-threads each). Writes ``results/ray_collection.json`` (``--out``) with the command, the machine and versions.
+threads each). Writes ``results/ray_collection/ray_collection.json`` (``--out``) with the command, the machine
+and versions.
 
 Run: ``python benchmarks/ray_collection.py`` (needs ``pip install -e ".[ray]"``).
 """
@@ -59,7 +60,7 @@ def main(argv=None) -> None:
     p.add_argument("--warmup", type=int, default=1, help="untimed batches first")
     p.add_argument("--workers", type=int, nargs="+", default=[1, 2], help="Ray worker counts to measure")
     p.add_argument("--threads", type=int, default=1, help="torch threads of the local collector and of each worker")
-    p.add_argument("--out", type=Path, default=RESULTS / "ray_collection.json")
+    p.add_argument("--out", type=Path, default=RESULTS / "ray_collection" / "ray_collection.json")
     p.add_argument("overrides", nargs="*", help="config overrides, e.g. env.n_uavs=10 model.hidden=64")
     args = p.parse_args(argv)
 

@@ -1,6 +1,6 @@
 """Replay memory per transition: entity states once + boolean masks (this project) vs padded observations.
 
-    python benchmarks/replay_memory.py [--sizes 10 20 40 100 200] [--out benchmarks/results/replay_memory]
+    python benchmarks/replay_memory.py [--sizes 10 20 40 100 200] [--out benchmarks/results/replay_memory/replay_memory]
 
 For UAV recon with n = 120 PoIs and N UAVs, measures the bytes of one stored world transition as the
 trainer stores it (``TensorDictReplayBuffer`` + ``LazyTensorStorage``, read off the storage), split into
@@ -55,7 +55,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sizes", type=int, nargs="+", default=[10, 20, 40, 100, 200])
     parser.add_argument("--hidden", type=int, default=128)
-    parser.add_argument("--out", default="benchmarks/results/replay_memory")
+    parser.add_argument("--out", default="benchmarks/results/replay_memory/replay_memory")
     args = parser.parse_args()
     rows = [stored_bytes(n, args.hidden) for n in args.sizes]
     for r in rows:

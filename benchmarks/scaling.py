@@ -18,7 +18,7 @@ next to random and the greedy heuristic (greedy needs O(N²·n) memory: skipped 
 larger N (64 at N = 20, one at N = 10,000, where an episode is a million agent-decisions).
 
 ``python benchmarks/scaling.py [--sizes 20 100 300 1000 3000 10000] [--threads 1] [--checkpoint PT]
-[--out benchmarks/results/scaling]`` writes OUT.json and OUT.png.
+[--out benchmarks/results/scaling/scaling]`` writes OUT.json and OUT.png.
 """
 from __future__ import annotations
 
@@ -185,10 +185,10 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--steps", type=int, default=10, help="timed acting steps per cell")
     p.add_argument("--dense-max-gb", type=float, default=1.0)
-    p.add_argument("--checkpoint", default="benchmarks/results/checkpoints/hgat_vb_uav_n20.pt")
+    p.add_argument("--checkpoint", default="benchmarks/results/headline/hgat_vb_uav_n20.pt")
     p.add_argument("--quality-sizes", type=int, nargs="*", default=[20, 100, 300, 1000, 10000])
     p.add_argument("--quality-episodes", type=int, default=64, help="episodes at N = 20 (fewer at larger N)")
-    p.add_argument("--out", default="benchmarks/results/scaling")
+    p.add_argument("--out", default="benchmarks/results/scaling/scaling")
     p.add_argument("--cell", nargs=2, metavar=("N", "PATH"), help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.cell:

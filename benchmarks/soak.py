@@ -26,7 +26,7 @@ must be 0:
   newly dead with none) and ``terminated_mismatch`` (``terminated`` differs from "no prey alive");
   ``(info) prey_eliminated`` counts the eliminations.
 
-Vectorised over worlds and agents (a Python loop over steps only). Writes ``--out`` (``results/soak.json``) with
+Vectorised over worlds and agents (a Python loop over steps only). Writes ``--out`` (``results/soak/soak.json``) with
 the command, versions, cores, wall-clock and the counts, and prints a table.
 """
 from __future__ import annotations
@@ -233,7 +233,7 @@ def main() -> None:
     parser.add_argument("--world-steps", type=int, default=10 ** 6, help="world-steps per environment")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
-    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "soak.json")
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "soak" / "soak.json")
     args = parser.parse_args()
     if args.threads is not None:
         torch.set_num_threads(args.threads)

@@ -1,6 +1,7 @@
 """Training frames/s on an idle machine and beside busy processes, per torch thread setting (issue 23).
 
-    python benchmarks/thread_contention.py [--frames 9600] [--busy 2] [--out benchmarks/results/thread_contention.json]
+    python benchmarks/thread_contention.py [--frames 9600] [--busy 2] \
+        [--out benchmarks/results/thread_contention/thread_contention.json]
 
 Each case trains the quickstart's recipe (HGAT-VB, UAV recon N = 20, hidden 64, fp32) for ``--frames`` frames in
 a fresh process and reads frames/s from its ``summary.json``:
@@ -61,7 +62,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=9600, help="training frames per case (multiple of 3200)")
     parser.add_argument("--busy", type=int, default=2, help="spinning processes of the loaded condition")
     parser.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES), help="cases to run")
-    parser.add_argument("--out", default="benchmarks/results/thread_contention.json")
+    parser.add_argument("--out", default="benchmarks/results/thread_contention/thread_contention.json")
     args = parser.parse_args()
     results = {}
     for name in args.cases:

@@ -6,7 +6,7 @@ N = 20 checkpoint at ``--n-uavs`` UAVs (area 200·sqrt(N/20), 6N PoIs, ε = 0.3,
 normalisation (what ``evaluate`` does) and with the N = 20 world's (centre 100, half side 100).
 
 ``python benchmarks/transfer_position_scale.py [--n-uavs 100] [--episodes 10]
-[--out benchmarks/results/transfer_position_scale.json]``
+[--out benchmarks/results/transfer_position_scale/transfer_position_scale.json]``
 """
 from __future__ import annotations
 
@@ -27,10 +27,10 @@ from torchrl_hgat.evaluation import evaluate
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--checkpoint", default="benchmarks/results/checkpoints/hgat_vb_uav_n20.pt")
+    p.add_argument("--checkpoint", default="benchmarks/results/headline/hgat_vb_uav_n20.pt")
     p.add_argument("--n-uavs", type=int, default=100)
     p.add_argument("--episodes", type=int, default=10)
-    p.add_argument("--out", default="benchmarks/results/transfer_position_scale.json")
+    p.add_argument("--out", default="benchmarks/results/transfer_position_scale/transfer_position_scale.json")
     args = p.parse_args()
     torch.set_num_threads(1)
     state = load_checkpoint(args.checkpoint)
@@ -53,6 +53,7 @@ def main() -> None:
         print(f"N={n} positions normalised by {scale} area: coverage {result['coverage']['mean']:.3f} "
               f"± {result['coverage']['std']:.3f}")
     out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"command": "python " + " ".join(sys.argv), "versions": versions(), "n_uavs": n,
                                "epsilon": 0.3, "checkpoint": args.checkpoint, "results": rows}, indent=2))
     print(f"wrote {out}")

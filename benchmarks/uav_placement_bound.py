@@ -1,8 +1,10 @@
 """An omniscient reference for UAV recon: fly to a greedy static placement and hold it, at epsilon 0 and 0.3.
 
-    python benchmarks/uav_placement_bound.py --episodes 200 --out benchmarks/results/uav_placement_bound
+    python benchmarks/uav_placement_bound.py --episodes 200 \
+        --out benchmarks/results/uav_placement_bound/uav_placement_bound
     python benchmarks/uav_placement_bound.py env.poi_distribution=clustered env.max_speed=4 env.acc=2   # any env.*
-    python benchmarks/uav_placement_bound.py --grid --episodes 64 --out benchmarks/results/uav_placement_bound_grid
+    python benchmarks/uav_placement_bound.py --grid --episodes 64 \
+        --out benchmarks/results/uav_placement_bound/uav_placement_bound_grid
 
 Per world, at the first step of the episode, the controller reads every PoI (not only the observed ones),
 places N discs of the recon range greedily on PoI positions and a 2.5-unit grid (each disc where it covers
@@ -118,7 +120,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1000)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--grid", action="store_true", help="the table over layout x (max speed, acc) x epsilon")
-    parser.add_argument("--out", default="benchmarks/results/uav_placement_bound")
+    parser.add_argument("--out", default="benchmarks/results/uav_placement_bound/uav_placement_bound")
     parser.add_argument("overrides", nargs="*", help="env.* overrides, e.g. env.poi_distribution=clustered")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)

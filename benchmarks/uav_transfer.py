@@ -1,7 +1,7 @@
 """Transfer of learned policies across team sizes on UAV recon (paper Figure 6), next to random and greedy.
 
-    python benchmarks/uav_transfer.py --checkpoint benchmarks/results/checkpoints/hgat_vb_uav_n20.pt \
-        --sizes 10 20 30 40 --episodes 200 --out benchmarks/results/uav_transfer
+    python benchmarks/uav_transfer.py --checkpoint benchmarks/results/headline/hgat_vb_uav_n20.pt \
+        --sizes 10 20 30 40 --episodes 200 --out benchmarks/results/headline/uav_transfer_headline
     # several policies side by side ([LABEL=]PATH; the label defaults to the algorithm's name):
         --checkpoint HGAT-VB=vb.pt HGAT-AC=ac.pt
     # optionally, policies trained at other sizes to compare with the (first) transferred one:
@@ -76,7 +76,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--seed", type=int, default=1000)
     parser.add_argument("--trained-at", nargs="*", default=[], help="N=PATH of policies trained at N")
-    parser.add_argument("--out", default="benchmarks/results/uav_transfer")
+    parser.add_argument("--out", default="outputs/uav_transfer")
     args = parser.parse_args()
     checkpoints = {}
     for item in args.checkpoint:

@@ -11,7 +11,7 @@ varies. Ctrl-C stops it with what it has (``training.png``, the checkpoint) and 
 and greedily (epsilon = 0), next to the random policy and the greedy coverage heuristic, and writes to
 ``--out``: ``results.json``, ``training.png``, ``evaluation.png`` and ``episode.gif`` (one greedy episode).
 A few minutes of CPU training beat the random policy's coverage; the paper's figures need far longer runs
-(see benchmarks/README.md). The expected result is committed in ``benchmarks/results/quickstart.json``.
+(see benchmarks/README.md). The expected result is committed in ``benchmarks/results/quickstart/quickstart.json``.
 """
 from __future__ import annotations
 
@@ -34,7 +34,8 @@ from torchrl_hgat.plots import plot_metric_bars, plot_training, read_history, ro
 from torchrl_hgat.train import resume_config, train
 
 # One torch thread on an idle 2-core Intel Xeon @ 2.00GHz (Skylake, AVX512, no AMX): training frames per second
-# (benchmarks/results/thread_contention.json), and seconds for the start, the evaluation and the GIF.
+# (benchmarks/results/thread_contention/thread_contention.json), and seconds for the start, the evaluation and the
+# GIF.
 REFERENCE_FRAMES_PER_SECOND = 500
 REFERENCE_EVAL_SECONDS = 40
 

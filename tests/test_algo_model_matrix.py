@@ -104,7 +104,7 @@ def test_model_auto_is_the_algorithm_own_network(name, same):
 
 
 def test_a_committed_checkpoint_without_model_name_loads_as_auto():
-    state = load_checkpoint(RESULTS / "checkpoints" / "drgn_vb_uav_n20_s0.pt")
+    state = load_checkpoint(RESULTS / "drgn" / "drgn_vb_uav_n20_s0.pt")
     assert "name" not in state["config"]["model"]
     cfg = checkpoint_config(state)
     assert cfg.model.name == "auto"

@@ -103,7 +103,8 @@ def test_on_policy_buffer_holds_only_the_last_batch(on_policy_algorithm, tmp_pat
 
 
 def _greedy_figures(name: str, num_envs: int = 8, seed: int = 123) -> dict:
-    state = load_checkpoint(RESULTS / "checkpoints" / name)
+    """Greedy figures of the committed policy ``name`` (a path under benchmarks/results)."""
+    state = load_checkpoint(RESULTS / name)
     cfg = checkpoint_config(state)
     algo = get_algorithm(cfg)
     nets = load_networks(state, cfg.env.make(num_envs=1))
@@ -114,7 +115,7 @@ def _greedy_figures(name: str, num_envs: int = 8, seed: int = 123) -> dict:
 @pytest.mark.slow
 def test_committed_checkpoints_evaluate_to_the_same_figures_twice_in_one_process():
     """Exact on every machine: the same seed gives the same figures within a process."""
-    assert _greedy_figures("hgat_vb_uav_n20.pt") == _greedy_figures("hgat_vb_uav_n20.pt")
+    assert _greedy_figures("headline/hgat_vb_uav_n20.pt") == _greedy_figures("headline/hgat_vb_uav_n20.pt")
 
 
 # The committed checkpoints' figures (8 seeded worlds, epsilon = 0), computed with the code before the algorithm
@@ -122,8 +123,8 @@ def test_committed_checkpoints_evaluate_to_the_same_figures_twice_in_one_process
 # a greedy argmax at a near-tie flips, and the trajectory after it differs: on an AMD EPYC (AVX2) hgat_vb_uav_n20
 # covered 0.37089 against 0.36992. The tolerance, 0.01, is ten times that observed spread and a fifth of the
 # smallest gap between two methods that the reports rank (0.05), so a changed network, env or loader still fails.
-COMMITTED_FIGURES = {"hgat_vb_uav_n20.pt": {"coverage": 0.3699166774749756, "fairness": 0.39373284578323364,
-                                            "energy": 0.5361461043357849}}
+COMMITTED_FIGURES = {"headline/hgat_vb_uav_n20.pt": {"coverage": 0.3699166774749756,
+                                                     "fairness": 0.39373284578323364, "energy": 0.5361461043357849}}
 ACROSS_CPU_KINDS = 0.01
 
 
@@ -138,7 +139,7 @@ def test_committed_actor_critic_outputs_on_a_fixed_state():
     """Network outputs, no trajectory: they differ across CPU kinds only by the order of fp32 sums. A sum of
     K = 256 terms in another order moves by up to about K * 2**-24 of its terms' magnitude (1.5e-5); through a
     few layers, rtol 1e-4 with atol 1e-3 (the logits are ~100) covers it."""
-    state = load_checkpoint(RESULTS / "checkpoints" / "budget10_ac_uav_n20.pt")
+    state = load_checkpoint(RESULTS / "budget10" / "budget10_ac_uav_n20.pt")
     cfg = checkpoint_config(state)
     nets = load_networks(state, cfg.env.make(num_envs=1))
     td = cfg.env.make(num_envs=2, seed=5).reset()

@@ -20,7 +20,9 @@ from torchrl_hgat.modules.networks import _HGATModule
 from torchrl_hgat.train import train
 
 H = 16
-CHECKPOINTS = sorted((Path(__file__).parents[1] / "benchmarks" / "results" / "checkpoints").glob("*.pt"))
+# the exported policies of the committed results (benchmarks/results/<benchmark>/*.pt), all from before model.frame
+CHECKPOINTS = sorted(p for p in (Path(__file__).parents[1] / "benchmarks" / "results").glob("*/*.pt")
+                     if p.parent.name != "egocentric")
 OUT_KEY = {HGATQNet: "action_value", HGATCritic: "action_value", HGATActor: "logits"}
 
 
