@@ -1,6 +1,8 @@
-"""The tracked tree (issue 19): no absolute path of the machine it was made on, in any text file; the import
+"""The tracked tree (issue 19): no absolute path of the machine it was made on, in any text file; every committed
+result a committed file names is in the tree; the import
 structure (the CLI is a leaf, config and modules import no algorithm or env, benchmarks use public names)."""
 import ast
+import fnmatch
 import re
 import shutil
 import subprocess
@@ -129,3 +131,86 @@ def test_benchmarks_import_no_private_name_of_the_package():
             if private:
                 found.append(f"{path}:{line}: from {module} import {', '.join(names)} ({', '.join(private)} is private)")
     assert not found, "benchmarks importing private names (make them public, with a docstring):\n" + "\n".join(found)
+
+
+# --- every committed result a committed file names is in the tree ---------------------------------------------------
+
+RESULT_PATH = re.compile(r"benchmarks/results/[\w.{},*?/+=-]*")
+IN_BENCHMARKS_README = re.compile(r"(?<![\w./-])results/[\w.{},*?/+=-]*")  # benchmarks/README.md: relative to benchmarks/
+IN_A_COMMIT = re.compile(r"\b[0-9a-f]{7,40}:$")  # `git show REV:path` names a file of a past commit, not of the tree
+RUN_TIME_OUTPUTS = re.compile(r"(checkpoint[\w.-]*\.pt|history\.jsonl|train\.log)")  # a run writes them; see below
+# Old paths (before the results were regrouped per benchmark in session 9) still named by files in folders whose
+# owners were writing them then; they rewrite them (`uav_placement_bound/uav_placement_bound_grid.md`, the policies
+# in `<benchmark>/*.pt`) and drop the entries here.
+NOT_YET_REWRITTEN = {
+    ("benchmarks/results/reproduce_320k/", "benchmarks/results/uav_placement_bound_grid.md"),
+    ("benchmarks/results/reproduce_320k/", "benchmarks/results/checkpoints/"),
+    ("benchmarks/results/reproduce_32k/", "benchmarks/results/uav_placement_bound_grid.md"),
+    ("docs/experiments.md", "benchmarks/results/checkpoints/"),
+}
+
+
+def expand_braces(pattern: str) -> list[str]:
+    """``a_s{0,1}.{json,png}`` -> the four names, innermost-first, as the shell does (no nesting needed here)."""
+    m = re.search(r"\{([^{}]*)\}", pattern)
+    if not m:
+        return [pattern]
+    return [x for part in m.group(1).split(",") for x in expand_braces(pattern[:m.start()] + part + pattern[m.end():])]
+
+
+def result_references():
+    """``(file, path)`` of every repo-relative path under benchmarks/results/ that a tracked markdown file, or a
+    tracked JSON file under benchmarks/results, names (in benchmarks/README.md also as ``results/...``)."""
+    for name, text in tracked_text_files():
+        if not (name.endswith(".md") or (name.startswith("benchmarks/results/") and name.endswith(".json"))):
+            continue
+        found = [(m.start(), m.group(0)) for m in RESULT_PATH.finditer(text)]
+        if name == "benchmarks/README.md":
+            found += [(m.start(), "benchmarks/" + m.group(0)) for m in IN_BENCHMARKS_README.finditer(text)]
+        for start, path in found:
+            if not IN_A_COMMIT.search(text[max(0, start - 41):start]):
+                yield name, path.rstrip(".,")
+
+
+def in_the_tree(path: str, files: list[str]) -> bool:
+    """A tracked file or folder; with ``*``/``?``, at least one tracked match; else an output stem (a script's
+    ``--out STEM`` writes ``STEM.json``, ``STEM_frames.png``, ...), or what a committed run wrote at run time
+    (``<benchmark>/runs/<run>/checkpoint.pt``, ``history.jsonl``: the tree keeps the run's ``summary.json``)."""
+    path = path.rstrip("/")
+    if any(c in path for c in "*?"):
+        return any(fnmatch.fnmatchcase(f, path) or fnmatch.fnmatchcase(f, path + "/*") for f in files)
+    if path in files or any(f.startswith(path + "/") for f in files):
+        return True
+    if any(f.startswith(path + ".") or f.startswith(path + "_") for f in files if "/" not in f[len(path):]):
+        return True
+    folder, _, name = path.rpartition("/")
+    return bool(RUN_TIME_OUTPUTS.fullmatch(name)) and "/runs/" in path and folder + "/summary.json" in files
+
+
+def tracked_files() -> list[str]:
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout")
+    names = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    return [n for n in names.split("\0") if n and (ROOT / n).exists()]
+
+
+def test_every_result_a_committed_file_names_is_in_the_tree():
+    files = tracked_files()
+    missing = sorted({f"{name}: {path}" for name, path in result_references()
+                      if not any(name.startswith(owner) and path == old for owner, old in NOT_YET_REWRITTEN)
+                      and not all(in_the_tree(p, files) for p in expand_braces(path))})
+    assert not missing, "named but not in the tree (git mv it there, or fix the path):\n" + "\n".join(missing)
+
+
+def test_the_reference_check_expands_braces_and_globs_and_knows_run_outputs():
+    files = ["benchmarks/results/a/x_s0.json", "benchmarks/results/a/x_s1.json", "benchmarks/results/a/curves_frames.png",
+             "benchmarks/results/a/runs/r/summary.json"]
+    assert expand_braces("x_s{0,1}.{json,png}") == ["x_s0.json", "x_s0.png", "x_s1.json", "x_s1.png"]
+    assert all(in_the_tree(p, files) for p in expand_braces("benchmarks/results/a/x_s{0,1}.json"))
+    assert in_the_tree("benchmarks/results/a/x_s*.json", files) and in_the_tree("benchmarks/results/a/", files)
+    assert in_the_tree("benchmarks/results/a/curves", files)  # an --out stem
+    assert in_the_tree("benchmarks/results/a/runs/r/checkpoint.pt", files)  # written by a committed run
+    assert not in_the_tree("benchmarks/results/a/runs/q/checkpoint.pt", files)
+    assert not in_the_tree("benchmarks/results/x_s0.json", files) and not in_the_tree("benchmarks/results/b/*", files)
+    text = "`git show 9637a88:benchmarks/results/runs/a/history.jsonl`"
+    assert IN_A_COMMIT.search(text[:RESULT_PATH.search(text).start()])
