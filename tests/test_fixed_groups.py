@@ -11,7 +11,7 @@ from torchrl_hgat.checkpoint import checkpoint_config, load_checkpoint, load_net
 from torchrl_hgat.cli import main as cli_main
 from torchrl_hgat.config import ConfigError, parse_overrides, to_dict
 from torchrl_hgat.evaluation import evaluate, evaluate_checkpoint
-from torchrl_hgat.heuristics import FleeNearestAdversary, FleeNearestPrey
+from torchrl_hgat.heuristics import FIXED_POLICIES, FixedPolicy, FleeNearestAdversary, FleeNearestPrey
 from torchrl_hgat.train import check_config
 
 TINY = ["env.num_envs=4", "model.hidden=16", "model.dtype=fp32", "training.frames_per_batch=40",
@@ -79,11 +79,20 @@ def test_bad_values_are_refused_in_one_line(value, words):
     assert "\n" not in message and message.startswith("training.fixed_groups") and all(w in message for w in words)
 
 
-def test_a_policy_whose_inputs_the_env_lacks_is_refused(capsys):
-    args = [*PP, "env.masks=none", "training.fixed_groups=prey=flee_nearest_predator"]
+def test_a_policy_whose_inputs_the_env_lacks_is_refused(capsys, monkeypatch):
+    radar = FleeNearestPrey()
+    radar.in_keys = [("prey", "state"), ("prey", "radar")]
+    monkeypatch.setitem(FIXED_POLICIES, "flee_nearest_predator", FixedPolicy("predator_prey", "prey", lambda c: radar))
+    args = [*PP, "training.fixed_groups=prey=flee_nearest_predator"]
     assert cli_main(["train", *args, *TINY, "training.out_dir=unused"]) == 2
     err = capsys.readouterr().err.strip()
-    assert "\n" not in err and "flee_nearest_predator reads" in err and "obs_mask" in err
+    assert "\n" not in err and "flee_nearest_predator reads" in err and "radar" in err
+
+
+def test_the_chase_and_flee_policies_run_without_masks():
+    """They apply the env's mask rule themselves where the env emits no masks (env.masks=none)."""
+    for fixed in ("prey=flee_nearest_predator", "predator=chase_nearest_prey"):
+        check_config(parse_overrides([*PP, "env.masks=none", f"training.fixed_groups={fixed}"]))
 
 
 def test_an_empty_value_is_every_group_learning():

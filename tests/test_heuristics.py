@@ -264,3 +264,19 @@ def test_chasing_predators_beat_random_ones_and_fleeing_prey_outlast_random_ones
     assert chase_rand[0].mean() > rand_rand[0].mean() + 0.1      # predators finish the prey sooner
     assert rand_flee[1].mean() > rand_rand[1].mean() + 0.5       # more prey survive random predators
     assert chase_flee[0].mean() < chase_rand[0].mean() - 0.05    # and chasers take longer
+
+
+def test_predator_prey_heuristics_act_the_same_without_masks():
+    """env.masks=none: the chase and flee policies apply the env's mask rule (range, live prey) to the states
+    themselves, so an episode with prey dying on the way takes the same actions and rewards as with dense masks."""
+    kwargs = dict(num_envs=4, n_predators=6, n_prey=6, area_size=60.0, episode_length=30, seed=3)
+    rollouts = {}
+    for masks in ("dense", "none"):
+        env = PredatorPreyEnv(masks=masks, **kwargs)
+        policy = TensorDictSequential(ChaseNearestPredator(area_size=60.0), FleeNearestPrey(area_size=60.0))
+        rollouts[masks] = env.rollout(30, policy, break_when_any_done=False)
+    dense, none = rollouts["dense"], rollouts["none"]
+    assert ("predator", "obs_mask", "prey") not in none.keys(True)
+    assert not dense["next", "prey", "alive"][:, -1].all()  # some prey were caught, so the alive rule is exercised
+    for key in (("predator", "action"), ("prey", "action"), ("next", "predator", "reward"), ("next", "prey", "reward")):
+        assert torch.equal(dense[key], none[key]), key

@@ -223,18 +223,20 @@ class ChaseNearestPredator(TensorDictModuleBase):
     """Predators accelerate toward the nearest observed live prey.
 
     Reads ``(predator, "state")`` ``[B, Np, 4]``, ``(prey, "state")`` ``[B, Nq, 4]`` and
-    ``(predator, "obs_mask", prey)`` ``[B, Np, Nq]`` (which already excludes dead prey); writes
-    ``(predator, "action")`` ``[B, Np]``. The aim leads the prey by ``lead`` timeslots of its
+    ``(predator, "obs_mask", prey)`` ``[B, Np, Nq]`` (which already excludes dead prey), or, where the env emits
+    no masks (``env.masks=none``), the same rule from the states: live prey (``(prey, "alive")`` ``[B, Nq]``)
+    closer than ``obs_range``; writes ``(predator, "action")`` ``[B, Np]``. The aim leads the prey by ``lead`` timeslots of its
     velocity. A predator that sees no prey wanders: it keeps its heading at full speed (toward
     the area centre when still) and turns back at the walls.
     """
 
     def __init__(self, max_speed: float = 10.0, acc: float = 5.0, area_size: float = 100.0,
-                 lead: float = 1.0, dt: float = 1.0, group: str = "predator", target_group: str = "prey"):
+                 lead: float = 1.0, dt: float = 1.0, group: str = "predator", target_group: str = "prey",
+                 obs_range: float = 30.0):
         super().__init__()
         self.max_speed, self.acc, self.area_size, self.lead, self.dt = max_speed, acc, area_size, lead, dt
-        self.group, self.target_group = group, target_group
-        self.in_keys = [(group, "state"), (target_group, "state"), (group, "obs_mask", target_group)]
+        self.group, self.target_group, self.obs_range = group, target_group, obs_range
+        self.in_keys = [(group, "state"), (target_group, "state"), (target_group, "alive")]  # and the mask if any
         self.out_keys = [(group, "action")]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -243,8 +245,11 @@ class ChaseNearestPredator(TensorDictModuleBase):
         pos, vel = state[..., :2], state[..., 2:4]                          # [B, Np, 2]
         prey = tensordict.get((t, "state"))
         aim = prey[..., :2] + self.lead * self.dt * prey[..., 2:4]          # [B, Nq, 2]
-        sees = tensordict.get((g, "obs_mask", t))                           # [B, Np, Nq]
-        d = squared_distance(pos, prey[..., :2]).masked_fill(~sees, float("inf"))
+        d = squared_distance(pos, prey[..., :2])                            # [B, Np, Nq]
+        sees = tensordict.get((g, "obs_mask", t), None)
+        if sees is None:  # the env's rule (masks="none")
+            sees = (d < self.obs_range ** 2) & tensordict.get((t, "alive")).unsqueeze(-2)
+        d = d.masked_fill(~sees, float("inf"))
         nearest = d.argmin(-1)                                              # [B, Np]
         target = torch.gather(aim, -2, nearest.unsqueeze(-1).expand(*nearest.shape, 2))
         chase = self.max_speed * _unit(target - pos)
@@ -266,7 +271,8 @@ class FleeNearestPrey(TensorDictModuleBase):
     """Prey accelerate away from the nearest observed predator, staying off the walls.
 
     Reads ``(prey, "state")`` ``[B, Nq, 4]``, ``(predator, "state")`` ``[B, Np, 4]`` and
-    ``(prey, "obs_mask", predator)`` ``[B, Nq, Np]``; writes ``(prey, "action")`` ``[B, Nq]``.
+    ``(prey, "obs_mask", predator)`` ``[B, Nq, Np]`` (or, without masks, predators closer than ``obs_range`` for
+    a live prey, ``(prey, "alive")`` ``[B, Nq]``); writes ``(prey, "action")`` ``[B, Nq]``.
     Desired velocity: full speed away from the nearest seen predator (within
     ``wall_margin·area_size`` of a wall, the part into the wall is dropped so it slides along;
     fleeing straight into a wall it turns 90° toward the centre) plus a wall push that grows
@@ -276,12 +282,13 @@ class FleeNearestPrey(TensorDictModuleBase):
     """
 
     def __init__(self, max_speed: float = 12.0, acc: float = 6.0, area_size: float = 100.0,
-                 wall_margin: float = 0.15, dt: float = 1.0, group: str = "prey", threat_group: str = "predator"):
+                 wall_margin: float = 0.15, dt: float = 1.0, group: str = "prey", threat_group: str = "predator",
+                 obs_range: float = 30.0):
         super().__init__()
         self.max_speed, self.acc, self.area_size, self.dt = max_speed, acc, area_size, dt
-        self.wall_margin = wall_margin
+        self.wall_margin, self.obs_range = wall_margin, obs_range
         self.group, self.threat_group = group, threat_group
-        self.in_keys = [(group, "state"), (threat_group, "state"), (group, "obs_mask", threat_group)]
+        self.in_keys = [(group, "state"), (threat_group, "state"), (group, "alive")]  # and the mask if any
         self.out_keys = [(group, "action")]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -289,8 +296,11 @@ class FleeNearestPrey(TensorDictModuleBase):
         state = tensordict.get((g, "state"))
         pos, vel = state[..., :2], state[..., 2:4]                          # [B, Nq, 2]
         threat = tensordict.get((t, "state"))[..., :2]                      # [B, Np, 2]
-        sees = tensordict.get((g, "obs_mask", t))                           # [B, Nq, Np]
-        d = squared_distance(pos, threat).masked_fill(~sees, float("inf"))
+        d = squared_distance(pos, threat)                                   # [B, Nq, Np]
+        sees = tensordict.get((g, "obs_mask", t), None)
+        if sees is None:  # the env's rule (masks="none")
+            sees = (d < self.obs_range ** 2) & tensordict.get((g, "alive")).unsqueeze(-1)
+        d = d.masked_fill(~sees, float("inf"))
         nearest = d.argmin(-1)
         danger = torch.gather(threat, -2, nearest.unsqueeze(-1).expand(*nearest.shape, 2))
         away = _unit(pos - danger)
@@ -350,19 +360,22 @@ class FixedPolicy:
     make: Callable[[object], TensorDictModuleBase]
 
 
-def _predator_prey(cls, speed_field: str):
-    def make(env_cfg):
-        speed = getattr(env_cfg, speed_field)
-        return cls(max_speed=speed, acc=speed / 2, area_size=env_cfg.area_size)  # the env's acc: half the speed
-    return make
+def predator_prey_heuristic(group: str, env_cfg) -> TensorDictModuleBase:
+    """The built-in policy of predator–prey ``group`` (``"predator"``: :class:`ChaseNearestPredator`, ``"prey"``:
+    :class:`FleeNearestPrey`) for the world of ``env_cfg``: its max speed, the env's acceleration (half of it),
+    area and observation range."""
+    cls, speed = {"predator": (ChaseNearestPredator, env_cfg.predator_max_speed),
+                  "prey": (FleeNearestPrey, env_cfg.prey_max_speed)}[group]
+    return cls(max_speed=speed, acc=speed / 2, area_size=env_cfg.area_size, obs_range=env_cfg.obs_range)
 
 
 #: ``training.fixed_groups`` policy name -> :class:`FixedPolicy`
 FIXED_POLICIES: dict[str, FixedPolicy] = {
     "flee_nearest_adversary": FixedPolicy("vmas", "agent", lambda env_cfg: FleeNearestAdversary()),
     "chase_nearest_prey": FixedPolicy("predator_prey", "predator",
-                                      _predator_prey(ChaseNearestPredator, "predator_max_speed")),
-    "flee_nearest_predator": FixedPolicy("predator_prey", "prey", _predator_prey(FleeNearestPrey, "prey_max_speed")),
+                                      lambda env_cfg: predator_prey_heuristic("predator", env_cfg)),
+    "flee_nearest_predator": FixedPolicy("predator_prey", "prey",
+                                         lambda env_cfg: predator_prey_heuristic("prey", env_cfg)),
 }
 
 

@@ -18,7 +18,7 @@ from .config import parse_overrides
 from .config.env import PredatorPreyConfig
 from .environment import make_env
 from .evaluation import evaluate
-from .heuristics import ChaseNearestPredator, FleeNearestPrey, RandomPolicy
+from .heuristics import RandomPolicy, predator_prey_heuristic
 from .plots import score_heatmap
 
 BUILTINS = ("random", "heuristic")
@@ -46,9 +46,7 @@ class Side:
         if source == "random":
             self.make = lambda: RandomPolicy(group, generator=torch.Generator().manual_seed(0))
         elif source == "heuristic":
-            speed = env_cfg.predator_max_speed if group == "predator" else env_cfg.prey_max_speed
-            cls = ChaseNearestPredator if group == "predator" else FleeNearestPrey
-            self.make = lambda: cls(max_speed=speed, acc=speed / 2, area_size=env_cfg.area_size)
+            self.make = lambda: predator_prey_heuristic(group, env_cfg)
         else:
             state = load_checkpoint(source)
             if checkpoint_config(state).env.name != "predator_prey":
