@@ -1,5 +1,6 @@
 """``torchrl-hgat sweep`` on tiny runs: aggregated figures equal the runs' evaluations, a second call trains nothing,
-an interrupted run resumes to its planned frames, bad input is refused before anything runs."""
+an interrupted run resumes to its planned frames, bad input is refused before anything runs; the evaluation grid's
+cases (env overrides, their own paths, a custom evaluator or command); a run resumed with ``keep`` fields."""
 import contextlib
 import io
 import json
@@ -9,8 +10,9 @@ import pytest
 import torch
 
 from torchrl_hgat.cli import main as cli_main
-from torchrl_hgat.config import parse_overrides
-from torchrl_hgat.experiments import evaluate_checkpoint, run_state, sweep_plan
+from torchrl_hgat.config import ConfigError, parse_overrides
+from torchrl_hgat.evaluation import evaluate_checkpoint as library_evaluate_checkpoint
+from torchrl_hgat.experiments import Case, evaluate_cases, evaluate_checkpoint, run_state, sweep_plan, train_runs
 from torchrl_hgat.experiments.launch import launch_config
 from torchrl_hgat.plots import read_history
 from torchrl_hgat.train import train
@@ -112,7 +114,7 @@ def test_an_interrupted_run_resumes_to_the_planned_frames_in_a_subprocess(tmp_pa
     (["model.hidden=16"], ["model.hidden=32"], [], "--grid and --set both set ['model.hidden']"),
     ([], ["model.hiden=3"], [], "--set: unknown config key 'model.hiden'"),
     ([], ["env.num_envs=0"], [], "--set: env.num_envs must be >= 1, got 0"),
-    ([], ["training.seed=3"], [], "--set cannot set ['training.seed=3']: the sweep sets training.seed"),
+    ([], ["training.seed=3"], [], "--set cannot set ['training.seed=3']: the launcher sets training.seed"),
     ([], [], ["--rank", "coverag"], "--rank must be an evaluation metric of every point, one of ('coverage', "
                                     "'fairness', 'energy'), got 'coverag'"),
     ([], [], ["--epsilons", "0.3", "2"], "--epsilons must be distinct values in [0, 1], got [0.3, 2.0]"),
@@ -151,3 +153,86 @@ def test_a_seconds_budget_stops_each_run_by_training_time_and_a_second_call_trai
     assert "training 0 of 1 runs" in capsys.readouterr().out
     assert cli_main([*argv, "--set", *capped, "training.time_limit_minutes=1"]) == 2
     assert "--seconds sets training.time_limit_minutes" in capsys.readouterr().err
+
+
+def test_grid_cases_carry_env_overrides_their_own_paths_and_a_custom_evaluator(swept, tmp_path, capsys):
+    out, _ = swept
+    checkpoint = out / "runs" / f"{POINTS[0]}__seed-0" / "checkpoint.pt"
+    at5, at3 = tmp_path / "evals" / "r_at5.json", tmp_path / "evals" / "r_at3.json"
+    cases = [Case(checkpoint, 0.0, at5, ("env.n_uavs=5",)), Case(checkpoint, 0.3, at3)]
+    assert evaluate_cases(cases, 2, 1000, workers=0, what="run/N") == {}
+    assert "evaluating 2 of 2 run/N cases (2 episodes each)" in capsys.readouterr().out
+    written = json.loads(at5.read_text())
+    assert written["env"]["n_uavs"] == 5 and json.loads(at3.read_text())["env"]["n_uavs"] == 3
+    assert written["metrics"] == library_evaluate_checkpoint(checkpoint, 2, 0.0, 1000,
+                                                             env_overrides=["env.n_uavs=5"])["metrics"]
+    assert written["command"] == (f"torchrl-hgat evaluate --checkpoint {checkpoint} --episodes 2 --epsilon 0.0 --seed "
+                                  "1000 --out OUT env.n_uavs=5")
+    calls = []
+
+    def evaluator(checkpoint, episodes, epsilon, seed, env_overrides):
+        calls.append((checkpoint, episodes, epsilon, seed, env_overrides))
+        return {"metrics": {"x": {"mean": epsilon, "std": 0.0, "n": episodes}}}
+
+    mine = tmp_path / "mine.json"
+    cases.append(Case(checkpoint, 0.5, mine, ("env.n_uavs=4",)))
+    assert evaluate_cases(cases, 3, 7, workers=0, evaluator=evaluator) == {}  # only the case without its JSON
+    assert calls == [(checkpoint, 3, 0.5, 7, ("env.n_uavs=4",))]
+    assert json.loads(mine.read_text()) == {"metrics": {"x": {"mean": 0.5, "std": 0.0, "n": 3}}}
+    missing = Case(tmp_path / "none.pt", 0.0, tmp_path / "none.json")
+    assert evaluate_cases([missing], 2, 1000, workers=0, evaluator=evaluator) == {
+        "none": f"no checkpoint {tmp_path / 'none.pt'}"}
+    assert len(calls) == 1 and not missing.path.exists()
+
+
+def test_grid_cases_run_their_command_in_a_subprocess_with_the_evaluate_arguments(tmp_path):
+    """``workers >= 1``: ``python COMMAND --checkpoint C --episodes K --epsilon E --seed S --out PATH [ENV]``, one
+    thread, the package's tree first on the path; here a command that writes what it got."""
+    import os
+    from pathlib import Path
+
+    checkpoint = tmp_path / "checkpoint.pt"
+    checkpoint.write_bytes(b"")
+    echo = ("import json, os, sys; out = sys.argv[sys.argv.index('--out') + 1]; json.dump({'argv': sys.argv[1:], "
+            "'threads': os.environ['OMP_NUM_THREADS'], 'path': os.environ['PYTHONPATH'].split(os.pathsep)[0]}, "
+            "open(out, 'w'))")
+    cases = [Case(checkpoint, 0.3, tmp_path / "a.json", ("env.n_uavs=40",)), Case(checkpoint, 0.0, tmp_path / "b.json")]
+    assert evaluate_cases(cases, 5, 11, workers=2, command=("-c", echo)) == {}
+    root = str(Path(__file__).resolve().parents[1])
+    assert json.loads(cases[0].path.read_text()) == {
+        "argv": ["--checkpoint", str(checkpoint), "--episodes", "5", "--epsilon", "0.3", "--seed", "11", "--out",
+                 str(cases[0].path), "env.n_uavs=40"], "threads": "1", "path": root}
+    assert json.loads(cases[1].path.read_text())["argv"][-2:] == ["--out", str(cases[1].path)]
+    failing = Case(checkpoint, 0.0, tmp_path / "c.json")
+    assert evaluate_cases([failing], 5, 11, workers=1, command=("-c", "raise SystemExit(3)")) == {
+        "c": f"exit code 3; see {tmp_path / 'c.log'}"}
+    assert os.path.exists(tmp_path / "c.log")
+
+
+def test_a_resumed_run_keeps_the_keep_fields_of_its_first_sitting(tmp_path, capsys):
+    """A schedule that follows the budget (``algo.eps_decay_frames`` = half the frames) changes with it; a run
+    resumed with ``keep=("algo.eps_decay_frames",)`` continues its checkpoint's, without it the folder is refused
+    (``training.total_frames`` may change either way: ``train.RESUMABLE``)."""
+    torch.set_num_threads(1)
+    base = [o for o in TINY if "total_frames" not in o]
+
+    def planned(frames: int):
+        runs, configs = sweep_plan([], [*base, f"training.total_frames={frames}",
+                                        f"algo.eps_decay_frames={frames // 2}"], 1)
+        return runs, configs, launch_config(runs[0], configs[runs[0].point], tmp_path)
+
+    runs, configs, _ = planned(160)
+    assert train_runs(runs, configs, tmp_path, 0) == {}
+    runs, configs, cfg = planned(320)
+    with pytest.raises(ConfigError, match=r"holds a run trained with other settings: algo.eps_decay_frames=160 "
+                                          r"\(trained: 80\); give another --out"):
+        run_state(runs[0], cfg, tmp_path)
+    keep = ("algo.eps_decay_frames",)
+    assert run_state(runs[0], cfg, tmp_path, keep) == ("resume", 160)
+    capsys.readouterr()
+    assert train_runs(runs, configs, tmp_path, 0, keep=keep) == {}
+    assert "training 1 of 1 runs (1 resumed)" in capsys.readouterr().out
+    summary = json.loads((runs[0].folder(tmp_path) / "summary.json").read_text())
+    assert summary["counters"]["frames"] == 320 and summary["config"]["algo"]["eps_decay_frames"] == 80
+    assert summary["config"]["training"]["total_frames"] == 320
+    assert run_state(runs[0], cfg, tmp_path, keep) == ("finished", 320)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from ..config import Config, ConfigError, parse_overrides, to_dict
 from ..train import time_limit_reached
-from .plan import Run
+from .plan import Run, override_key
 
 
 def read_json(path: Path) -> dict | None:
@@ -35,52 +35,61 @@ def launch_config(run: Run, point: Config, out) -> Config:
     return parse_overrides(run.train_overrides(out)[len(run.overrides):], base=point)
 
 
-def _differences(trained: dict, planned: dict, skip_out_dir: bool) -> list[str]:
-    """``section.field=planned (trained: old)`` for each field a resumed run could not change."""
+def _differences(trained: dict, planned: dict, skip: set) -> list[str]:
+    """``section.field=planned (trained: old)`` for each field a resumed run could not change, but ``skip``'s
+    (``(section, field)`` pairs)."""
     from ..train import RESUMABLE
 
     changed = []
     for section in ("env", "algo", "model", "training"):
         for key, value in planned[section].items():
             old = trained.get(section, {}).get(key, value)
-            if (section, key) in RESUMABLE or (skip_out_dir and (section, key) == ("training", "out_dir")):
+            if (section, key) in RESUMABLE | skip:
                 continue
             if json.loads(json.dumps(old)) != json.loads(json.dumps(value)):
                 changed.append(f"{section}.{key}={value!r} (trained: {old!r})")
     return changed
 
 
-def run_state(run: Run, cfg: Config, out) -> tuple[str, int]:
+def run_state(run: Run, cfg: Config, out, keep=()) -> tuple[str, int]:
     """``("finished", frames)`` (its ``summary.json`` shows the planned frames or the planned
-    ``training.time_limit_minutes`` spent, not interrupted), ``("resume",
-    frames)`` (a ``checkpoint.pt`` short of them) or ``("new", 0)``; raises :class:`ConfigError` where the folder
-    holds a run trained with other settings than ``cfg`` (a full launch config, :func:`launch_config`)."""
-    from ..checkpoint import load_checkpoint
+    ``training.time_limit_minutes`` spent, not interrupted), ``("resume", frames)`` (a ``checkpoint.pt`` short of
+    them) or ``("new", 0)``; raises :class:`ConfigError` where the folder holds a run trained with other settings
+    than ``cfg`` (a full launch config, :func:`launch_config`), the ``keep`` fields (``"algo.eps_decay_frames"``,
+    ...) aside: a run trained before keeps those of its first sitting."""
+    from ..checkpoint import checkpoint_config, load_checkpoint
 
     folder = run.folder(out)
     summary = read_json(folder / "summary.json")
     if summary is not None and "config" in summary and not summary.get("interrupted") and "stopped" not in summary \
             and (summary["counters"]["frames"] >= planned_frames(cfg) or time_limit_reached(cfg, summary["counters"])):
-        state, trained, frames = "finished", summary["config"], summary["counters"]["frames"]
+        state, trained, frames = "finished", summary, summary["counters"]["frames"]
     elif (folder / "checkpoint.pt").exists():  # the config resume_config gives, and the frames done
-        checkpoint = load_checkpoint(folder / "checkpoint.pt")
-        state, trained, frames = "resume", checkpoint["config"], checkpoint["counters"]["frames"]
+        trained = load_checkpoint(folder / "checkpoint.pt")
+        state, frames = "resume", trained["counters"]["frames"]
     else:
         return "new", 0
-    changed = _differences(trained, to_dict(cfg), skip_out_dir=state == "finished")
+    skip = {tuple(k.split(".", 1)) for k in keep} | ({("training", "out_dir")} if state == "finished" else set())
+    changed = _differences(to_dict(checkpoint_config(trained)), to_dict(cfg), skip)
     if changed:
         raise ConfigError(f"{folder} holds a run trained with other settings: {', '.join(changed)}; give another "
                           "--out or remove that folder")
     return state, frames
 
 
-def run_cli(argv: list[str], log: Path) -> str | None:
-    """``python -m torchrl_hgat ARGV`` with one thread, output appended to ``log``; the failure or None."""
+#: the command line of the package as a subprocess (``python -m torchrl_hgat``)
+CLI = ("-m", "torchrl_hgat")
+
+
+def run_python(argv, log: Path) -> str | None:
+    """``python ARGV`` (this interpreter; one thread; the ``torchrl_hgat`` this process runs first on its path, so a
+    script run from anywhere launches the same tree), output appended to ``log``; the failure or None."""
     log.parent.mkdir(parents=True, exist_ok=True)
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    root = str(Path(__file__).resolve().parents[2])
+    env = {**os.environ, "OMP_NUM_THREADS": "1",
+           "PYTHONPATH": os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)}
     with open(log, "a") as f:
-        code = subprocess.run([sys.executable, "-m", "torchrl_hgat", *argv], stdout=f, stderr=subprocess.STDOUT,
-                              env=env).returncode
+        code = subprocess.run([sys.executable, *argv], stdout=f, stderr=subprocess.STDOUT, env=env).returncode
     return None if code == 0 else f"exit code {code}; see {log}"
 
 
@@ -127,13 +136,14 @@ def run_pool(jobs: list, workers: int, what: str) -> dict[str, str]:
     return failed
 
 
-def train_runs(runs: list[Run], configs: dict[str, Config], out, workers: int,
-               stale=lambda run: ()) -> dict[str, str]:
+def train_runs(runs: list[Run], configs: dict[str, Config], out, workers: int, stale=lambda run: (),
+               keep=()) -> dict[str, str]:
     """Train the runs that are not finished, ``workers`` subprocesses at a time (0: one after the other in this
     process), each run's evaluations (``stale(run)``: their paths) removed before it trains; returns
-    ``{name: failure}``. Every run's state is read (and a conflicting folder refused) first."""
+    ``{name: failure}``. Every run's state is read (and a conflicting folder refused) first (:func:`run_state`).
+    A resumed run continues its checkpoint's ``keep`` fields (its overrides of them are left out)."""
     launch = {run.name: launch_config(run, configs[run.point], out) for run in runs}
-    states = {run.name: run_state(run, launch[run.name], out) for run in runs}
+    states = {run.name: run_state(run, launch[run.name], out, keep) for run in runs}
     pending = [run for run in runs if states[run.name][0] != "finished"]
     print(f"training {len(pending)} of {len(runs)} runs ({sum(s == 'resume' for s, _ in states.values())} resumed), "
           f"{max(workers, 1)} at a time", flush=True)
@@ -142,14 +152,16 @@ def train_runs(runs: list[Run], configs: dict[str, Config], out, workers: int,
         folder = run.folder(out)
         state, frames = states[run.name]
         resume = folder / "checkpoint.pt" if state == "resume" else None
-        overrides = run.train_overrides(out) + ([f"training.resume={resume.resolve()}"] if resume else [])
+        overrides = run.train_overrides(out)
+        if resume:
+            overrides = [o for o in overrides if override_key(o) not in keep] + [f"training.resume={resume.resolve()}"]
 
         def call() -> str | None:
             for path in stale(run):
                 Path(path).unlink(missing_ok=True)
             if workers == 0:
                 return _train_here(overrides, resume)
-            return run_cli(["train", *overrides], folder / "train.log")
+            return run_python([*CLI, "train", *overrides], folder / "train.log")
 
         label = f" (resumed at {frames} of {planned_frames(launch[run.name])} frames)" if resume else ""
         return run.name, label, call

@@ -42,10 +42,29 @@ def point_name(overrides) -> str:
     return "__".join(_safe(o.replace("=", "-", 1)) for o in overrides) or "base"
 
 
-def _reserved(items, option: str) -> None:
-    bad = [o for o in items if o.partition("=")[0].strip() in RESERVED]
+def override_key(item: str) -> str:
+    """The key of a ``key=value`` item: ``"training.lr=1e-3"`` -> ``"training.lr"``."""
+    return item.partition("=")[0].strip()
+
+
+def check_reserved(items, option: str) -> None:
+    """Refuse ``items`` that set a :data:`RESERVED` key, in one :class:`ConfigError` line naming ``option``."""
+    bad = [o for o in items if override_key(o) in RESERVED]
     if bad:
-        raise ConfigError(f"{option} cannot set {bad}: the sweep sets {', '.join(RESERVED)} for every run")
+        raise ConfigError(f"{option} cannot set {bad}: the launcher sets {', '.join(RESERVED)} for every run")
+
+
+def time_limit(seconds: float | None, items=()) -> list[str]:
+    """The override of a budget of ``seconds`` training seconds, ``["training.time_limit_minutes=<seconds/60>"]``
+    (none for None); a budget <= 0, or one beside ``items`` that set ``training.time_limit_minutes``, raises one
+    :class:`ConfigError` line."""
+    if seconds is None:
+        return []
+    if seconds <= 0:
+        raise ConfigError(f"--seconds must be > 0, got {seconds}")
+    if any(override_key(o) == "training.time_limit_minutes" for o in items):
+        raise ConfigError("--seconds sets training.time_limit_minutes: give one of them")
+    return [f"training.time_limit_minutes={seconds / 60!r}"]
 
 
 def parse_grid(items: list[str]) -> dict[str, list[str]]:
@@ -79,14 +98,14 @@ def sweep_plan(grid: list[str], sets: list[str], seeds: int, one_at_a_time: bool
 
     if seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {seeds}")
-    _reserved(sets, "--set")
+    check_reserved(sets, "--set")
     try:
         parse_overrides(sets)  # checks every value
     except ValueError as err:
         raise ConfigError(f"--set: {err}") from None
     values = parse_grid(grid)
-    _reserved([f"{k}=" for k in values], "--grid")
-    both = [k for k in values if k in {o.partition("=")[0].strip() for o in sets}]
+    check_reserved(values, "--grid")
+    both = [k for k in values if k in {override_key(o) for o in sets}]
     if both:
         raise ConfigError(f"--grid and --set both set {both}")
     for key, options in values.items():

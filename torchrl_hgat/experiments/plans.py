@@ -5,8 +5,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from ..config import Config, ConfigError
-from .plan import Run, sweep_plan
+from ..config import Config
+from .plan import Run, override_key, sweep_plan, time_limit
 
 
 @dataclass(frozen=True)
@@ -37,19 +37,15 @@ class Plan:
     rank: str = "coverage"
 
 
-def _key(item: str) -> str:
-    return item.partition("=")[0].strip()
-
-
 def with_options(plan: Plan, sets: list[str] | None = None, grid: list[str] | None = None, **fields) -> Plan:
     """``plan`` with a command line's options (None: not given). ``sets`` items replace the plan's items of
     their keys, in its sets or its grid, and add the others; ``grid`` (even empty) replaces the plan's grid and
     drops the plan's set items of the grid's keys; each other field replaces the plan's. A
     ``training.time_limit_minutes`` item given drops the plan's ``seconds``. A key in both ``sets`` and ``grid``
     stays in both (the sweep refuses it)."""
-    given_sets, given_grid = {_key(o) for o in sets or ()}, {_key(g) for g in grid or ()}
-    new_sets = [o for o in plan.sets if _key(o) not in given_sets | given_grid] + list(sets or ())
-    new_grid = list(grid) if grid is not None else [g for g in plan.grid if _key(g) not in given_sets]
+    given_sets, given_grid = {override_key(o) for o in sets or ()}, {override_key(g) for g in grid or ()}
+    new_sets = [o for o in plan.sets if override_key(o) not in given_sets | given_grid] + list(sets or ())
+    new_grid = list(grid) if grid is not None else [g for g in plan.grid if override_key(g) not in given_sets]
     fields = {k: v for k, v in fields.items() if v is not None}
     if fields.get("seconds") is None and "training.time_limit_minutes" in given_sets | given_grid:
         fields["seconds"] = None
@@ -61,14 +57,8 @@ def with_options(plan: Plan, sets: list[str] | None = None, grid: list[str] | No
 def plan_runs(plan: Plan) -> tuple[list[Run], dict[str, Config]]:
     """The runs and the config of each point of ``plan`` (:func:`~torchrl_hgat.experiments.plan.sweep_plan`, its
     ``seconds`` as ``training.time_limit_minutes``), every config checked; a failure raises one
-    :class:`ConfigError` line."""
-    sets = list(plan.sets)
-    if plan.seconds is not None:
-        if plan.seconds <= 0:
-            raise ConfigError(f"--seconds must be > 0, got {plan.seconds}")
-        if any(_key(o) == "training.time_limit_minutes" for o in sets + list(plan.grid)):
-            raise ConfigError("--seconds sets training.time_limit_minutes: give one of them")
-        sets.append(f"training.time_limit_minutes={plan.seconds / 60!r}")
+    :class:`~torchrl_hgat.config.ConfigError` line."""
+    sets = [*plan.sets, *time_limit(plan.seconds, [*plan.sets, *plan.grid])]
     return sweep_plan(list(plan.grid), sets, plan.seeds, plan.one_at_a_time)
 
 
@@ -105,13 +95,14 @@ PLANS: dict[str, Plan] = {
     "budget10_variants": Plan(
         "benchmarks/README.md 'bf16 vs fp32' and 'Recipe variants': HGAT-VB N = 20 bf16 (base) and double DQN, 3-, "
         "5-step, 64 updates per batch, 10 min each (budget_runs.sh's vb_uav_n20_bf16*; folders are the sweep's)",
-        sets=(*(o for o in _BUDGET if _key(o) != "training.updates_per_batch"), "env.n_uavs=20", "model.dtype=bf16"),
+        sets=(*(o for o in _BUDGET if override_key(o) != "training.updates_per_batch"), "env.n_uavs=20",
+              "model.dtype=bf16"),
         grid=("algo.double_dqn=true", "algo.n_steps=3,5", "training.updates_per_batch=64"), one_at_a_time=True,
         seeds=1, seconds=600, episodes=200),
     "budget10_h256": Plan(
         "benchmarks/README.md 'Recipe variants', hidden 256: HGAT-VB N = 20 bf16, 10 min (budget_runs.sh's "
         "vb_uav_n20_bf16_h256; folders are the sweep's)",
-        sets=(*(o for o in _BUDGET if _key(o) != "model.hidden"), "model.hidden=256", "env.n_uavs=20",
+        sets=(*(o for o in _BUDGET if override_key(o) != "model.hidden"), "model.hidden=256", "env.n_uavs=20",
               "model.dtype=bf16"), seeds=1, seconds=600, episodes=200),
     "budget10_pp": Plan(
         "benchmarks/README.md predator-prey: HGAT-VB and HGAT-AC, both sides learning, bf16, 10 min each "
