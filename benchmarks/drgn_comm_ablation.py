@@ -20,7 +20,8 @@ import sys
 from pathlib import Path
 
 from torchrl_hgat.bookkeeping import versions
-from torchrl_hgat.reproduce import METRICS, Run, aggregate, eval_cases, mean_std_cell, run_evaluations, train_runs
+from torchrl_hgat.reproduce import (METRICS, aggregate, eval_cases, mean_std_cell, method_run, run_evaluations,
+                                    train_runs)
 
 
 def main() -> None:
@@ -35,10 +36,9 @@ def main() -> None:
     args = p.parse_args()
     out, repro, results = Path(args.out), Path(args.repro), Path(args.results)
 
-    full = [Run(f"drgn_n20_hgat_vb_s{s}", "hgat_vb", "uav_recon_drgn", 20, s) for s in range(args.seeds)]
-    no_c = [Run(f"drgn_n20_hgat_vb_no_c_s{s}", "hgat_vb_no_c", "uav_recon_drgn", 20, s, ["model.comm=false"])
-            for s in range(args.seeds)]
-    train_runs(no_c, args.frames, "fp32", out, args.workers)
+    full = [method_run("hgat_vb", "uav_recon_drgn", 20, s, args.frames) for s in range(args.seeds)]
+    no_c = [method_run("hgat_vb_no_c", "uav_recon_drgn", 20, s, args.frames) for s in range(args.seeds)]
+    train_runs(no_c, out, args.workers)
     run_evaluations(no_c, args.episodes, out, args.workers)
     table = {**aggregate(full, repro), **aggregate(no_c, out)}
 
@@ -52,8 +52,8 @@ def main() -> None:
 
     (results / "evals").mkdir(parents=True, exist_ok=True)
     for run in no_c:
-        for _, _, path in eval_cases(run, out):
-            shutil.copy(path, results / "evals" / path.name)
+        for case in eval_cases(run, out):
+            shutil.copy(case.path, results / "evals" / case.path.name)
         (results / "runs" / run.name).mkdir(parents=True, exist_ok=True)
         for name in ("history.jsonl", "summary.json"):
             shutil.copy(out / "runs" / run.name / name, results / "runs" / run.name / name)

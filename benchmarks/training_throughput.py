@@ -58,15 +58,15 @@ def lscpu() -> dict:
 
 
 def run_case(tree: Path, algo: str, dtype: str, frames: int) -> dict:
-    from torchrl_hgat.reproduce import Run, overrides
+    from torchrl_hgat.reproduce import recipe
 
     with tempfile.TemporaryDirectory() as out:
         from dataclasses import fields
 
         from torchrl_hgat.algorithms import ALGORITHMS
 
-        argv = overrides(Run("bench", algo, "uav_recon", 20, 0), frames, dtype, Path(out),
-                         extra=["training.checkpoint_every=0"])
+        argv = [*recipe(algo, "uav_recon", 20, 0, frames, dtype, extra=["training.checkpoint_every=0"]),
+                f"training.out_dir={Path(out) / 'runs' / 'bench'}"]
         known = {f.name for f in fields(ALGORITHMS[algo].config_class)}  # PPO has no epsilon schedule
         argv = [o for o in argv if not o.startswith("algo.") or o.split("=", 1)[0][5:] in known]
         env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": ""}

@@ -22,7 +22,7 @@ from pathlib import Path
 
 ALIASES = {"resume": "training.resume", "logger": "training.logger"}
 BASELINES = ("random", "greedy", "greedy_memory")
-DEFAULT_BOUND = "benchmarks/results/uav_placement_bound_grid.md"
+DEFAULT_BOUND = "benchmarks/results/uav_placement_bound/uav_placement_bound_grid.md"
 
 
 def _overrides(items: list[str]) -> list[str]:
@@ -146,6 +146,7 @@ def _reproduce(args) -> int:
     from .algorithms import ALGORITHMS
     from .config import ConfigError
     from .config import parse_overrides
+    from .experiments.plan import check_reserved, time_limit
     from .paths import readable_file, writable_dir
     from .reproduce import ABLATIONS, METHODS, reproduce
 
@@ -161,14 +162,22 @@ def _reproduce(args) -> int:
             raise ConfigError(f"--{name} must be >= 1, got {getattr(args, name)}")
     if args.workers < 0:
         raise ConfigError(f"--workers must be >= 0, got {args.workers}")
-    parse_overrides(args.set or [])  # a bad --set item fails here, not in every run
+    args.set = _overrides(args.set or [])
+    check_reserved(args.set, "--set")
+    parse_overrides(args.set)  # a bad --set item fails here, not in every run
+    time_limit(args.seconds, args.set)  # a bad --seconds fails here, before --out is made
     writable_dir(args.out, "--out")
     if args.bound is None:  # the committed table, where this runs from a checkout
         args.bound = DEFAULT_BOUND if Path(DEFAULT_BOUND).is_file() else ""
     elif args.bound:
         readable_file(args.bound, "--bound")
     args.command = _command()
-    print(f"wrote {reproduce(args)}")
+    path, failed = reproduce(args)
+    print(f"wrote {path}")
+    if failed:
+        print(f"torchrl-hgat: error: {len(failed)} runs, evaluations or the cross-play failed: " + ", ".join(failed),
+              file=sys.stderr)
+        return 1
     return 0
 
 
@@ -253,6 +262,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     rep = sub.add_parser("reproduce", help="train every method at equal frames and seeds, evaluate, write a report")
     rep.add_argument("--frames", type=int, required=True, help="frames per run (rounded up to whole batches)")
+    rep.add_argument("--seconds", type=float, default=None,
+                     help="budget of every run in training seconds as well (training.time_limit_minutes; collection "
+                          "and updates count, checkpoints and evaluation do not); --frames stays the cap")
     rep.add_argument("--seeds", type=int, default=3, help="seeds of the N = 20 runs (seed 0 elsewhere)")
     rep.add_argument("--out", required=True, help="folder of the runs, evaluations and REPORT.md (reused)")
     rep.add_argument("--only", nargs="+", help="methods to include (default: all, with the ablations)")

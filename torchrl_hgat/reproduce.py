@@ -1,16 +1,26 @@
 """``torchrl-hgat reproduce``: every method of the paper's comparison at equal frames and seeds, one report.
 
-    torchrl-hgat reproduce --frames F --seeds S --out DIR [--only METHOD ...] [--episodes E] [--workers 2]
-                           [--set key=value ...]
+    torchrl-hgat reproduce --frames F --seeds S --out DIR [--seconds T] [--only METHOD ...] [--episodes E]
+                           [--workers 2] [--set key=value ...]
 
-Plans the runs (below), trains those not finished in ``DIR/runs/`` (``--workers`` subprocesses at a time,
-one thread each; ``--workers 0`` runs everything in this process, one after the other; an interrupted run
-resumes from its checkpoint), evaluates them under the paper's protocol
-(epsilon = 0.3, and epsilon = 0 beside it), plays the predator–prey cross-play, and writes
-``DIR/REPORT.md`` with PNGs and ``DIR/report.json``; the report opens with the paper's claims (HGAT-VB above
-every baseline at N = 20, the ablation's order, the cross-play, Table A1 in the named setting), each marked met,
-missed or not run from its own tables. Everything finished is reused, so a report can be built
-over several sittings and a second call with the same arguments trains nothing.
+A plan on :mod:`torchrl_hgat.experiments`: the runs (below, :func:`plan`) are experiments ``Run``s in
+``DIR/runs/NAME``, trained by its launcher (``--workers`` subprocesses at a time, one thread each; ``--workers 0``
+runs everything in this process, one after the other; a finished run is skipped, an interrupted or shorter one
+resumes from its checkpoint), evaluated by its grid under the paper's protocol (epsilon = 0.3, and epsilon = 0
+beside it; ``DIR/evals/NAME_atN_epsE.json``, the evaluated N in the name), then the predator–prey cross-play
+(``DIR/tournament.json``), and ``DIR/REPORT.md`` with PNGs and ``DIR/report.json``; the report opens with the
+paper's claims (HGAT-VB above every baseline at N = 20, the ablation's order, the cross-play, Table A1 in the named
+setting), each marked met, missed or not run from its own tables. Everything finished is reused, so a report can
+be built over several sittings and a second call with the same arguments trains and evaluates nothing. A run
+continued in a later sitting keeps its checkpoint's epsilon schedule (``KEEP``); any other setting that differs
+from the folder's run is refused up front (give another ``--out``). A run trained now loses its evaluations (and a
+predator–prey run the cross-play), which are redone. A run, evaluation or cross-play that fails is listed at the
+end of the report, the others go on, and the command exits 1.
+
+``--seconds T`` gives every run a budget of ``T`` training seconds as well (``training.time_limit_minutes = T/60``:
+collection and updates count, evaluation and checkpoint writing do not): a run stops at ``F`` frames or ``T``
+seconds, whichever comes first, and one that spent its seconds counts as finished (a larger ``--seconds`` later
+continues it); the report's title gives the budget in seconds and ``report.json`` holds ``"seconds"``.
 
 The runs (``uav`` = UAV recon, Table 1 rules; seeds ``0..S-1`` at N = 20, seed 0 elsewhere):
 
@@ -21,27 +31,24 @@ The runs (``uav`` = UAV recon, Table 1 rules; seeds ``0..S-1`` at N = 20, seed 0
   (``model.comm=false``) at N = 20; and HGAT-VB in the authors' earlier setting (``env=uav_recon_drgn``);
 - Table 3: every method on predator–prey, both sides learning, then every predator against every prey.
 
-Every run uses the same recipe: hidden 128, 32 worlds, 3,200 frames and 32 updates per batch, epsilon
-0.9 -> 0.3 over ``min(200K, F/2)`` frames, ``--dtype`` (fp32 by default, so figures do not depend on the CPU);
-``--set`` overrides any of it for every run (e.g. ``--set model.hidden=64``; an ``env.*`` item applies to the
-runs whose env has that field).
+Every run uses the same recipe (:func:`recipe`): hidden 128, 32 worlds, 3,200 frames and 32 updates per batch,
+epsilon 0.9 -> 0.3 over ``min(200K, F/2)`` frames, ``--dtype`` (fp32 by default, so figures do not depend on the
+CPU); ``--set`` overrides any of it for every run (e.g. ``--set model.hidden=64``; an ``env.*`` item applies to the
+runs whose env has that field) but what the launcher sets (the seed, the folder, one thread).
 """
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
-import time
-from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
+from . import experiments
 from .bookkeeping import versions
-from .evaluation import evaluate_checkpoint
+from .experiments import Case, Run, evaluate_cases
+from .experiments.launch import CLI, read_json, run_python
+from .experiments.plan import RESERVED, override_key, time_limit
 from .tournament import tournament
 from .tournament import write as write_tournament
-from .train import train_from_overrides
 
 METHODS = ("hgat_vb", "hgat_ac", "dgn", "dqn", "hama", "maddpg")
 LABELS = {"hgat_vb": "HGAT-VB", "hgat_ac": "HGAT-AC", "dgn": "DGN", "dqn": "DQN", "hama": "HAMA", "maddpg": "MADDPG",
@@ -63,159 +70,158 @@ PAPER_T3 = {("hgat_vb", "hgat_vb"): 0.331, ("hgat_vb", "dgn"): 0.535, ("hgat_vb"
             ("maddpg", "hama"): 0.239, ("maddpg", "maddpg"): 0.051}
 
 
-@dataclass
-class Run:
-    """One training run: ``name`` (its folder), the method (``algo=``), the env and its overrides."""
+@dataclass(frozen=True)
+class MethodRun(Run):
+    """A run of the report: an experiments :class:`~torchrl_hgat.experiments.plan.Run` with what its tables group
+    it by, the method (``METHODS``, ``ABLATIONS``), the env and its N (0 on predator–prey)."""
 
-    name: str
     method: str
     env: str
     n: int
-    seed: int
-    overrides: list[str] = field(default_factory=list)
 
     @property
     def algo(self) -> str:
-        return "hgat_vb" if self.method in ABLATIONS else self.method
+        return algo_of(self.method)
 
 
-def plan(seeds: int, only=None) -> list[Run]:
+def algo_of(method: str) -> str:
+    """The ``algo=`` of ``method`` (an ablation is HGAT-VB's)."""
+    return "hgat_vb" if method in ABLATIONS else method
+
+
+#: fields a run trained in an earlier sitting keeps from it: its epsilon schedule (``min(200K, F/2)`` of its first)
+KEEP = ("algo.eps_decay_frames",)
+EVAL_SEED = 1000  # the evaluate CLI's default
+
+
+def eps_decay(frames: int) -> int:
+    """The recipe's epsilon schedule at ``frames`` per run: ``min(200K, F/2)`` frames, at least one batch."""
+    return max(3200, min(200_000, frames // 2))
+
+
+def recipe(method: str, env: str, n: int, seed: int, frames: int, dtype: str = "fp32", extra=(),
+           seconds: float | None = None) -> list[str]:
+    """The ``torchrl-hgat train`` overrides of a run but its ``training.out_dir`` (the recipe, a
+    ``training.time_limit_minutes`` of ``seconds``, then ``extra``; an ``env.*`` item of ``extra`` applies to the
+    runs whose env has that field); a bad ``seconds`` raises :class:`~torchrl_hgat.config.ConfigError`."""
+    from .config.env import ENVS
+
+    if env in ENVS:
+        fields = ENVS[env].__dataclass_fields__
+        extra = [o for o in extra if not o.startswith("env.") or o.split("=", 1)[0][4:] in fields]
+    limit = time_limit(seconds, extra)
+    return [f"env={env}", *([f"env.n_uavs={n}"] if env != "predator_prey" else []), f"algo={algo_of(method)}",
+            *ABLATIONS.get(method, []), "model.hidden=128", f"model.dtype={dtype}", "env.num_envs=32",
+            "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.warmup_frames=3200",
+            f"algo.eps_decay_frames={eps_decay(frames)}", f"training.total_frames={frames}", *limit,
+            f"training.seed={seed}", "training.threads=1", "training.progress=false", "training.eval_episodes=0",
+            "training.checkpoint_every=10", "training.logger=none", *extra]
+
+
+def method_run(method: str, env: str, n: int, seed: int, frames: int, dtype: str = "fp32", extra=(),
+               seconds: float | None = None) -> MethodRun:
+    """The run of ``method`` on ``env`` at ``n`` and ``seed`` (``uav_n20_hgat_vb_s0``, ``pp_dgn_s0``,
+    ``drgn_n20_hgat_vb_s1``), its overrides the :func:`recipe`'s but what the launcher sets."""
+    point = {"uav_recon": f"uav_n{n}", "predator_prey": "pp", "uav_recon_drgn": f"drgn_n{n}"}[env] + f"_{method}"
+    overrides = tuple(o for o in recipe(method, env, n, seed, frames, dtype, extra, seconds)
+                      if override_key(o) not in RESERVED)
+    return MethodRun(f"{point}_s{seed}", point, overrides, seed, method, env, n)
+
+
+def plan(seeds: int, frames: int, only=None, dtype: str = "fp32", extra=(), seconds: float | None = None
+         ) -> list[MethodRun]:
     """Every run of the report (see the module docstring), restricted to the methods in ``only``."""
-    keep = set(only or [*METHODS, *ABLATIONS])
-    runs = []
+    wanted = set(only or [*METHODS, *ABLATIONS])
+    settings = []  # (method, env, N, seed)
     for method in [*METHODS, *ABLATIONS]:
-        if method not in keep:
+        if method not in wanted:
             continue
-        extra = ABLATIONS.get(method, [])
-        runs += [Run(f"uav_n20_{method}_s{s}", method, "uav_recon", 20, s, extra) for s in range(seeds)]
+        settings += [(method, "uav_recon", 20, s) for s in range(seeds)]
         if method in ABLATIONS:
             continue
         sizes = (10, 30, 40) if method not in TRANSFERRED or method == "hgat_vb" else ()
-        runs += [Run(f"uav_n{n}_{method}_s0", method, "uav_recon", n, 0) for n in sizes]
-        runs.append(Run(f"pp_{method}_s0", method, "predator_prey", 0, 0))
-    if "hgat_vb" in keep:
-        runs += [Run(f"drgn_n20_hgat_vb_s{s}", "hgat_vb", "uav_recon_drgn", 20, s) for s in range(seeds)]
-    return runs
+        settings += [(method, "uav_recon", n, 0) for n in sizes]
+        settings.append((method, "predator_prey", 0, 0))
+    if "hgat_vb" in wanted:
+        settings += [("hgat_vb", "uav_recon_drgn", 20, s) for s in range(seeds)]
+    return [method_run(*setting, frames, dtype, extra, seconds) for setting in settings]
 
 
-def overrides(run: Run, frames: int, dtype: str, out: Path, extra=()) -> list[str]:
-    """The ``torchrl-hgat train`` overrides of ``run`` (the recipe, then ``extra``; an ``env.*`` item of
-    ``extra`` applies to the runs whose env has that field)."""
-    from .config.env import ENVS
-
-    if run.env in ENVS:
-        fields = ENVS[run.env].__dataclass_fields__
-        extra = [o for o in extra if not o.startswith("env.") or o.split("=", 1)[0][4:] in fields]
-    env = [f"env={run.env}"] + ([f"env.n_uavs={run.n}"] if run.env != "predator_prey" else [])
-    return [*env, f"algo={run.algo}", *run.overrides, "model.hidden=128", f"model.dtype={dtype}", "env.num_envs=32",
-            "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.warmup_frames=3200",
-            f"algo.eps_decay_frames={max(3200, min(200_000, frames // 2))}", f"training.total_frames={frames}",
-            f"training.seed={run.seed}", "training.threads=1", "training.progress=false", "training.eval_episodes=0",
-            "training.checkpoint_every=10", "training.logger=none", *extra, f"training.out_dir={out / 'runs' / run.name}"]
-
-
-def _summary(path: Path) -> dict | None:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
-
-
-def _launch(argv: list[str], log: Path, here=None) -> None:
-    """``torchrl-hgat ARGV`` in a subprocess (one thread, output appended to ``log``), or ``here()``, the same work
-    through the library, in this process."""
-    log.parent.mkdir(parents=True, exist_ok=True)
-    if here is not None:
-        here()
-        return
-    env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    with open(log, "a") as f:
-        proc = subprocess.run([sys.executable, "-m", "torchrl_hgat", *argv], stdout=f, stderr=subprocess.STDOUT, env=env)
-    if proc.returncode != 0:
-        raise RuntimeError(f"torchrl-hgat {' '.join(argv[:3])} ... failed (exit {proc.returncode}); see {log}")
-
-
-def train_runs(runs: list[Run], frames: int, dtype: str, out: Path, workers: int, extra=()) -> list[str]:
-    """Train the unfinished runs, ``workers`` at a time; returns the names trained now."""
-    def todo(run: Run) -> bool:
-        summary = _summary(out / "runs" / run.name / "summary.json")
-        return summary is None or summary["counters"]["frames"] < frames or summary.get("interrupted")
-
-    pending = [r for r in runs if todo(r)]
-
-    def one(run: Run) -> str:
-        folder = out / "runs" / run.name
-        argv = ["train", *overrides(run, frames, dtype, out, extra)]
-        if (folder / "checkpoint.pt").exists():  # an interrupted run: continue it
-            argv = ["train", f"training.resume={folder / 'checkpoint.pt'}", f"training.total_frames={frames}"]
-        start = time.time()
-        _launch(argv, folder / "train.log", (lambda: train_from_overrides(argv[1:])) if workers == 0 else None)
-        print(f"  trained {run.name} in {time.time() - start:.0f} s", flush=True)
-        return run.name
-
-    print(f"training {len(pending)} of {len(runs)} runs ({frames} frames each, {workers or 1} at a time)", flush=True)
-    with ThreadPoolExecutor(max(1, workers)) as pool:
-        return list(pool.map(one, pending))
-
-
-def eval_cases(run: Run, out: Path) -> list[tuple[int, float, Path]]:
-    """``(evaluated N, epsilon, json path)`` of every evaluation of ``run`` the report needs (none on
-    predator–prey: the cross-play evaluates those)."""
+def eval_sizes(run: MethodRun) -> tuple[int, ...]:
+    """The N at which the report evaluates ``run``: N = 10, 20, 30, 40 for HGAT-VB and HGAT-AC trained at 20 on UAV
+    recon, its own N elsewhere, none on predator–prey (the cross-play plays those)."""
     if run.env == "predator_prey":
-        return []
-    sizes = SIZES if run.method in TRANSFERRED and run.n == 20 and run.env == "uav_recon" else (run.n,)
-    return [(n, eps, out / "evals" / f"{run.name}_at{n}_eps{eps:g}.json") for n in sizes for eps in EPSILONS]
+        return ()
+    return SIZES if run.method in TRANSFERRED and run.n == 20 and run.env == "uav_recon" else (run.n,)
 
 
-def run_evaluations(runs: list[Run], episodes: int, out: Path, workers: int) -> None:
-    pending = [(out / "runs" / run.name / "checkpoint.pt", eps, path, n)
-               for run in runs for n, eps, path in eval_cases(run, out) if not path.exists()]
-    print(f"evaluating {len(pending)} policy/size/epsilon cases ({episodes} episodes each)", flush=True)
-
-    def one(case) -> None:
-        checkpoint, eps, path, n = case
-        argv = ["evaluate", "--checkpoint", str(checkpoint), "--episodes", str(episodes), "--epsilon", str(eps),
-                "--out", str(path), f"env.n_uavs={n}"]
-
-        def here() -> None:
-            result = evaluate_checkpoint(checkpoint, episodes, eps, env_overrides=[f"env.n_uavs={n}"])
-            result["command"] = "torchrl-hgat " + " ".join(argv)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(json.dumps(result, indent=2))
-
-        _launch(argv, out / "evals" / "evaluate.log", here if workers == 0 else None)
-
-    with ThreadPoolExecutor(max(1, workers)) as pool:
-        list(pool.map(one, pending))
+def eval_path(run: MethodRun, out: Path, n: int, epsilon: float) -> Path:
+    return Path(out) / "evals" / f"{run.name}_at{n}_eps{epsilon:g}.json"
 
 
-def run_tournament(runs: list[Run], episodes: int, out: Path, in_process: bool = False) -> dict | None:
-    sides = [f"{r.method}={out / 'runs' / r.name / 'checkpoint.pt'}" for r in runs if r.env == "predator_prey"]
+def eval_cases(run: MethodRun, out: Path) -> list[Case]:
+    """Every evaluation of ``run`` the report needs: at each of :func:`eval_sizes` and ``EPSILONS``."""
+    return [Case(run.folder(out) / "checkpoint.pt", eps, eval_path(run, out, n, eps), (f"env.n_uavs={n}",))
+            for n in eval_sizes(run) for eps in EPSILONS]
+
+
+def train_runs(runs: list[MethodRun], out: Path, workers: int) -> dict[str, str]:
+    """Train the unfinished runs, ``workers`` at a time (:func:`torchrl_hgat.experiments.train_runs`, keeping
+    ``KEEP``); a run trained now loses its evaluations, and a predator–prey run the cross-play. Returns
+    ``{name: failure}``."""
+    from .config import parse_overrides
+
+    def stale(run: MethodRun) -> list[Path]:
+        cross_play = [out / "tournament.json"] if run.env == "predator_prey" else []
+        return [c.path for c in eval_cases(run, out)] + cross_play
+
+    configs = {run.point: parse_overrides(list(run.overrides)) for run in runs}
+    return experiments.train_runs(runs, configs, out, workers, stale=stale, keep=KEEP)
+
+
+def run_evaluations(runs: list[MethodRun], episodes: int, out: Path, workers: int) -> dict[str, str]:
+    """Every case of :func:`eval_cases` without its JSON (seed 1000, as ``torchrl-hgat evaluate``); returns
+    ``{case: failure}``."""
+    cases = [case for run in runs for case in eval_cases(run, out)]
+    return evaluate_cases(cases, episodes, EVAL_SEED, workers, what="run/N/epsilon")
+
+
+def run_tournament(runs: list[MethodRun], episodes: int, out: Path, workers: int) -> tuple[dict | None, str | None]:
+    """The cross-play of the predator–prey runs, each policy as predators against each as prey
+    (``out/tournament.json``, reused): ``torchrl-hgat tournament`` in a subprocess, in this process with
+    ``workers=0``. Returns the result (None without such runs, or where it failed) and the failure or None."""
+    sides = [f"{r.method}={r.folder(out) / 'checkpoint.pt'}" for r in runs if r.env == "predator_prey"]
     if not sides:
-        return None
+        return None, None
     path = out / "tournament.json"
     if not path.exists():
         print(f"cross-play of {len(sides)} predator and prey policies ({episodes} episodes per pair)", flush=True)
         argv = ["tournament", "--predators", *sides, "--prey", *sides, "--episodes", str(episodes), "--out", str(path)]
+        if workers:
+            failure = run_python([*CLI, *argv], out / "tournament.log")
+        else:
+            try:
+                result = tournament(sides, sides, episodes)
+                result["command"], result["versions"] = "torchrl-hgat " + " ".join(argv), versions()
+                write_tournament(result, path)
+                failure = None
+            except Exception as err:  # noqa: BLE001 - reported with the failed runs, the report goes on
+                failure = f"{type(err).__name__}: {err}"
+        if failure:
+            return None, failure
+    return json.loads(path.read_text()), None
 
-        def here() -> None:
-            result = tournament(sides, sides, episodes)
-            result["command"], result["versions"] = "torchrl-hgat " + " ".join(argv), versions()
-            write_tournament(result, path)
 
-        _launch(argv, out / "tournament.log", here if in_process else None)
-    return json.loads(path.read_text())
-
-
-def aggregate(runs: list[Run], out: Path) -> dict:
+def aggregate(runs: list[MethodRun], out: Path) -> dict:
     """``{(method, trained env, trained N, evaluated N, eps): {metric: {"mean", "std", "seeds", "episodes_std"}}}``
     with key strings ``"method|env|trainedN|evalN|eps"``; mean and std over seeds of each run's mean."""
     groups: dict[str, list[dict]] = {}
     for run in runs:
-        for n, eps, path in eval_cases(run, out):
-            data = _summary(path)
-            if data is not None:
-                groups.setdefault(f"{run.method}|{run.env}|{run.n}|{n}|{eps:g}", []).append(data["metrics"])
+        for n in eval_sizes(run):
+            for eps in EPSILONS:
+                data = read_json(eval_path(run, out, n, eps))
+                if data is not None:
+                    groups.setdefault(f"{run.method}|{run.env}|{run.n}|{n}|{eps:g}", []).append(data["metrics"])
     table = {}
     for key, results in groups.items():
         table[key] = {}
@@ -364,14 +370,17 @@ def claims(table: dict, tournament: dict | None) -> list[str]:
     return lines
 
 
-def write_report(runs: list[Run], table: dict, tournament: dict | None, replay: dict, args, out: Path,
-                 bound_md: str | None) -> Path:
-    """``out/REPORT.md`` with ``fig5.png``, ``fig6.png``, ``tournament.png`` and ``report.json``."""
+def write_report(runs: list[MethodRun], table: dict, tournament: dict | None, replay: dict, args, out: Path,
+                 bound_md: str | None, failed: dict[str, str]) -> Path:
+    """``out/REPORT.md`` with ``fig5.png``, ``fig6.png``, ``tournament.png`` and ``report.json`` (``failed``: the
+    runs, evaluations and cross-play that failed, with why)."""
 
     present = [m for m in METHODS if any(r.method == m for r in runs)]
-    frames = {r.name: (_summary(out / "runs" / r.name / "summary.json") or {}).get("counters", {}) for r in runs}
+    frames = {r.name: (read_json(r.folder(out) / "summary.json") or {}).get("counters", {}) for r in runs}
     seconds = sum(c.get("train_seconds", 0.0) for c in frames.values())
-    lines = [f"# Reproduction report: {args.frames:,} frames per run, seeds 0..{args.seeds - 1} at N = 20 (seed 0 "
+    budget = (f"{args.frames:,} frames per run" if args.seconds is None else
+              f"{args.seconds:g} training seconds per run (at most {args.frames:,} frames)")
+    lines = [f"# Reproduction report: {budget}, seeds 0..{args.seeds - 1} at N = 20 (seed 0 "
              f"elsewhere), {args.episodes} evaluation episodes", "",
              f"Command: `{args.command}`. {len(runs)} runs, {seconds / 3600:.2f} h of training in all "
              f"({args.workers} at a time, one thread each); versions: {json.dumps(versions())}. Every entry is the mean ± "
@@ -436,39 +445,42 @@ def write_report(runs: list[Run], table: dict, tournament: dict | None, replay: 
         c = frames[r.name]
         lines.append(f"| {r.name} | {LABELS[r.method]} | {r.env} | {r.n or '5v5'} | {r.seed} | {c.get('frames', '–')} | "
                      f"{c.get('train_seconds', 0.0):.0f} |")
-    recipe = " ".join(overrides(Run("RUN", "ALGO", "ENV", 0, 0), args.frames, args.dtype, out, args.set or ()))
-    first = _summary(out / "runs" / runs[0].name / "summary.json") if runs else None
-    if first is not None:  # runs continued over sittings keep the epsilon schedule of their first sitting
-        decay = first["config"]["algo"]["eps_decay_frames"]
-        recipe = recipe.replace(f"algo.eps_decay_frames={max(3200, min(200_000, args.frames // 2))}",
-                                f"algo.eps_decay_frames={decay}")
+    line = " ".join([*recipe("ALGO", "ENV", 0, 0, args.frames, args.dtype, args.set or (), args.seconds),
+                     f"training.out_dir={out / 'runs' / 'RUN'}"])
+    first = read_json(runs[0].folder(out) / "summary.json") if runs else None
+    if first is not None:  # runs continued over sittings keep the epsilon schedule of their first sitting (KEEP)
+        line = line.replace(f"algo.eps_decay_frames={eps_decay(args.frames)}",
+                            f"algo.eps_decay_frames={first['config']['algo']['eps_decay_frames']}")
     lines += ["", "Recipe of every run (`torchrl-hgat train` overrides, `RUN`, `ALGO`, `N` and `SEED` filled in; "
               "a run continued over several sittings keeps the epsilon schedule of its first): `"
-              + recipe.replace("env=ENV env.n_uavs=0", "env=ENV env.n_uavs=N").replace("training.seed=0", "training.seed=SEED")
+              + line.replace("env=ENV env.n_uavs=0", "env=ENV env.n_uavs=N").replace("training.seed=0",
+                                                                                       "training.seed=SEED")
               + "`", ""]
+    if failed:
+        lines += ["## Failed", ""] + [f"- {name}: {why}" for name, why in failed.items()] + [""]
     path = out / "REPORT.md"
     path.write_text("\n".join(lines) + "\n")
-    (out / "report.json").write_text(json.dumps({"command": args.command, "frames": args.frames, "seeds": args.seeds,
+    (out / "report.json").write_text(json.dumps({"command": args.command, "frames": args.frames,
+                                                 "seconds": args.seconds, "seeds": args.seeds,
                                                  "episodes": args.episodes, "claims": verdicts, "table": table,
-                                                 "tournament": tournament,
-                                                 "replay_bytes": replay, "runs": frames, "versions": versions()},
-                                                indent=2))
+                                                 "tournament": tournament, "replay_bytes": replay, "runs": frames,
+                                                 "failed": failed, "versions": versions()}, indent=2))
     return path
 
 
-def reproduce(args) -> Path:
-    """Train, evaluate and report (``args``: frames, seeds, out, only, episodes, workers, dtype, bound, command)."""
+def reproduce(args) -> tuple[Path, dict[str, str]]:
+    """Train, evaluate and report (``args``: frames, seconds, seeds, out, only, episodes, workers, dtype, set,
+    bound, command); returns the report's path and ``{run, evaluation or "tournament": failure}``."""
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    runs = plan(args.seeds, args.only)
-    trained = train_runs(runs, args.frames, args.dtype, out, args.workers, args.set or ())
-    for name in trained:  # a run trained further: its evaluations, and the cross-play if it plays there, are stale
-        for stale in (out / "evals").glob(f"{name}_at*.json"):
-            stale.unlink()
-        if name.startswith("pp_"):
-            (out / "tournament.json").unlink(missing_ok=True)
-    run_evaluations(runs, args.episodes, out, args.workers)
-    tournament = run_tournament(runs, args.episodes, out, args.workers == 0)
+    runs = plan(args.seeds, args.frames, args.only, args.dtype, args.set or (), args.seconds)
+    failed = train_runs(runs, out, args.workers)
+    done = [run for run in runs if run.name not in failed]
+    failed.update(run_evaluations(done, args.episodes, out, args.workers))
+    tournament, failure = run_tournament(done, args.episodes, out, args.workers)
+    if failure:
+        failed["tournament"] = failure
     bound = Path(args.bound) if args.bound else None
     bound_md = bound.read_text() if bound is not None and bound.exists() else None
-    return write_report(runs, aggregate(runs, out), tournament, replay_bytes(), args, out, bound_md)
+    path = write_report(runs, aggregate(runs, out), tournament, replay_bytes(), args, out, bound_md, failed)
+    return path, failed
