@@ -1,14 +1,26 @@
 """HGAT-VB, HGAT-AC and HGAT-MAPPO (``algo=mappo model=hgat``) against TorchRL's multi-agent baselines (MAPPO, IPPO,
 IQL, QMIX) on VMAS discovery, VMAS simple_tag and UAV recon (N = 20), at equal frame budgets (issues #11, #19).
 
-    python benchmarks/vmas_baselines.py --frames F [--seeds 3] [--episodes 64] [--out DIR] [--workers 2]
-        [--tasks discovery simple_tag uav_recon] [--methods hgat_vb ... qmix] [--epsilon 0] [--set key=value ...]
+    python benchmarks/vmas_baselines.py --frames F [--seconds T] [--seeds 3] [--episodes 64] [--out DIR]
+        [--workers 2] [--tasks discovery simple_tag uav_recon] [--methods hgat_vb ... qmix] [--epsilon 0]
+        [--set key=value ...]
 
-Resumable over several sittings: every (task, method, seed) trains with the CLI (``torchrl-hgat train``) into
-``DIR/runs/TASK_METHOD_sSEED``, ``--workers`` runs at a time (subprocesses, one torch thread each); a run whose
-``summary.json`` says it reached ``--frames`` is skipped, an interrupted one resumes from its checkpoint, and
-every evaluation whose JSON is in ``DIR/evals/`` is reused (those of a run trained further are redone). A
-second call with the same arguments trains and evaluates nothing and rewrites the report.
+A plan on :mod:`torchrl_hgat.experiments`, resumable over several sittings: every (task, method, seed) is an
+experiments ``Run`` (:func:`plan`) trained by its launcher with the CLI (``torchrl-hgat train``) into
+``DIR/runs/TASK_METHOD_sSEED``, ``--workers`` runs at a time (subprocesses, one torch thread each; 0: one after
+the other in this process); a run whose ``summary.json`` says it reached ``--frames`` (or spent ``--seconds``) is
+skipped, an interrupted or shorter one resumes from its checkpoint and keeps the epsilon schedule of its first
+sitting (``KEEP``; any other setting that differs from the folder's run is refused up front). The evaluations
+are cases of its grid (:func:`eval_cases`, ``DIR/evals/TASK_METHOD_sSEED_atN.json``, evaluated by
+:func:`evaluate_checkpoint` in ``--workers`` subprocesses of this file); each whose JSON exists is reused (those
+of a run trained further are redone). A second call with the same arguments trains and evaluates nothing and
+rewrites the report. A run or evaluation that fails is listed in the report, the others go on, and the script
+exits 1.
+
+``--seconds T`` gives every run a budget of ``T`` training seconds as well (``training.time_limit_minutes = T/60``:
+collection and updates count, evaluation and checkpoint writing do not): a run stops at ``F`` frames or ``T``
+seconds, whichever comes first, and one that spent its seconds counts as finished (a larger ``--seconds`` later
+continues it); the report's first line gives the budget in seconds and the JSON holds ``"seconds"``.
 
 Writes ``DIR/vmas_baselines.json`` (command, machine, versions, frames, every run's wall-clock and frames, every
 evaluation, the aggregated table and the targets), ``DIR/vmas_baselines.md`` (the table, ready to paste into
@@ -36,10 +48,10 @@ agents (``RewardSum``'s ``(group, "episode_reward")``):
 - ``uav_recon`` (``env=uav_recon env.n_uavs=20``, paper Table 1): group ``uav``; metrics coverage, fairness,
   energy; return: eq. 7 per UAV.
 
-Recipe of every run (as ``torchrl-hgat reproduce``): hidden 128, 32 worlds, 3,200 frames (at most ``--frames``)
-and 32 updates per batch, epsilon 0.9 -> 0.3 over ``min(200K, F/2)`` frames (methods with an epsilon schedule),
-fp32, one thread, seed = the run's seed; ``--set`` overrides any of it (an ``env.*`` item applies to the tasks
-whose env has that field).
+Recipe of every run (as ``torchrl-hgat reproduce``, :func:`recipe`): hidden 128, 32 worlds, 3,200 frames (at most
+``--frames``) and 32 updates per batch, epsilon 0.9 -> 0.3 over ``min(200K, F/2)`` frames (methods with an epsilon
+schedule), fp32, one thread, seed = the run's seed; ``--set`` overrides any of it (an ``env.*`` item applies to the
+tasks whose env has that field) but what the launcher sets (the seed, the folder, one thread).
 
 Evaluation: ``--episodes`` seeded episodes (seed 1000, the ``evaluate`` CLI's default, world seeds 1000 + chunk)
 at ``--epsilon`` (default 0: Q-methods greedy, actor-critic methods sample pi) of each run's final checkpoint,
@@ -62,11 +74,9 @@ import math
 import os
 import platform
 import shlex
-import subprocess
 import sys
 import time
-from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -77,6 +87,10 @@ if str(ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(ROOT))
 
 from torchrl_hgat.algorithms import ALGORITHMS  # noqa: E402
+from torchrl_hgat.config import parse_overrides  # noqa: E402
+from torchrl_hgat.experiments import Case, Run, evaluate_cases, train_runs  # noqa: E402
+from torchrl_hgat.experiments.launch import read_json  # noqa: E402
+from torchrl_hgat.experiments.plan import RESERVED, check_reserved, override_key, time_limit  # noqa: E402
 
 METHODS = ("hgat_vb", "hgat_ac", "hgat_mappo", "mappo", "ippo", "iql", "qmix")
 HGAT = ("hgat_vb", "hgat_ac", "hgat_mappo")
@@ -110,104 +124,58 @@ TASKS = {
 
 
 # ------------------------------------------------------------------------------------------------ the runs
-@dataclass
-class Run:
-    """One training run: ``name`` (its folder under ``DIR/runs``), the task, the method and the seed."""
+#: fields a run trained in an earlier sitting keeps from it: its epsilon schedule (``min(200K, F/2)`` of its first)
+KEEP = ("algo.eps_decay_frames",)
+
+
+def algo_of(method: str) -> str:
+    """The ``algo=`` of ``method``."""
+    return COMBINED.get(method, (method,))[0]
+
+
+@dataclass(frozen=True)
+class TaskRun(Run):
+    """A run of the benchmark: an experiments :class:`~torchrl_hgat.experiments.plan.Run` (its folder
+    ``DIR/runs/TASK_METHOD_sSEED``) with its task and method."""
 
     task: str
     method: str
-    seed: int
-    name: str = field(init=False)
-
-    def __post_init__(self):
-        self.name = f"{self.task}_{self.method}_s{self.seed}"
 
     @property
     def algo(self) -> str:
-        return COMBINED.get(self.method, (self.method,))[0]
-
-    @property
-    def model(self) -> list[str]:
-        """``["model=M"]`` for a combined method, else none (the algorithm's own network)."""
-        return [f"model={COMBINED[self.method][1]}"] if self.method in COMBINED else []
+        return algo_of(self.method)
 
 
-def plan(tasks, methods, seeds: int) -> list[Run]:
-    return [Run(t, m, s) for t in tasks for m in methods for s in range(seeds)]
-
-
-def recipe(run: Run, frames: int, out: Path, dtype: str = "fp32", extra=()) -> list[str]:
-    """The ``torchrl-hgat train`` overrides of ``run`` (the recipe, then ``extra``)."""
+def recipe(task_name: str, method: str, seed: int, frames: int, dtype: str = "fp32", extra=(),
+           seconds: float | None = None) -> list[str]:
+    """The ``torchrl-hgat train`` overrides of a run but its ``training.out_dir`` (the recipe, a
+    ``training.time_limit_minutes`` of ``seconds``, then ``extra``; an ``env.*`` item of ``extra`` applies to the
+    tasks whose env has that field); a bad ``seconds`` raises :class:`~torchrl_hgat.config.ConfigError`."""
     from torchrl_hgat.config.env import ENVS
 
-    task = TASKS[run.task]
+    task = TASKS[task_name]
     env_name = task.env[0].split("=", 1)[1]
     fields = ENVS[env_name].__dataclass_fields__
     extra = [o for o in extra if not o.startswith("env.") or o.split("=", 1)[0][4:] in fields]
     batch = min(3200, frames)
-    algo_fields = ALGORITHMS[run.algo].config_class.__dataclass_fields__
+    algo_fields = ALGORITHMS[algo_of(method)].config_class.__dataclass_fields__
     eps = [f"algo.eps_decay_frames={max(batch, min(200_000, frames // 2))}"] if "eps_decay_frames" in algo_fields else []
+    model = [f"model={COMBINED[method][1]}"] if method in COMBINED else []
     fixed = [f"training.fixed_groups={task.fixed_groups}"] if task.fixed_groups else []
-    return [*task.env, f"env.{task.n_field}={task.n}", f"algo={run.algo}", *run.model, "model.hidden=128", f"model.dtype={dtype}",
-            *fixed, "env.num_envs=32", f"training.frames_per_batch={batch}", "training.updates_per_batch=32",
-            f"training.warmup_frames={batch}", *eps, f"training.total_frames={frames}", f"training.seed={run.seed}",
-            "training.threads=1", "training.progress=false", "training.eval_episodes=0", "training.checkpoint_every=10",
-            "training.logger=none", *extra, f"training.out_dir={out / 'runs' / run.name}"]
+    limit = time_limit(seconds, extra)
+    return [*task.env, f"env.{task.n_field}={task.n}", f"algo={algo_of(method)}", *model, "model.hidden=128",
+            f"model.dtype={dtype}", *fixed, "env.num_envs=32", f"training.frames_per_batch={batch}",
+            "training.updates_per_batch=32", f"training.warmup_frames={batch}", *eps, f"training.total_frames={frames}",
+            *limit, f"training.seed={seed}", "training.threads=1", "training.progress=false",
+            "training.eval_episodes=0", "training.checkpoint_every=10", "training.logger=none", *extra]
 
 
-def _read(path: Path) -> dict | None:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
-
-
-def _launch(argv: list[str], log: Path) -> subprocess.CompletedProcess:
-    """``argv`` in a subprocess with one thread, its output appended to ``log``; it imports the package from this
-    tree, as this script does, and runs in the caller's working directory, where a relative ``--out`` means what
-    it means here."""
-    log.parent.mkdir(parents=True, exist_ok=True)
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
-    with open(log, "a") as f:
-        f.write(f"$ {shlex.join(argv)}\n")
-        f.flush()
-        return subprocess.run(argv, stdout=f, stderr=subprocess.STDOUT, env=env)
-
-
-def finished(run: Run, frames: int, out: Path) -> bool:
-    s = _read(out / "runs" / run.name / "summary.json")
-    return s is not None and s["counters"]["frames"] >= frames and not s.get("interrupted")
-
-
-def train_runs(runs: list[Run], frames: int, out: Path, workers: int, dtype: str = "fp32", extra=()) -> list[str]:
-    """Train the unfinished runs, ``workers`` at a time; returns the names of those trained (further) now; a
-    failed run is reported and left out."""
-    pending = [r for r in runs if not finished(r, frames, out)]
-    print(f"training {len(pending)} of {len(runs)} runs ({frames:,} frames each, {max(1, workers)} at a time, "
-          f"{len(runs) - len(pending)} already done)", flush=True)
-    done: list[str] = []
-
-    def one(i_run):
-        i, run = i_run
-        folder = out / "runs" / run.name
-        overrides = recipe(run, frames, out, dtype, extra)
-        if (folder / "checkpoint.pt").exists():  # interrupted, or trained to fewer frames: continue it
-            overrides = [f"training.resume={folder / 'checkpoint.pt'}", f"training.total_frames={frames}"]
-        print(f"  [{i}/{len(pending)}] start {run.name}", flush=True)
-        start = time.time()
-        proc = _launch([sys.executable, "-m", "torchrl_hgat", "train", *overrides], folder / "train.log")
-        if proc.returncode != 0:
-            print(f"  [{i}/{len(pending)}] FAILED {run.name} (exit {proc.returncode}); see {folder / 'train.log'}",
-                  flush=True)
-            return
-        c = (_read(folder / "summary.json") or {}).get("counters", {})
-        print(f"  [{i}/{len(pending)}] trained {run.name} in {time.time() - start:.0f} s ({c.get('frames', 0):,} frames, "
-              f"{c.get('frames', 0) / max(c.get('train_seconds', 0.0), 1e-9):.0f} frames/s)", flush=True)
-        done.append(run.name)
-
-    with ThreadPoolExecutor(max(1, workers)) as pool:
-        list(pool.map(one, enumerate(pending, 1)))
-    return done
+def plan(tasks, methods, seeds: int, frames: int, dtype: str = "fp32", extra=(), seconds: float | None = None
+         ) -> list[TaskRun]:
+    """Every (task, method, seed) run, its overrides the :func:`recipe`'s but what the launcher sets."""
+    return [TaskRun(f"{t}_{m}_s{s}", f"{t}_{m}", tuple(o for o in recipe(t, m, s, frames, dtype, extra, seconds)
+                                                      if override_key(o) not in RESERVED), s, t, m)
+            for t in tasks for m in methods for s in range(seeds)]
 
 
 # ----------------------------------------------------------------------------------------------- evaluation
@@ -243,24 +211,28 @@ def _return_metrics(groups):
     return EpisodeReturnMetrics()
 
 
-def evaluate_checkpoint(checkpoint: Path, episodes: int, epsilon: float, overrides=(), seed: int = EVAL_SEED) -> dict:
-    """``{"metrics": {name: {"mean", "std", "n"}}, ...}`` of ``episodes`` seeded episodes of ``checkpoint`` (the
-    env metrics exactly as the ``evaluate`` CLI computes them, plus ``<group>_return`` of every group), or
-    ``{"cannot_run": reason}`` where the networks do not load into the env of ``overrides``."""
+def evaluate_checkpoint(checkpoint: Path, episodes: int, epsilon: float, seed: int = EVAL_SEED,
+                        env_overrides=()) -> dict:
+    """``{"metrics": {name: {"mean", "std", "n"}}, "seconds", "checkpoint", "episodes", "epsilon", "seed",
+    "overrides"}`` of ``episodes`` seeded episodes of ``checkpoint`` (the env metrics exactly as the ``evaluate``
+    CLI computes them, plus ``<group>_return`` of every group), or ``{"cannot_run": reason, ...}`` where the
+    networks do not load into the env of ``env_overrides``."""
     from torchrl_hgat.algorithms import get_algorithm
     from torchrl_hgat.bookkeeping import quiet_torchrl
     from torchrl_hgat.checkpoint import checkpoint_config, load_checkpoint, load_networks
     from torchrl_hgat.config import parse_overrides
     from torchrl_hgat.evaluation import evaluate
 
+    about = {"checkpoint": str(checkpoint), "episodes": episodes, "epsilon": epsilon, "seed": seed,
+             "overrides": list(env_overrides)}
     state = load_checkpoint(checkpoint)
-    cfg = parse_overrides(list(overrides), base=checkpoint_config(state))
+    cfg = parse_overrides(list(env_overrides), base=checkpoint_config(state))
     algorithm = get_algorithm(cfg)
     base = cfg.env.make(num_envs=1)
     try:
         nets = load_networks(state, base)
     except ValueError as err:
-        return {"cannot_run": str(err)}
+        return {"cannot_run": str(err), **about}
     for net in nets.values():
         net.eval()
     groups = list(base.group_map)
@@ -273,38 +245,26 @@ def evaluate_checkpoint(checkpoint: Path, episodes: int, epsilon: float, overrid
     start = time.time()
     with quiet_torchrl():
         metrics = evaluate(make, lambda env: algorithm.with_fixed(algorithm.policy(nets, epsilon)), episodes, seed=seed)
-    return {"metrics": metrics, "seconds": time.time() - start}
+    return {"metrics": metrics, "seconds": time.time() - start, **about}
 
 
-def eval_cases(run: Run, out: Path) -> list[tuple[int, Path]]:
-    n = TASKS[run.task].n
-    return [(k, out / "evals" / f"{run.name}_at{k}.json") for k in (n, 2 * n)]
+def eval_path(run: TaskRun, out: Path, k: int) -> Path:
+    return out / "evals" / f"{run.name}_at{k}.json"
 
 
-def run_evaluations(runs: list[Run], episodes: int, epsilon: float, out: Path, workers: int) -> None:
-    """Evaluate every finished run at N and 2N (subprocesses of this file, ``workers`` at a time)."""
-    jobs = [(run, k, path) for run in runs if (out / "runs" / run.name / "summary.json").exists()
-            for k, path in eval_cases(run, out) if not path.exists()]
-    print(f"evaluating {len(jobs)} (run, N) cases ({episodes} episodes each, epsilon {epsilon:g})", flush=True)
+def eval_cases(run: TaskRun, out: Path, epsilon: float) -> list[Case]:
+    """``run``'s evaluations: at its task's N and at 2N, at ``epsilon``."""
+    task = TASKS[run.task]
+    return [Case(run.folder(out) / "checkpoint.pt", epsilon, eval_path(run, out, k), (f"env.{task.n_field}={k}",))
+            for k in (task.n, 2 * task.n)]
 
-    def one(i_job):
-        i, (run, k, path) = i_job
-        field_ = TASKS[run.task].n_field
-        proc = _launch([sys.executable, str(Path(__file__).resolve()), "_evaluate", str(out / "runs" / run.name /
-                        "checkpoint.pt"), str(path), str(episodes), str(epsilon), f"env.{field_}={k}"],
-                       out / "evals" / "evaluate.log")
-        result = _read(path)
-        if proc.returncode != 0 or result is None:
-            print(f"  [{i}/{len(jobs)}] FAILED {run.name} at N={k}; see {out / 'evals' / 'evaluate.log'}", flush=True)
-        elif "cannot_run" in result:
-            print(f"  [{i}/{len(jobs)}] {run.name} at N={k}: cannot run ({result['cannot_run'][:90]}...)", flush=True)
-        else:
-            g = TASKS[run.task].group
-            print(f"  [{i}/{len(jobs)}] {run.name} at N={k}: return {result['metrics'][f'{g}_return']['mean']:.3f} "
-                  f"({result['seconds']:.0f} s)", flush=True)
 
-    with ThreadPoolExecutor(max(1, workers)) as pool:
-        list(pool.map(one, enumerate(jobs, 1)))
+def run_evaluations(runs: list[TaskRun], episodes: int, epsilon: float, out: Path, workers: int) -> dict[str, str]:
+    """Evaluate every run at N and 2N through the experiments grid with :func:`evaluate_checkpoint` (``workers``
+    subprocesses of this file at a time, 0: in this process); returns ``{case: failure}``."""
+    cases = [case for run in runs for case in eval_cases(run, out, epsilon)]
+    return evaluate_cases(cases, episodes, EVAL_SEED, workers, what="run/N", evaluator=evaluate_checkpoint,
+                          command=(str(Path(__file__).resolve()), "_evaluate"))
 
 
 # ------------------------------------------------------------------------------------- aggregation, targets
@@ -472,12 +432,18 @@ def _short(reason: str) -> str:
     return reason
 
 
+def _budget(meta: dict) -> str:
+    if meta.get("seconds") is None:
+        return f"{meta['frames']:,} frames"
+    return f"{meta['seconds']:g} training seconds (at most {meta['frames']:,} frames)"
+
+
 def markdown(table: dict, goals: dict, meta: dict, seconds: dict | None = None) -> str:
     """The report: one table per task (return, task metrics, return at 2N, transfer ratio, mean training
     seconds per run from ``seconds`` ``{(task, method): s}``), then the targets."""
     seconds = seconds or {}
     lines = [f"VMAS discovery, VMAS simple_tag (adversaries learn, the good agent flees) and UAV recon (N = 20): "
-             f"{meta['frames']:,} frames per run, seeds {meta['seeds']}, {meta['episodes']} seeded evaluation episodes "
+             f"{_budget(meta)} per run, seeds {meta['seeds']}, {meta['episodes']} seeded evaluation episodes "
              f"at epsilon {meta['epsilon']:g}; mean ± std over seeds of each run's mean (one seed: ± std over "
              f"episodes). Return: undiscounted episode return per agent of the learning group. Transfer: the same "
              f"checkpoint at 2x the agents (discovery 10, simple_tag 6 adversaries, UAV recon 40). Command: "
@@ -529,36 +495,39 @@ def machine() -> dict:
     return {"cores": os.cpu_count(), "cpu": cpu, "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None}
 
 
-def report(runs: list[Run], args, out: Path) -> dict:
+def report(runs: list[TaskRun], args, out: Path, failed: dict[str, str]) -> dict:
     from torchrl_hgat.bookkeeping import versions
 
     evals = {}
     for run in runs:
-        for k, path in eval_cases(run, out):
-            data = _read(path)
+        for k in (TASKS[run.task].n, 2 * TASKS[run.task].n):
+            data = read_json(eval_path(run, out, k))
             if data is not None:
                 evals[(run.task, run.method, run.seed, k)] = data
     table = aggregate(evals)
     goals = targets(table)
     per_run = {}
     for run in runs:
-        s = _read(out / "runs" / run.name / "summary.json")
+        s = read_json(run.folder(out) / "summary.json")
         if s is not None:
+            command = [*recipe(run.task, run.method, run.seed, args.frames, args.dtype, args.set, args.seconds),
+                       f"training.out_dir={run.folder(out)}"]
             per_run[run.name] = {"task": run.task, "method": run.method, "seed": run.seed, "algo": run.algo,
                                  "frames": s["counters"]["frames"], "updates": s["counters"]["updates"],
                                  "train_seconds": s["counters"]["train_seconds"],
-                                 "command": "torchrl-hgat train " + " ".join(recipe(run, args.frames, out, args.dtype,
-                                                                                     args.set or ()))}
-    meta = {"command": args.command, "frames": args.frames, "seeds": args.seeds, "episodes": args.episodes,
-            "epsilon": args.epsilon, "machine": machine(), "versions": versions(),
+                                 "command": "torchrl-hgat train " + " ".join(command)}
+    meta = {"command": args.command, "frames": args.frames, "seconds": args.seconds, "seeds": args.seeds,
+            "episodes": args.episodes, "epsilon": args.epsilon, "machine": machine(), "versions": versions(),
             "wall_clock_hours": sum(r["train_seconds"] for r in per_run.values()) / 3600}
     by_method: dict = {}
     for r in per_run.values():
         by_method.setdefault((r["task"], r["method"]), []).append(r["train_seconds"])
     md = markdown(table, goals, meta, {k: sum(v) / len(v) for k, v in by_method.items()})
+    if failed:
+        md += "\nFailed:\n\n" + "".join(f"- {name}: {why}\n" for name, why in failed.items())
     (out / "vmas_baselines.md").write_text(md)
     result = {**meta, "tasks": {k: vars(v) for k, v in TASKS.items()}, "runs": per_run, "table": table,
-              "targets": goals, "evaluations": {"|".join(map(str, k)): v for k, v in evals.items()}}
+              "targets": goals, "evaluations": {"|".join(map(str, k)): v for k, v in evals.items()}, "failed": failed}
     (out / "vmas_baselines.json").write_text(json.dumps(result, indent=2, default=list))
     for x in ("frames", "seconds"):
         curves(runs, out, x)
@@ -566,44 +535,70 @@ def report(runs: list[Run], args, out: Path) -> dict:
     return result
 
 
+def _evaluate(argv: list[str]) -> int:
+    """``_evaluate --checkpoint C --episodes K --epsilon E --seed S --out PATH [env.k=v ...]``: one case of the
+    evaluation grid in a subprocess, :func:`evaluate_checkpoint`'s JSON written to PATH."""
+    p = argparse.ArgumentParser(prog="vmas_baselines.py _evaluate")
+    p.add_argument("--checkpoint", required=True)
+    p.add_argument("--episodes", type=int, required=True)
+    p.add_argument("--epsilon", type=float, required=True)
+    p.add_argument("--seed", type=int, required=True)
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("overrides", nargs="*")
+    args = p.parse_args(argv)
+    torch.set_num_threads(1)
+    result = evaluate_checkpoint(args.checkpoint, args.episodes, args.epsilon, args.seed, args.overrides)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2))
+    return 0
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if argv[:1] == ["_evaluate"]:  # CHECKPOINT OUT EPISODES EPSILON [env.k=v ...]
-        torch.set_num_threads(1)
-        ckpt, dest, episodes, eps, *overrides = argv[1:]
-        result = evaluate_checkpoint(Path(ckpt), int(episodes), float(eps), overrides)
-        result.update(checkpoint=ckpt, episodes=int(episodes), epsilon=float(eps), seed=EVAL_SEED, overrides=overrides)
-        Path(dest).parent.mkdir(parents=True, exist_ok=True)
-        Path(dest).write_text(json.dumps(result, indent=2))
-        return 0
+    if argv[:1] == ["_evaluate"]:
+        return _evaluate(argv[1:])
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--frames", type=int, required=True, help="frames per run (rounded up to whole batches)")
+    p.add_argument("--seconds", type=float, default=None,
+                   help="budget of every run in training seconds as well (training.time_limit_minutes; collection "
+                        "and updates count, checkpoints and evaluation do not); --frames stays the cap")
     p.add_argument("--seeds", type=int, default=3, help="seeds 0..S-1 of every (task, method)")
     p.add_argument("--episodes", type=int, default=64, help="evaluation episodes per (run, N)")
     p.add_argument("--epsilon", type=float, default=0.0, help="exploration epsilon at evaluation")
     p.add_argument("--out", default="runs/vmas_baselines", help="folder of the runs, evaluations and report (reused)")
-    p.add_argument("--workers", type=int, default=2, help="runs (and evaluations) at once, one thread each")
+    p.add_argument("--workers", type=int, default=2,
+                   help="runs (and evaluations) at once, subprocesses with one thread each; 0: in this process")
     p.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
     p.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))
     p.add_argument("--dtype", default="fp32", choices=("fp32", "bf16", "auto"), help="model.dtype of every run")
-    p.add_argument("--set", nargs="*", help="train overrides for every run, e.g. model.hidden=64")
+    p.add_argument("--set", nargs="*", default=[], help="train overrides for every run, e.g. model.hidden=64")
     args = p.parse_args(argv)
     for name in ("frames", "seeds", "episodes"):
         if getattr(args, name) < 1:
             p.error(f"--{name} must be >= 1")
+    if args.workers < 0:
+        p.error("--workers must be >= 0")
+    try:  # every run's config, before anything runs
+        check_reserved(args.set, "--set")
+        runs = plan(args.tasks, args.methods, args.seeds, args.frames, args.dtype, args.set, args.seconds)
+        configs = {run.point: parse_overrides(list(run.overrides)) for run in runs}
+    except ValueError as err:
+        p.error(str(err))
     args.command = "python benchmarks/vmas_baselines.py " + shlex.join(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    runs = plan(args.tasks, args.methods, args.seeds)
-    trained = train_runs(runs, args.frames, out, args.workers, args.dtype, args.set or ())
-    for name in trained:  # trained (further) now: its evaluations are stale
-        for stale in (out / "evals").glob(f"{name}_at*.json"):
-            stale.unlink()
-    run_evaluations(runs, args.episodes, args.epsilon, out, args.workers)
-    report(runs, args, out)
+    # a run trained (further) now loses its evaluations; a later sitting keeps each run's epsilon schedule
+    failed = train_runs(runs, configs, out, args.workers, keep=KEEP,
+                        stale=lambda run: [case.path for case in eval_cases(run, out, args.epsilon)])
+    done = [run for run in runs if run.name not in failed]
+    failed.update(run_evaluations(done, args.episodes, args.epsilon, out, args.workers))
+    report(runs, args, out, failed)
     print(f"wrote {out / 'vmas_baselines.md'}, {out / 'vmas_baselines.json'}, {out / 'curves_frames.png'}, "
           f"{out / 'curves_seconds.png'}")
+    if failed:
+        print(f"{len(failed)} runs or evaluations failed: " + ", ".join(failed), file=sys.stderr)
+        return 1
     return 0
 
 

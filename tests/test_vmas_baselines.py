@@ -1,7 +1,9 @@
 """benchmarks/vmas_baselines.py: the table and the issue's targets on hand-set evaluations, the fixed good-agent
-policy of simple_tag on hand-set states, and its simple_tag recipe (``training.fixed_groups``: networks for the
-adversaries only)."""
+policy of simple_tag on hand-set states, its simple_tag recipe (``training.fixed_groups``: networks for the
+adversaries only), its runs and evaluation cases as torchrl_hgat.experiments plans them, and a tiny run trained
+to a ``--seconds`` budget over sittings."""
 import importlib.util
+import json
 import math
 import sys
 from pathlib import Path
@@ -90,8 +92,8 @@ def test_simple_tag_runs_learn_for_the_adversaries_only_and_the_good_agent_flees
     from torchrl_hgat.heuristics import FleeNearestAdversary
     from torchrl_hgat.train import check_config
 
-    assert {vb.Run("simple_tag", m, 0).algo for m in vb.METHODS} <= set(ALGORITHMS)
-    argv = vb.recipe(vb.Run("simple_tag", "iql", 0), 3200, tmp_path)
+    assert {run.algo for run in vb.plan(["simple_tag"], vb.METHODS, 1, 3200)} <= set(ALGORITHMS)
+    argv = vb.recipe("simple_tag", "iql", 0, 3200)
     assert "training.fixed_groups=agent=flee_nearest_adversary" in argv
     cfg = parse_overrides([*argv, "model.hidden=16"])
     algo = check_config(cfg)
@@ -103,14 +105,79 @@ def test_simple_tag_runs_learn_for_the_adversaries_only_and_the_good_agent_flees
     assert torch.equal(td["agent", "action"], FleeNearestAdversary()(td.clone())["agent", "action"])
 
 
-def test_hgat_mappo_runs_as_mappo_with_the_hgat_model_on_every_task(tmp_path):
+def test_hgat_mappo_runs_as_mappo_with_the_hgat_model_on_every_task():
     from torchrl_hgat.config import parse_overrides
 
     for task in ("discovery", "simple_tag", "uav_recon"):
-        argv = vb.recipe(vb.Run(task, "hgat_mappo", 0), 3200, tmp_path)
+        argv = vb.recipe(task, "hgat_mappo", 0, 3200)
         assert "algo=mappo" in argv and "model=hgat" in argv
         cfg = parse_overrides(argv)
         assert (cfg.algo.name, cfg.model.name) == ("mappo", "hgat")
         fixed = "agent=flee_nearest_adversary" if task == "simple_tag" else ""
         assert cfg.training.fixed_groups == fixed
-    assert "model=hgat" not in vb.recipe(vb.Run("discovery", "mappo", 0), 3200, tmp_path)
+    assert "model=hgat" not in vb.recipe("discovery", "mappo", 0, 3200)
+
+
+def test_the_runs_are_experiments_runs_and_their_cases_are_at_n_and_2n():
+    from torchrl_hgat.experiments import Case, Run
+
+    runs = vb.plan(["discovery", "uav_recon"], ["hgat_mappo", "iql"], 2, 6400, extra=["env.n_pois=30"], seconds=90)
+    assert [r.name for r in runs] == [f"{t}_{m}_s{s}" for t in ("discovery", "uav_recon") for m in ("hgat_mappo", "iql")
+                                      for s in (0, 1)]
+    run = runs[-1]
+    assert isinstance(run, Run) and (run.point, run.seed, run.task, run.method, run.algo) == (
+        "uav_recon_iql", 1, "uav_recon", "iql", "iql")
+    assert run.overrides == (
+        "env=uav_recon", "env.n_uavs=20", "algo=iql", "model.hidden=128", "model.dtype=fp32", "env.num_envs=32",
+        "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.warmup_frames=3200",
+        "algo.eps_decay_frames=3200", "training.total_frames=6400", "training.time_limit_minutes=1.5",
+        "training.eval_episodes=0", "training.checkpoint_every=10", "training.logger=none", "env.n_pois=30")
+    assert runs[0].overrides[:4] == ("env=vmas", "env.scenario=discovery", "env.n_agents=5", "algo=mappo")
+    assert "env.n_pois=30" not in runs[0].overrides and "algo.eps_decay_frames=3200" not in runs[0].overrides  # PPO
+    out = Path("DIR")
+    assert vb.eval_cases(runs[0], out, 0.0) == [
+        Case(out / "runs" / "discovery_hgat_mappo_s0" / "checkpoint.pt", 0.0,
+             out / "evals" / f"discovery_hgat_mappo_s0_at{k}.json", (f"env.n_agents={k}",)) for k in (5, 10)]
+
+
+TINY = ["env.num_envs=4", "env.n_pois=6", "env.area_size=40", "env.episode_length=10", "model.hidden=16",
+        "training.frames_per_batch=40", "training.warmup_frames=40", "training.updates_per_batch=1",
+        "training.batch_size=16", "training.checkpoint_every=0"]
+
+
+def test_a_seconds_budget_over_sittings_trains_resumes_and_reevaluates(tmp_path, capsys):
+    """IQL on UAV recon, 1 training second of at most 100,000 frames (epsilon over 50,000); a second call trains
+    and evaluates nothing; 2 seconds of 120,000 frames continue the run with its first schedule."""
+    torch.set_num_threads(1)
+    out, name = tmp_path / "vmas", "uav_recon_iql_s0"
+    argv = ["--frames", "100000", "--seconds", "1", "--seeds", "1", "--episodes", "2", "--workers", "0", "--out",
+            str(out), "--tasks", "uav_recon", "--methods", "iql", "--set", *TINY]
+    assert vb.main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "training 1 of 1 runs (0 resumed)" in printed and "evaluating 2 of 2 run/N cases" in printed
+    result = json.loads((out / "vmas_baselines.json").read_text())
+    assert (result["frames"], result["seconds"], result["failed"]) == (100000, 1.0, {})
+    assert list(result["evaluations"]) == ["uav_recon|iql|0|20", "uav_recon|iql|0|40"]
+    assert "1 training seconds (at most 100,000 frames) per run" in (out / "vmas_baselines.md").read_text()
+    summary = json.loads((out / "runs" / name / "summary.json").read_text())
+    assert summary["time_limit_reached"] and summary["config"]["algo"]["eps_decay_frames"] == 50000
+    assert result["runs"][name]["command"].endswith(f"training.checkpoint_every=0 training.out_dir={out / 'runs' / name}")
+    # the grid's case at N equals what `_evaluate` (the subprocess of --workers >= 1) writes, timing aside
+    at20 = json.loads((out / "evals" / f"{name}_at20.json").read_text())
+    checkpoint = out / "runs" / name / "checkpoint.pt"
+    assert vb.main(["_evaluate", "--checkpoint", str(checkpoint), "--episodes", "2", "--epsilon", "0.0", "--seed",
+                    "1000", "--out", str(tmp_path / "sub.json"), "env.n_uavs=20"]) == 0
+    sub = json.loads((tmp_path / "sub.json").read_text())
+    assert {k: v for k, v in sub.items() if k != "seconds"} == {k: v for k, v in at20.items() if k != "seconds"}
+    assert (at20["overrides"], at20["seed"], at20["checkpoint"]) == (["env.n_uavs=20"], 1000, str(checkpoint))
+    assert vb.main(argv) == 0
+    again = capsys.readouterr().out
+    assert "training 0 of 1 runs" in again and "evaluating 0 of 2 run/N cases" in again
+    argv[1], argv[3] = "120000", "2"
+    assert vb.main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "training 1 of 1 runs (1 resumed)" in printed and "evaluating 2 of 2 run/N cases" in printed
+    summary = json.loads((out / "runs" / name / "summary.json").read_text())
+    assert summary["config"]["algo"]["eps_decay_frames"] == 50000  # planned now: 60,000; kept from the first sitting
+    assert summary["config"]["training"]["time_limit_minutes"] == 2 / 60
+    assert json.loads((out / "vmas_baselines.json").read_text())["seconds"] == 2.0
