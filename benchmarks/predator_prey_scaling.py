@@ -1,0 +1,184 @@
+"""Predator–prey from 5 v 5 to 1,000 v 1,000 at constant density: transfer quality and per-agent cost (issue #22).
+
+For n in --sizes (agents per side) the world is ``n`` predators and ``n`` prey in a square of side
+``100·sqrt(n / 5)`` (the paper's 5 v 5 in 100 × 100; ranges, speeds and episode length as Table 2). Above
+``(P + Q)² = 2^18`` agents the env emits no masks (``env.masks=auto``) and the networks and the heuristics rebuild
+the neighbours from the states.
+
+- quality: the score S (eq. 8; higher: the predators catch more, sooner) of each predator policy against
+  flee-nearest prey (``heuristic``), over seeded episodes (fewer at larger n): every ``--checkpoint LABEL=PT``
+  (its predator network, greedy) and the chase-nearest heuristic;
+- cost: per-agent time of one acting step of each checkpoint's predators with flee-nearest prey (both policies'
+  forwards and the env step, no grad), on ``max(1, 1000 // (2n))`` worlds, median over steps after warm-up; and
+  the per-agent-sample time of one update of its predator loss (online and target forwards, backward, Adam) on
+  a minibatch of ``max(1, 1280 // n)`` transitions, from the checkpoint's algorithm.
+
+``python benchmarks/predator_prey_scaling.py --checkpoint absolute=A.pt egocentric=B.pt [--sizes 5 100 1000]
+[--episodes 64] [--out benchmarks/results/predator_prey_scaling/predator_prey_scaling]`` writes OUT.json, OUT.md
+and OUT.png, with the command, the machine (lscpu model, cores, load) and the versions.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import torch
+from tensordict.nn import TensorDictSequential
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # run as a script from anywhere
+    sys.path.insert(0, str(ROOT))
+
+from torchrl_hgat.algorithms import get_algorithm  # noqa: E402
+from torchrl_hgat.bookkeeping import seed_everything, versions  # noqa: E402
+from torchrl_hgat.checkpoint import checkpoint_config, load_checkpoint, load_networks  # noqa: E402
+from torchrl_hgat.config import parse_overrides  # noqa: E402
+from torchrl_hgat.heuristics import predator_prey_heuristic  # noqa: E402
+from torchrl_hgat.tournament import tournament  # noqa: E402
+
+SIZES = (5, 100, 1000)
+
+
+def world(n: int) -> list[str]:
+    """The env overrides of n v n at the paper's density."""
+    return [f"env.n_predators={n}", f"env.n_prey={n}", f"env.area_size={100.0 * math.sqrt(n / 5):.1f}"]
+
+
+def episodes_at(n: int, episodes_at_5: int) -> int:
+    """Fewer episodes in larger worlds, as ``sqrt(5 / n)``, at least 4 (64 at 5 v 5: 14 at 100 v 100, 5 at 1,000)."""
+    return episodes_at_5 if n <= 5 else max(4, round(episodes_at_5 * math.sqrt(5 / n)))
+
+
+def quality(checkpoints: dict[str, str], n: int, episodes: int) -> dict:
+    """``{predator label: {"mean", "std", "n"}}``: each predator policy against flee-nearest prey."""
+    sides = [f"{label}={path}" for label, path in checkpoints.items()] + ["heuristic"]
+    result = tournament(sides, ["heuristic"], episodes, epsilon=0.0, env_overrides=world(n), chunk=min(episodes, 16))
+    masks = parse_overrides(["env=predator_prey", *world(n)]).env.make(num_envs=1).masks  # "auto" resolved
+    return {label: row["heuristic"] for label, row in result["scores"].items()} | {"masks": masks}
+
+
+def cost(checkpoint: str, n: int, steps: int = 8) -> dict:
+    """Per-agent acting and update times of ``checkpoint``'s predators against flee-nearest prey at n v n."""
+    seed_everything(0)
+    state = load_checkpoint(checkpoint)
+    worlds = max(1, 1000 // (2 * n))
+    cfg = parse_overrides([*world(n), f"env.num_envs={worlds}", "training.fixed_groups=prey=flee_nearest_predator"],
+                          base=checkpoint_config(state))
+    algorithm = get_algorithm(cfg)
+    nets = load_networks(state, cfg.env.make(num_envs=1), groups=["predator"])
+    env = algorithm.make_env(nets, seed=0)
+    policy = TensorDictSequential(algorithm.policy(nets, 0.0), predator_prey_heuristic("prey", cfg.env))
+    td, times = env.reset(), []
+    with torch.no_grad():
+        for step in range(steps + 2):
+            start = time.perf_counter()
+            td = env.step_mdp(env.step(policy(td)))
+            if step >= 2:
+                times.append(time.perf_counter() - start)
+        data = env.rollout(4, policy, break_when_any_done=False).reshape(-1)
+    batch = max(1, 1280 // n)
+    loss = algorithm.make_loss("predator", nets["predator"])
+    optimizer = algorithm.make_optimizer(algorithm.train_parameters(loss))
+    gen, update_times = torch.Generator().manual_seed(0), []
+    for i in range(6):
+        sample = algorithm.process_batch(data[torch.randint(0, data.shape[0], (batch,), generator=gen)], ["predator"])
+        start = time.perf_counter()
+        total = sum(v for k, v in loss(sample).items() if k.startswith("loss_"))
+        optimizer.zero_grad()
+        total.backward()
+        optimizer.step()
+        if i >= 2:
+            update_times.append(time.perf_counter() - start)
+    return {"worlds": worlds, "minibatch": batch, "decision_us_per_agent": statistics.median(times) / (worlds * 2 * n) * 1e6,
+            "update_us_per_agent_sample": statistics.median(update_times) / (batch * n) * 1e6}
+
+
+def machine() -> dict:
+    model = next((line.split(":", 1)[1].strip() for line in subprocess.run(["lscpu"], capture_output=True, text=True)
+                  .stdout.splitlines() if line.startswith("Model name")), platform.processor())
+    return {"lscpu_model": model, "cpus": os.cpu_count(), "load_average": os.getloadavg(),
+            "python": platform.python_version()}
+
+
+def markdown(result: dict) -> str:
+    labels = list(result["sizes"][0]["score"])
+    lines = [f"# Predator–prey at constant density, against flee-nearest prey ({result['threads']} thread)", "",
+             f"Command: `{result['command']}`", "", "Score S (mean ± std over episodes; higher: more catches, sooner):", "",
+             "| n v n | episodes | masks | " + " | ".join(labels) + " |", "|---" * (len(labels) + 3) + "|"]
+    for row in result["sizes"]:
+        lines.append(f"| {row['n']} | {row['episodes']} | {row['masks']} | "
+                     + " | ".join(f"{row['score'][k]['mean']:.3f} ± {row['score'][k]['std']:.3f}" for k in labels) + " |")
+    lines += ["", "Per-agent cost (µs; acting: both sides' policies and the env step; update: the predator loss):", "",
+              "| n v n | " + " | ".join(f"{k} acting | {k} update" for k in result["checkpoints"]) + " |",
+              "|---" * (2 * len(result["checkpoints"]) + 1) + "|"]
+    for row in result["sizes"]:
+        lines.append(f"| {row['n']} | " + " | ".join(f"{row['cost'][k]['decision_us_per_agent']:.1f} | "
+                                                   f"{row['cost'][k]['update_us_per_agent_sample']:.1f}"
+                                                   for k in result["checkpoints"]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(result: dict, path: Path) -> None:
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(6, 4))
+    ax = fig.subplots()
+    sizes = [row["n"] for row in result["sizes"]]
+    for label in result["sizes"][0]["score"]:
+        ax.errorbar(sizes, [r["score"][label]["mean"] for r in result["sizes"]],
+                    yerr=[r["score"][label]["std"] for r in result["sizes"]], marker="o", capsize=3, label=label)
+    ax.set_xscale("log")
+    ax.set_xlabel("predators (= prey) per world, constant density")
+    ax.set_ylabel("score S against flee-nearest prey")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--checkpoint", nargs="+", required=True, help="LABEL=PATH of predator-prey checkpoints")
+    p.add_argument("--sizes", type=int, nargs="+", default=list(SIZES))
+    p.add_argument("--episodes", type=int, default=64, help="episodes at 5 v 5 (fewer at larger n)")
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--out", default="benchmarks/results/predator_prey_scaling/predator_prey_scaling")
+    args = p.parse_args()
+    checkpoints = dict(c.split("=", 1) if "=" in c else (Path(c).stem, c) for c in args.checkpoint)
+    for label, path in checkpoints.items():
+        if not Path(path).is_file():
+            p.error(f"--checkpoint {label}={path}: no such file")
+    if any(n < 1 for n in args.sizes):
+        p.error(f"--sizes must be >= 1, got {args.sizes}")
+    torch.set_num_threads(args.threads)
+    rows = []
+    for n in args.sizes:
+        start = time.time()
+        episodes = episodes_at(n, args.episodes)
+        score = quality(checkpoints, n, episodes)
+        masks = score.pop("masks")
+        row = {"n": n, "episodes": episodes, "masks": masks, "score": score,
+               "cost": {label: cost(path, n) for label, path in checkpoints.items()}}
+        rows.append(row)
+        print(f"{n} v {n} ({episodes} episodes, masks {masks}, {time.time() - start:.0f} s): "
+              + ", ".join(f"{k} {v['mean']:.3f}" for k, v in score.items()), flush=True)
+    result = {"command": "python benchmarks/predator_prey_scaling.py " + " ".join(sys.argv[1:]), "threads": args.threads,
+              "checkpoints": checkpoints, "sizes": rows, "machine": machine(), "versions": versions()}
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.with_suffix(".json").write_text(json.dumps(result, indent=2))
+    out.with_suffix(".md").write_text(markdown(result))
+    plot(result, out.with_suffix(".png"))
+    print(markdown(result))
+
+
+if __name__ == "__main__":
+    main()

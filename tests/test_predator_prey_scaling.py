@@ -1,0 +1,36 @@
+"""benchmarks/predator_prey_scaling.py: the worlds at constant density, the episode counts, the report."""
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+from torchrl_hgat.config import parse_overrides
+
+SPEC = importlib.util.spec_from_file_location("predator_prey_scaling",
+                                              Path(__file__).parents[1] / "benchmarks" / "predator_prey_scaling.py")
+pps = importlib.util.module_from_spec(SPEC)
+SPEC.loader.exec_module(pps)
+
+
+@pytest.mark.parametrize("n, area, masks", [(5, 100.0, "dense"), (100, 447.2, "dense"), (1000, 1414.2, "none")])
+def test_worlds_keep_the_paper_density_and_drop_the_masks_when_large(n, area, masks):
+    env = parse_overrides(["env=predator_prey", *pps.world(n)]).env
+    assert (env.n_predators, env.n_prey, env.area_size) == (n, n, area)
+    assert env.n_predators / env.area_size ** 2 == pytest.approx(5 / 100.0 ** 2, rel=1e-3)
+    assert env.make(num_envs=1).masks == masks
+
+
+def test_fewer_episodes_in_larger_worlds():
+    assert [pps.episodes_at(n, 64) for n in (5, 100, 1000)] == [64, 14, 5]
+    assert pps.episodes_at(1000, 8) == 4  # at least 4
+
+
+def test_markdown_lists_every_size_and_policy():
+    score = {"mean": 0.5, "std": 0.1, "n": 4}
+    cost = {"decision_us_per_agent": 12.0, "update_us_per_agent_sample": 34.0}
+    result = {"threads": 1, "command": "python benchmarks/predator_prey_scaling.py", "checkpoints": {"vb": "vb.pt"},
+              "sizes": [{"n": n, "episodes": 4, "masks": "dense", "score": {"vb": score, "heuristic": score},
+                         "cost": {"vb": cost}} for n in (5, 100)]}
+    lines = pps.markdown(result).splitlines()
+    assert "| 5 | 4 | dense | 0.500 ± 0.100 | 0.500 ± 0.100 |" in lines
+    assert "| 100 | 12.0 | 34.0 |" in lines
