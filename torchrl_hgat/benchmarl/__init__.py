@@ -13,6 +13,7 @@ except ImportError as err:
 _compat.lenient_q_value_modules()
 
 from .model import Hgat, HgatConfig, load_hgat_weights  # noqa: E402
-from .tasks import TorchrlHgatClass, TorchrlHgatTask  # noqa: E402
+from .tasks import TorchrlHgatClass, TorchrlHgatTask, VmasEntityClass, VmasEntityTask  # noqa: E402
 
-__all__ = ["Hgat", "HgatConfig", "TorchrlHgatClass", "TorchrlHgatTask", "load_hgat_weights"]
+__all__ = ["Hgat", "HgatConfig", "TorchrlHgatClass", "TorchrlHgatTask", "VmasEntityClass", "VmasEntityTask",
+           "load_hgat_weights"]

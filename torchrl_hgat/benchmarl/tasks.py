@@ -1,4 +1,5 @@
-"""This package's envs as BenchMARL tasks: ``TorchrlHgatTask.UAV_RECON``, ``UAV_RECON_DRGN``, ``PREDATOR_PREY``.
+"""This package's envs as BenchMARL tasks: ``TorchrlHgatTask.UAV_RECON``, ``UAV_RECON_DRGN``, ``PREDATOR_PREY``; and
+VMAS scenarios in the entity layout, ``VmasEntityTask.DISCOVERY``, ``NAVIGATION`` (:class:`VmasEntityClass`).
 
 What a BenchMARL model sees (``task.observation_spec(env)``) is one float entry per agent group,
 ``(a, "observation")`` ``[B, n_a, D_a]``: the padded vector of :class:`~torchrl_hgat.transforms.PaddedObservation`
@@ -30,7 +31,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.data import Composite
 from torchrl.envs import EnvBase, RenameTransform, Transform
-from benchmarl.environments import Task, TaskClass
+from benchmarl.environments import Task, TaskClass, VmasTask
 from benchmarl.utils import _read_yaml_config
 
 from ..config.env import ENVS
@@ -150,11 +151,10 @@ class TorchrlHgatClass(TaskClass):
     @staticmethod
     def log_info(batch: TensorDictBase) -> dict[str, float]:
         """``collection/episode/m``: the mean over the episodes that ended in ``batch`` of their final metric m."""
-        done = batch.get(("next", "done")).squeeze(-1)
-        if not done.any():
+        done, info = batch.get(("next", "done")).squeeze(-1), batch.get(("next", "info"), None)
+        if info is None or not done.any():
             return {}
-        return {f"collection/episode/{m}": v.squeeze(-1)[done].float().mean().item()
-                for m, v in batch.get(("next", "info")).items()}
+        return {f"collection/episode/{m}": v.squeeze(-1)[done].float().mean().item() for m, v in info.items()}
 
 
 class TorchrlHgatTask(Task):
@@ -175,3 +175,58 @@ class TorchrlHgatTask(Task):
             config.update(_read_yaml_config(path))
         ENVS[self.name.lower()](**config)  # type check: unknown fields raise TypeError
         return self.get_task(config=config)
+
+
+class VmasEntityClass(TorchrlHgatClass):
+    """A VMAS scenario with BenchMARL's VMAS task config (``benchmarl/conf/task/vmas/<name>.yaml``: ``max_steps``
+    and the scenario's kwargs) through :class:`~torchrl_hgat.envs.VmasEntityEnv`, so that every model reads what it
+    needs from one env:
+
+    - ``(a, "observation")`` ``[B, n_a, D_a]``: VMAS's own observation, the one BenchMARL's ``VmasTask`` gives
+      its MLP and GNN (the observation spec holds it only);
+    - ``("entities", g)``, ``(a, "obs_mask", g)``, ``(a, "comm_mask", a)``: the entity layout for HGAT, as for
+      :class:`TorchrlHgatClass` (ranges: the scenario's, docs envs/vmas.py);
+    - ``("info", m)``: the env's metrics (discovery: ``covered``; navigation: none).
+
+    Actions are ``VmasEntityEnv``'s 5 (+x, -x, +y, -y, none), not the 9 of BenchMARL's discrete ``VmasTask``.
+    """
+
+    def get_env_fun(self, num_envs: int, continuous_actions: bool, seed, device) -> Callable[[], EnvBase]:
+        if continuous_actions:
+            raise ValueError(f"{self.name} through VmasEntityEnv has discrete actions only")
+        from ..envs import VmasEntityEnv  # needs vmas (the vmas extra)
+
+        config = copy.deepcopy(self.config)
+        max_steps = config.pop("max_steps")
+        return lambda: VmasEntityEnv(self.name.lower(), num_envs=num_envs, max_steps=max_steps, masks="dense",
+                                     seed=seed, device=device, **config)
+
+    def max_steps(self, env: EnvBase) -> int:
+        return self.config["max_steps"]
+
+    def get_env_transforms(self, env: EnvBase) -> list[Transform]:
+        """The scaled ``("entities", g)``; the metrics as info where the scenario has any."""
+        metrics = list(env.full_observation_spec["metrics"].keys())
+        return [EntityStates(env.state_scale())] + ([MetricsAsInfo(metrics)] if metrics else [])
+
+    def info_spec(self, env: EnvBase) -> Composite | None:
+        return super().info_spec(env) if "info" in env.full_observation_spec.keys() else None
+
+    @staticmethod
+    def env_name() -> str:
+        return "vmas_entity"
+
+
+class VmasEntityTask(Task):
+    """Enum of the VMAS scenarios as :class:`VmasEntityClass`; ``get_from_yaml(path)`` reads BenchMARL's VMAS task
+    yaml (no ``path``: BenchMARL's own ``conf/task/vmas/<name>.yaml``)."""
+
+    DISCOVERY = None
+    NAVIGATION = None
+
+    @staticmethod
+    def associated_class():
+        return VmasEntityClass
+
+    def get_from_yaml(self, path: str | None = None) -> VmasEntityClass:
+        return self.get_task(config=dict(VmasTask[self.name].get_from_yaml(path).config))
