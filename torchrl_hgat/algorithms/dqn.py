@@ -14,12 +14,12 @@ from torchrl.modules import MultiAgentMLP
 
 from ..config import option
 from ..transforms import PaddedObservation, padded_size
-from .hgat_vb import HGATVB, HGATVBConfig
+from ._q import QLearning, QLearningConfig
 from .registry import register
 
 
 @dataclass
-class DQNConfig(HGATVBConfig):
+class DQNConfig(QLearningConfig):
     """DQN baseline: shared MLP Q-network on each agent's zero-padded observation vector (paper Sec. 6.1);
     the same DQN and epsilon fields as HGAT-VB."""
 
@@ -39,9 +39,10 @@ class PaddedQNet(TensorDictModule):
 
 
 @register
-class DQN(HGATVB):
-    """HGAT-VB's policy, loss (:class:`RecurrentDQNLoss`: one-step TD targets, nothing recurrent here) and
-    ``HardUpdate``, on a :class:`PaddedQNet` per group; the env gets :class:`PaddedObservation`."""
+class DQN(QLearning):
+    """Epsilon-greedy, :class:`RecurrentDQNLoss` (one-step TD targets, nothing recurrent here) and ``HardUpdate``
+    (:class:`~torchrl_hgat.algorithms._q.QLearning`, as HGAT-VB), on a :class:`PaddedQNet` per group; the env gets
+    :class:`PaddedObservation`."""
 
     config_class = DQNConfig
     bf16 = False  # TorchRL's MultiAgentMLP, no compute dtype

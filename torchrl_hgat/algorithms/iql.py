@@ -9,13 +9,10 @@ from dataclasses import dataclass
 
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.modules import QValueModule
-from torchrl.objectives import HardUpdate
 
 from ..config import option
-from ..modules import egreedy_policy
-from ..objectives import RecurrentDQNLoss
 from ._marl import agent_mlp, flat_obs, flat_obs_transforms, group_sizes
-from .base import Algorithm
+from ._q import QLearning
 from .registry import register
 
 
@@ -63,27 +60,16 @@ def greedy_q(qnet: FlatQNet) -> TensorDictSequential:
 
 
 @register
-class IQL(Algorithm):
+class IQL(QLearning):
     """Per group: :class:`FlatQNet` -> ``QValueModule`` -> ``EGreedyModule``; :class:`RecurrentDQNLoss` (TD(0),
     target network; the network has no memory, so nothing recurrent) on ``(a, "reward")``; ``HardUpdate``."""
 
     config_class = IQLConfig
     models = ("auto", "mlp")  # the same network
     models_note = "iql is the TorchRL MLP baseline; Q-learning on the HGAT is algo=hgat_vb"
-    scratch_keys = ("action_value", "chosen_action_value")
 
     def make_network(self, env, group):
         return FlatQNet(env, group, self.cfg.model.hidden, self.config.depth, self.config.activation)
 
     def env_transforms(self, env, groups):
         return flat_obs_transforms(env, groups, self.cfg.model.normalize_states)
-
-    def policy(self, nets, eps):
-        return TensorDictSequential(*[egreedy_policy(net, eps_init=eps) for net in nets.values()])
-
-    def make_loss(self, group, net):
-        a = self.config
-        return RecurrentDQNLoss(net, group, gamma=a.gamma, double_dqn=a.double_dqn, loss_function=a.loss_function)
-
-    def make_target_updater(self, loss):
-        return HardUpdate(loss, value_network_update_interval=self.config.target_update_interval)
