@@ -139,15 +139,6 @@ RESULT_PATH = re.compile(r"benchmarks/results/[\w.{},*?/+=-]*")
 IN_BENCHMARKS_README = re.compile(r"(?<![\w./-])results/[\w.{},*?/+=-]*")  # benchmarks/README.md: relative to benchmarks/
 IN_A_COMMIT = re.compile(r"\b[0-9a-f]{7,40}:$")  # `git show REV:path` names a file of a past commit, not of the tree
 RUN_TIME_OUTPUTS = re.compile(r"(checkpoint[\w.-]*\.pt|history\.jsonl|train\.log)")  # a run writes them; see below
-# Old paths (before the results were regrouped per benchmark in session 9) still named by files in folders whose
-# owners were writing them then; they rewrite them (`uav_placement_bound/uav_placement_bound_grid.md`, the policies
-# in `<benchmark>/*.pt`) and drop the entries here.
-NOT_YET_REWRITTEN = {
-    ("benchmarks/results/reproduce_320k/", "benchmarks/results/uav_placement_bound_grid.md"),
-    ("benchmarks/results/reproduce_320k/", "benchmarks/results/checkpoints/"),
-    ("benchmarks/results/reproduce_32k/", "benchmarks/results/uav_placement_bound_grid.md"),
-    ("docs/experiments.md", "benchmarks/results/checkpoints/"),
-}
 
 
 def expand_braces(pattern: str) -> list[str]:
@@ -197,8 +188,7 @@ def tracked_files() -> list[str]:
 def test_every_result_a_committed_file_names_is_in_the_tree():
     files = tracked_files()
     missing = sorted({f"{name}: {path}" for name, path in result_references()
-                      if not any(name.startswith(owner) and path == old for owner, old in NOT_YET_REWRITTEN)
-                      and not all(in_the_tree(p, files) for p in expand_braces(path))})
+                      if not all(in_the_tree(p, files) for p in expand_braces(path))})
     assert not missing, "named but not in the tree (git mv it there, or fix the path):\n" + "\n".join(missing)
 
 
