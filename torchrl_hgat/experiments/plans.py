@@ -77,6 +77,10 @@ _HEADLINE = ("model.hidden=128", "model.dtype=bf16", "algo.n_steps=3", "env.num_
              "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.total_frames=100000000",
              "training.warmup_frames=3200", "algo.eps_decay_frames=200000", "training.checkpoint_every=10",
              "training.snapshot_minutes=33")
+# issue 20's screens in the named setting: 96,000 frames (30 batches of 3,200), epsilon 0.9 -> 0.3 over 48,000
+_DRGN_SCREEN = ("env=uav_recon_drgn", "env.n_uavs=20", "model.hidden=128", "model.dtype=fp32", "env.num_envs=32",
+                "training.frames_per_batch=3200", "training.warmup_frames=3200", "algo.eps_decay_frames=48000",
+                "training.total_frames=96000", "training.eval_episodes=0", "training.logger=none")
 #: every named plan, by name (``torchrl-hgat sweep --plan NAME``, ``--list-plans``)
 PLANS: dict[str, Plan] = {
     "headline": Plan(
@@ -125,4 +129,31 @@ PLANS: dict[str, Plan] = {
               "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.total_frames=640000",
               "training.warmup_frames=3200", "algo.eps_decay_frames=200000", "training.checkpoint_every=10",
               "training.eval_episodes=0", "training.logger=none"), seeds=2, seconds=1500, episodes=200),
+    "drgn_replay_ratio": Plan(
+        "benchmarks/results/sweeps/drgn_replay_ratio (issue 20): HGAT-VB in the named setting at the paper's replay "
+        "ratio (128 updates per 3,200 frames) against ours (32), fp32, 96,000 frames, 2 seeds",
+        sets=(*_DRGN_SCREEN, "training.lr=1e-3", "training.checkpoint_every=5"),
+        grid=("training.updates_per_batch=32,128",), episodes=100),
+    "drgn_knobs": Plan(
+        "issue 20's knob screen: HGAT-VB in the named setting, the base (32 updates per 3,200 frames, lr 1e-3, hard "
+        "target copy every 5 updates, 1-step, epsilon to 0.3, batch 128) and one knob changed at a time, 96,000 "
+        "frames, 2 seeds (runs/sweep_drgn_knobs, resumed over sessions)",
+        sets=(*_DRGN_SCREEN, "training.checkpoint_every=5"), one_at_a_time=True,
+        grid=("training.lr=3e-4,3e-3", "algo.target_update_interval=50,200", "algo.double_dqn=true", "algo.n_steps=3",
+              "algo.eps_end=0.05", "training.reward_scale=10", "training.batch_size=32"), episodes=100),
+    "pp_frames": Plan(
+        "issue 22: HGAT-VB predator-prey 5 v 5, both sides learning, in the absolute and the egocentric frame, fp32, "
+        "192,000 frames, one seed; then benchmarks/predator_prey_scaling.py on the two checkpoints",
+        sets=("env=predator_prey", "model.hidden=128", "model.dtype=fp32", "env.num_envs=32",
+              "training.frames_per_batch=3200", "training.warmup_frames=3200", "algo.eps_decay_frames=96000",
+              "training.total_frames=192000", "training.eval_episodes=0", "training.checkpoint_every=5",
+              "training.logger=none"),
+        grid=("model.frame=absolute,egocentric",), seeds=1, epsilons=(0.0,), rank="score"),
+    "uav_frames": Plan(
+        "issue 22: HGAT-VB UAV recon N = 20 in the absolute and the egocentric frame, hidden 64, fp32, 160,000 "
+        "frames, 2 seeds (benchmarks/results/egocentric/ holds one seed each, from the train CLI)",
+        sets=("env.num_envs=32", "model.hidden=64", "model.dtype=fp32", "training.frames_per_batch=3200",
+              "training.updates_per_batch=32", "training.total_frames=160000", "algo.eps_decay_frames=100000",
+              "training.eval_episodes=0", "training.checkpoint_every=5", "training.logger=none"),
+        grid=("model.frame=absolute,egocentric",), episodes=200),
 }
