@@ -1,0 +1,190 @@
+"""benchmarks/benchmarl_baselines.py: a tiny end-to-end run through BenchMARL's Experiment (UAV recon x MAPPO/IQL x
+HGAT/MLP, one seed, subprocesses as the full benchmark) and its report, the skip of finished runs, the restore of
+an interrupted run from BenchMARL's checkpoint, the 2N "cannot run" record, and the argument errors."""
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+if importlib.util.find_spec("benchmarl") is None:  # not importorskip: a failing `import benchmarl` must fail here
+    pytest.skip("BenchMARL is not installed (pip install --no-deps benchmarl==1.5.2)", allow_module_level=True)
+pytest.importorskip("torch_geometric")  # BenchMARL's GNN
+pytest.importorskip("vmas")  # the VMAS tasks
+
+ROOT = Path(__file__).resolve().parents[1]
+_spec = importlib.util.spec_from_file_location("benchmarl_baselines", ROOT / "benchmarks" / "benchmarl_baselines.py")
+bb = sys.modules["benchmarl_baselines"] = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(bb)
+
+#: tiny sizes: 3 UAVs, 6 PoIs, 10-step episodes, 2 worlds, batches of 40 frames, 1-2 updates, 16 hidden units
+TINY = ["task.n_uavs=3", "task.n_pois=6", "task.episode_length=10", "hgat.hidden=16", "hgat.heads=2",
+        "mlp.num_cells=[16]", "experiment.on_policy_n_envs_per_worker=2", "experiment.off_policy_n_envs_per_worker=2",
+        "experiment.on_policy_collected_frames_per_batch=40", "experiment.off_policy_collected_frames_per_batch=40",
+        "experiment.on_policy_minibatch_size=20", "experiment.on_policy_n_minibatch_iters=1",
+        "experiment.off_policy_n_optimizer_steps=2", "experiment.off_policy_train_batch_size=16",
+        "experiment.checkpoint_interval=40"]
+
+
+def tiny_args(out: Path, frames: int = 40, *extra: str):
+    return bb.parse_args(["--frames", str(frames), "--seeds", "1", "--episodes", "2", "--tasks", "uav_recon",
+                          "--out", str(out), *extra, "--set", *TINY])
+
+
+@pytest.mark.slow
+def test_end_to_end_writes_the_report(tmp_path):
+    out = tmp_path / "bm"
+    argv = ["--frames", "40", "--seeds", "1", "--episodes", "2", "--workers", "1", "--tasks", "uav_recon",
+            "--algorithms", "mappo", "iql", "--models", "hgat", "mlp", "--out", str(out), "--set", *TINY]
+    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "benchmarl_baselines.py"), *argv],
+                          capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert proc.stdout.count("] done uav_recon_") == 4 and "4 of 4 runs to train" in proc.stdout
+
+    data = json.loads((out / "benchmarl_baselines.json").read_text())
+    assert set(data) == {"command", "machine", "settings", "seeds", "versions", "train_hours", "run_load", "overrides",
+                         "runs", "table"}
+    assert data["command"].startswith("python benchmarks/benchmarl_baselines.py --frames 40")
+    assert "--out DIR" in data["command"] and str(tmp_path) not in json.dumps(data)  # no machine path
+    assert set(data["machine"]) == {"cpu", "cores", "load_start", "load_end"}
+    assert {"benchmarl", "torch_geometric", "vmas", "torch", "torchrl"} <= set(data["versions"])
+    assert data["settings"] == {"frames": 40, "episodes": 2, "set": TINY}
+    assert data["overrides"]["experiment"]["max_n_frames"] == 40
+    assert data["overrides"]["hgat"] == {**bb.HGAT, "hidden": 16, "heads": 2}
+
+    names = {f"uav_recon_{a}_{m}_s0" for a in ("mappo", "iql") for m in ("hgat", "mlp")}
+    assert set(data["runs"]) == names
+    for name, run in data["runs"].items():
+        assert set(run) == {"task", "algorithm", "model", "seed", "n", "frames", "iterations", "train_seconds",
+                            "run_seconds", "load_average", "restored_from", "eval", "history"}
+        assert (run["n"], run["frames"], run["iterations"], run["restored_from"]) == (3, 40, 1, None)
+        assert [h["frames"] for h in run["history"]] == [40] and {"return", "coverage"} <= set(run["history"][0])
+        at_n = run["eval"]["n"]
+        assert (at_n["n"], at_n["episodes"]) == (3, 2) and {"mean", "std"} == set(at_n["return"])
+        assert 0.0 <= at_n["coverage"]["mean"] <= 1.0
+        at_2n = run["eval"]["2n"]
+        if run["model"] == "hgat":  # size-free: the state dict loads at 2N
+            assert at_2n["n"] == 6 and "cannot_run" not in at_2n and set(at_2n["coverage"]) == {"mean", "std"}
+        else:  # the padded observation is sized for N
+            assert at_2n["n"] == 6 and "return" not in at_2n
+            assert "torch.Size([16, 24])" in at_2n["cannot_run"] and "torch.Size([16, 36])" in at_2n["cannot_run"]
+        assert not list((out / "runs" / name).glob("*/checkpoints"))  # removed once the result is written
+
+    table = data["table"]["uav_recon"]
+    assert set(table) == {"mappo hgat", "mappo mlp", "iql hgat", "iql mlp"}
+    for key, row in table.items():
+        assert row["at_n"]["return"]["seeds"] == 1 and set(row["at_n"]) == {"return", "coverage"}
+        if key.endswith("mlp"):
+            assert row["at_2n"] is None and "torch.Size([16, 24])" in row["cannot_run"]
+        else:
+            assert row["cannot_run"] is None and set(row["at_2n"]) == {"return", "coverage"}
+
+    md = (out / "benchmarl_baselines.md").read_text()
+    assert "| algorithm | model | return | coverage | return at 2N = 6 | coverage at 2N = 6 | train s / run |" in md
+    lines = [line for line in md.splitlines() if line.startswith(("| MAPPO", "| IQL"))]
+    assert [line.split(" | ")[:2] for line in lines] == [["| MAPPO", "MLP"], ["| MAPPO", "HGAT"], ["| IQL", "MLP"],
+                                                         ["| IQL", "HGAT"]]  # the order of ALGORITHMS x MODELS
+    assert all(line.count("cannot run") == (2 if "MLP" in line else 0) for line in lines)
+    assert "Cannot run at 2N (MAPPO MLP, IQL MLP)" in md and str(tmp_path) not in md
+    assert (out / "curves_frames.png").stat().st_size > 0
+
+
+def test_finished_runs_are_skipped_and_others_are_not(tmp_path, monkeypatch, capsys):
+    args = tiny_args(tmp_path)
+    runs = bb.plan(["uav_recon"], ["mappo"], ["mlp", "hgat"], 1)
+    for run in runs:
+        (tmp_path / "runs" / run.name).mkdir(parents=True)
+        (tmp_path / "runs" / run.name / "result.json").write_text(json.dumps({"settings": bb.settings(args)}))
+    assert all(bb.finished(r, args, tmp_path) for r in runs)
+    assert not bb.finished(runs[0], tiny_args(tmp_path, 80), tmp_path)  # other frames: redone
+    monkeypatch.setattr(bb.subprocess, "run", lambda *a, **k: pytest.fail("a finished run was started"))
+    bb.train_runs(runs, args, tmp_path, [])
+    assert "0 of 2 runs to train (2 done already" in capsys.readouterr().out
+
+
+def test_an_interrupted_run_is_restored_from_its_checkpoint(tmp_path, monkeypatch):
+    args = tiny_args(tmp_path, 80)  # two batches of 40, a checkpoint after each
+    run = bb.Run("uav_recon", "iql", "hgat", 0)
+    collected = bb.History.on_batch_collected
+
+    def interrupt_in_the_second_batch(self, batch):
+        collected(self, batch)
+        if self.experiment.total_frames > 40:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(bb.History, "on_batch_collected", interrupt_in_the_second_batch)
+    with pytest.raises(KeyboardInterrupt):
+        bb.train_one(run, args, tmp_path)
+    folder = tmp_path / "runs" / run.name
+    checkpoint = bb.latest_checkpoint(folder)
+    assert checkpoint.name == "checkpoint_40.pt" and not (folder / "result.json").exists()
+
+    monkeypatch.setattr(bb.History, "on_batch_collected", collected)
+    result = bb.train_one(run, args, tmp_path)
+    assert result["restored_from"] == checkpoint.relative_to(tmp_path).as_posix()
+    assert (result["frames"], result["iterations"]) == (80, 2)
+    assert [h["frames"] for h in result["history"]] == [40, 80]  # the first from the checkpoint
+    assert bb.latest_checkpoint(folder) is None and bb.finished(run, args, tmp_path)
+
+
+def test_a_policy_sized_for_n_records_cannot_run(tmp_path):
+    """MLP on UAV recon: its first layer takes the padded observation of N UAVs; HGAT's state dict loads at 2N."""
+    args = tiny_args(tmp_path)
+    sets = bb.parse_sets(args.set, ["uav_recon"], ["iql"])
+    for model, fits in (("mlp", False), ("hgat", True)):
+        run = bb.Run("uav_recon", "iql", model, 0)
+        exp = bb.make_experiment(run, 40, 2, sets, tmp_path / model)
+        result = bb.evaluate_at(run, args, sets, 6, exp.policy.state_dict())
+        exp.close()
+        if fits:
+            assert result["n"] == 6 and result["episodes"] == 2 and "cannot_run" not in result
+        else:
+            assert result["n"] == 6 and "return" not in result  # the first layer: 16 x (4 + 4 x 2 + 2 x 6) at N = 3
+            assert "torch.Size([16, 24])" in result["cannot_run"] and "torch.Size([16, 36])" in result["cannot_run"]
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["--tasks", "discovery", "mpe"], ["argument --tasks", "invalid choice: 'mpe'", "discovery", "navigation",
+                                       "uav_recon"]),
+    (["--algorithms", "qmix"], ["argument --algorithms", "invalid choice: 'qmix'", "mappo", "iql"]),
+    (["--models", "gru"], ["argument --models", "invalid choice: 'gru'", "mlp", "gnn", "hgat"]),
+    (["--seeds", "0"], ["argument --seeds: must be >= 1, got 0"]),
+    (["--set", "model.hidden=3"], ["--set takes SECTION.FIELD=VALUE with SECTION one of experiment, algorithm, task, "
+                                   "mlp, gnn, hgat; got 'model.hidden=3'"]),
+    (["--set", "hgat.hiden=3"], ["--set hgat.hiden: no such field for the selected runs; hgat fields: attn_impl, "
+                                 "comm, gru, heads, hidden, n_hops, obs_hgat"]),
+    (["--tasks", "navigation", "--set", "task.n_uavs=3"], ["--set task.n_uavs: no such field", "n_agents"]),
+])
+def test_bad_arguments_name_the_argument_and_the_allowed_values(argv, expected, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        bb.parse_args(["--frames", "40", *argv])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and all(part in err for part in expected), err
+
+
+@pytest.mark.parametrize("name, n, d, metric", [("DISCOVERY", 5, 19, "covered"), ("NAVIGATION", 3, 18, None)])
+def test_vmas_entity_task_gives_vmas_observation_and_the_entity_layout(name, n, d, metric):
+    """``VmasEntityTask``: BenchMARL's VMAS yaml, VMAS's own observation in the spec (what BenchMARL's ``VmasTask``
+    gives its MLP and GNN), the entity layout beside it for HGAT, the metric as info."""
+    import torch
+    from benchmarl.environments import VmasTask
+    from torchrl.envs import Compose, TransformedEnv
+
+    from torchrl_hgat.benchmarl import HgatConfig, VmasEntityTask
+
+    task = VmasEntityTask[name].get_task()
+    assert task.config == VmasTask[name].get_from_yaml().config
+    base = task.get_env_fun(2, False, 0, "cpu")()
+    env = TransformedEnv(base, Compose(*task.get_env_transforms(base)))
+    assert list(task.observation_spec(env).keys(True, True)) == [("agent", "observation")]
+    td = env.reset()
+    vmas = torch.stack([base._env.scenario.observation(a) for a in base._env.world.agents], dim=1)
+    assert td["agent", "observation"].shape == (2, n, d) and torch.equal(td["agent", "observation"], vmas)
+    assert td["entities", "agent"].shape == (2, n, 4) and td["agent", "obs_mask", "agent"].shape == (2, n, n)
+    assert (task.info_spec(env) is None) == (metric is None)
+    if metric is not None:
+        assert td["info", metric].shape == (2, 1)
+    model = HgatConfig.for_task(task, hidden=16, heads=2)
+    assert model.observes["agent"] == list(td["agent", "obs_mask"].keys())
