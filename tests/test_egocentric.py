@@ -21,8 +21,9 @@ from torchrl_hgat.train import train
 
 H = 16
 # the exported policies of the committed results (benchmarks/results/<benchmark>/*.pt), all from before model.frame
+#: the committed policies trained before ``model.frame`` existed (the folders left out hold later ones)
 CHECKPOINTS = sorted(p for p in (Path(__file__).parents[1] / "benchmarks" / "results").glob("*/*.pt")
-                     if p.parent.name != "egocentric")
+                     if p.parent.name not in ("egocentric", "predator_prey_scaling"))
 OUT_KEY = {HGATQNet: "action_value", HGATCritic: "action_value", HGATActor: "logits"}
 
 
