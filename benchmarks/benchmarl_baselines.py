@@ -77,6 +77,7 @@ if str(ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(ROOT))
 
 from torchrl_hgat.benchmarl import HgatConfig, TorchrlHgatTask, VmasEntityTask  # noqa: E402  (first: BenchMARL's aliases)
+from torchrl_hgat.bookkeeping import cpu_model  # noqa: E402
 from torchrl_hgat.bookkeeping import versions as base_versions  # noqa: E402
 from torchrl_hgat.plots import save_figure  # noqa: E402
 
@@ -500,12 +501,7 @@ def curves(results: list[dict], out: Path) -> Path:
 
 def machine() -> dict:
     """lscpu's model name, the core count and the load average."""
-    try:
-        lscpu = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-        cpu = next(line.split(":", 1)[1].strip() for line in lscpu.splitlines() if line.startswith("Model name"))
-    except (OSError, subprocess.CalledProcessError, StopIteration):
-        cpu = "unknown"
-    return {"cpu": cpu, "cores": os.cpu_count(), "load_start": [round(x, 2) for x in os.getloadavg()]}
+    return {"cpu": cpu_model(), "cores": os.cpu_count(), "load_start": [round(x, 2) for x in os.getloadavg()]}
 
 
 def versions() -> dict:

@@ -25,7 +25,6 @@ import math
 import os
 import platform
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -38,7 +37,7 @@ if str(ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(ROOT))
 
 from torchrl_hgat.algorithms import get_algorithm  # noqa: E402
-from torchrl_hgat.bookkeeping import seed_everything, versions  # noqa: E402
+from torchrl_hgat.bookkeeping import cpu_model, seed_everything, versions  # noqa: E402
 from torchrl_hgat.checkpoint import checkpoint_config, load_checkpoint, load_networks  # noqa: E402
 from torchrl_hgat.config import parse_overrides  # noqa: E402
 from torchrl_hgat.heuristics import predator_prey_heuristic  # noqa: E402
@@ -102,9 +101,7 @@ def cost(checkpoint: str, n: int, steps: int = 8) -> dict:
 
 
 def machine() -> dict:
-    model = next((line.split(":", 1)[1].strip() for line in subprocess.run(["lscpu"], capture_output=True, text=True)
-                  .stdout.splitlines() if line.startswith("Model name")), platform.processor())
-    return {"lscpu_model": model, "cpus": os.cpu_count(), "load_average": os.getloadavg(),
+    return {"lscpu_model": cpu_model(), "cpus": os.cpu_count(), "load_average": os.getloadavg(),
             "python": platform.python_version()}
 
 

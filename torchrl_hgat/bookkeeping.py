@@ -31,6 +31,18 @@ def versions() -> dict:
             "cores": os.cpu_count(), "torch_threads": torch.get_num_threads()}
 
 
+def cpu_model() -> str:
+    """The CPU's model name as ``lscpu`` prints it (``platform.processor()`` where lscpu is missing)."""
+    import subprocess
+
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return platform.processor()
+    return next((line.split(":", 1)[1].strip() for line in out.splitlines() if line.startswith("Model name")),
+                platform.processor())
+
+
 def busy_cores(seconds: float = 0.25) -> float | None:
     """How many of this machine's cores other processes kept busy over the next ``seconds`` (Linux: from
     ``/proc/stat`` and this process's own CPU time); None where that cannot be read."""
