@@ -1,6 +1,6 @@
-"""Algorithm × model (``algo=NAME model=NAME``): every registered algorithm trains each model it declares and
-refuses the others by name; HGAT under MAPPO's and IPPO's losses runs at any N; ``model=auto`` is the
-algorithm's own network as before."""
+"""Algorithm × model (``algo=NAME model=NAME critic_model=NAME``): every registered algorithm trains each model and
+critic model it declares and refuses the others by name; HGAT under MAPPO's and IPPO's losses runs at any N;
+``model=auto`` is the algorithm's own network as before."""
 import json
 import math
 from pathlib import Path
@@ -13,7 +13,7 @@ from torchrl_hgat.algorithms import ALGORITHMS, get_algorithm
 from torchrl_hgat.algorithms._ppo import ValueHead
 from torchrl_hgat.checkpoint import checkpoint_config, load_checkpoint, load_networks
 from torchrl_hgat.cli import main as cli_main
-from torchrl_hgat.config import MODELS, ConfigError, from_dict, parse_overrides, to_dict
+from torchrl_hgat.config import CRITIC_MODELS, MODELS, ConfigError, from_dict, parse_overrides, to_dict
 from torchrl_hgat.evaluation import evaluate_checkpoint
 from torchrl_hgat.train import check_config
 
@@ -23,8 +23,9 @@ TINY = ["env.n_uavs=3", "env.n_pois=10", "env.area_size=60", "env.episode_length
         "training.updates_per_batch=2", "training.total_frames=160", "training.warmup_frames=80",
         "training.eval_episodes=0", "training.logger=none", "training.checkpoint_every=0", "training.threads=1",
         "training.progress=false"]
-PAIRS = [(name, model) for name, cls in sorted(ALGORITHMS.items()) if cls.__module__.startswith("torchrl_hgat.")
-         for model in MODELS]
+OURS = sorted(name for name, cls in ALGORITHMS.items() if cls.__module__.startswith("torchrl_hgat."))
+PAIRS = [(name, model) for name in OURS for model in MODELS]
+CRITIC_PAIRS = [(name, critic) for name in OURS for critic in CRITIC_MODELS if critic != "auto"]
 
 
 def _train(args, tmp_path, capsys) -> list[dict]:
@@ -46,9 +47,65 @@ def test_every_pair_trains_or_is_refused_by_name(name, model, tmp_path, capsys):
     assert load_checkpoint(tmp_path / "checkpoint.pt")["config"]["model"]["name"] == model
 
 
+@pytest.mark.parametrize("name,critic", CRITIC_PAIRS)
+def test_every_critic_model_trains_or_is_refused_by_name(name, critic, tmp_path, capsys):
+    cls = ALGORITHMS[name]
+    args = [f"algo={name}", f"critic_model={critic}", *TINY, f"training.out_dir={tmp_path}"]
+    if critic not in cls.critic_models:
+        assert cli_main(["train", *args]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        allowed = "|".join(cls.critic_models)
+        assert len(err) == 1 and f"critic_model={critic}: algo={name} trains critic_model={allowed} only (" in err[0]
+        return
+    rows = _train([f"algo={name}", f"critic_model={critic}"], tmp_path, capsys)
+    assert rows[-1]["updates"] > 0 and all(math.isfinite(v) for row in rows for k, v in row.items()
+                                           if k.startswith("train/") and "_loss_" in k)
+    assert load_checkpoint(tmp_path / "checkpoint.pt")["config"]["model"]["critic"] == critic
+
+
 def test_every_algorithm_declares_auto_and_ppo_takes_every_model():
     assert all(cls.models[0] == "auto" and set(cls.models) <= set(MODELS) for cls in ALGORITHMS.values())
-    assert set(ALGORITHMS["mappo"].models) == set(ALGORITHMS["ippo"].models) == set(MODELS)
+    assert all(cls.critic_models[0] == "auto" and set(cls.critic_models) <= set(CRITIC_MODELS)
+               for cls in ALGORITHMS.values())
+    assert set(ALGORITHMS["mappo"].models) == set(ALGORITHMS["ippo"].models) == set(MODELS) - {"dgn"}
+    assert set(ALGORITHMS["mappo"].critic_models) == set(CRITIC_MODELS)
+    for name in ("hgat_vb", "dqn", "dgn", "iql"):  # any Q-network under any Q-learning loss
+        assert set(ALGORITHMS[name].models) == set(MODELS)
+
+
+@pytest.mark.parametrize("actor,critic", [("hgat", "mlp"), ("mlp", "hgat")])
+def test_ppo_actor_and_critic_models_are_chosen_apart(actor, critic):
+    base = ["algo=mappo", "env.n_uavs=3", "env.n_pois=5", "model.hidden=16"]
+    net = get_algorithm(parse_overrides([*base, f"model={actor}", f"critic_model={critic}"])).build_networks(
+        parse_overrides(base).env.make(num_envs=1))["uav"]
+    hgat, mlp = parse_overrides([*base, "model=hgat"]), parse_overrides([*base, "model=mlp"])
+    nets = {name: get_algorithm(c).build_networks(c.env.make(num_envs=1))["uav"] for name, c in
+            (("hgat", hgat), ("mlp", mlp))}
+    assert set(net.actor.state_dict()) == set(nets[actor].actor.state_dict())
+    assert set(net.critic.state_dict()) == set(nets[critic].critic.state_dict())
+
+
+@pytest.mark.parametrize("name", ["hgat_vb", "iql"])
+def test_a_q_learning_loss_trains_dgn_and_hgat_networks(name):
+    base = [f"algo={name}", "env.n_uavs=3", "env.n_pois=5", "model.hidden=16"]
+    for model, keys in (("dgn", {"encoder.0.weight", "q_head.weight"}), ("hgat", set())):
+        cfg = parse_overrides([*base, f"model={model}"])
+        algorithm = get_algorithm(cfg)
+        net = algorithm.build_networks(cfg.env.make(num_envs=1))["uav"]
+        assert keys <= set(net.state_dict()) and algorithm.bf16 == (model == "hgat")
+    dgn = parse_overrides(["algo=dgn", "model=dgn", "env.n_uavs=3", "env.n_pois=5", "model.hidden=16"])
+    torch.manual_seed(0)
+    own = get_algorithm(parse_overrides(["algo=dgn", "env.n_uavs=3", "env.n_pois=5", "model.hidden=16"]))
+    state = own.build_networks(dgn.env.make(num_envs=1))["uav"].state_dict()
+    torch.manual_seed(0)
+    other = get_algorithm(parse_overrides([*base, "model=dgn"])).build_networks(dgn.env.make(num_envs=1))["uav"]
+    assert all(torch.equal(state[k], v) for k, v in other.state_dict().items())  # algo=dgn's own network, seeded
+
+
+def test_dgn_relation_regulariser_needs_the_dgn_network():
+    with pytest.raises(ValueError, match=r"algo.relation_coef=0.03 regularises DGN's relation attention: it needs "
+                                         r"model=auto or dgn, got model=hgat"):
+        check_config(parse_overrides(["algo=dgn", "model=hgat", "algo.relation_coef=0.03"]))
 
 
 @pytest.mark.parametrize("frame", ["absolute", "egocentric"])
@@ -119,10 +176,17 @@ def test_bad_pairs_and_unknown_models_are_refused_with_the_allowed_values(capsys
     with pytest.raises(ConfigError, match=r"model=hgat: algo=qmix trains model=auto\|mlp only \(qmix's mixer reads "
                                           r"fixed-size agent inputs\)"):
         check_config(parse_overrides(["algo=qmix", "model=hgat"]))
-    with pytest.raises(ConfigError, match=r"model must be one of \('auto', 'hgat', 'mlp'\), got 'foo'"):
+    with pytest.raises(ConfigError, match=r"model must be one of \('auto', 'hgat', 'mlp', 'dgn'\), got 'foo'"):
         parse_overrides(["model=foo"])
+    with pytest.raises(ConfigError, match=r"critic_model must be one of \('auto', 'hgat', 'mlp'\), got 'dgn'"):
+        parse_overrides(["critic_model=dgn"])
+    with pytest.raises(ConfigError, match=r"model.critic cannot be set: choose the critic with critic_model=NAME"):
+        parse_overrides(["model.critic=hgat"])
+    with pytest.raises(ConfigError, match=r"critic_model=mlp: algo=hgat_ac trains critic_model=auto\|hgat only"):
+        check_config(parse_overrides(["algo=hgat_ac", "critic_model=mlp"]))
     with pytest.raises(ConfigError, match=r"model.name cannot be set: choose the variant with model=NAME"):
         parse_overrides(["model.name=hgat"])
     with pytest.raises(SystemExit):
         cli_main(["train", "--help"])
-    assert "model=auto|hgat|mlp" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "model=auto|hgat|mlp|dgn" in out and "critic_model=auto|hgat|mlp" in out

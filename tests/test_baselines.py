@@ -72,7 +72,7 @@ def test_dqn_runs_only_at_the_size_it_was_trained_at(tmp_path, capsys):
 
 
 def test_dgn_ignores_agents_outside_its_communication_range():
-    from torchrl_hgat.algorithms.dgn import DGNQNet
+    from torchrl_hgat.algorithms.q_networks import DGNQNet
 
     torch.manual_seed(0)
     net = DGNQNet("uav", n_inputs=6, n_actions=5, hidden=16, heads=4, depth=2)

@@ -8,8 +8,8 @@ flattens it into the buffer; the losses then read the stored ``(a, "advantage")`
 ``training.updates_per_batch`` minibatches of ``training.batch_size`` transitions are drawn without
 replacement: ``epochs = updates_per_batch * batch_size / frames_per_batch``.
 
-``model=hgat`` (:func:`hgat_actor_critic`) replaces the MLPs with HGAT networks that read the entity states and
-masks, at any N: the actor is an :class:`~torchrl_hgat.modules.HGATActor` (its GRU state carried by the env, stored
+``model=hgat`` (:func:`hgat_actor`, :func:`hgat_critic`) replaces the MLPs with HGAT networks that read the entity
+states and masks, at any N (``critic_model=`` sets the critic's network alone): the actor is an :class:`~torchrl_hgat.modules.HGATActor` (its GRU state carried by the env, stored
 with each transition: the loss recomputes each transition's log-probability from it, one step); the critic is
 :class:`HGATFeatures` (``gru=False``) then :class:`ValueHead`, centralised for MAPPO by the mean over the world's
 agents of the critic's last hidden layer (docs/training.md, "Algorithm × model").
@@ -101,61 +101,76 @@ class ValueHead(nn.Module):
         return self.linear(features)
 
 
-def hgat_actor_critic(env, group: str, centralised: bool, model: dict) -> ActorCritic:
-    """``model=hgat``: :class:`ActorCritic` of an :class:`~torchrl_hgat.modules.HGATActor` ``-> (g, "logits")``
-    ``[*, n_a, n_actions]`` (hidden key ``"actor_hidden"``) and the critic :class:`HGATFeatures` (``gru=False``:
-    GAE runs it on each stored transition and its next state with no carried state) ``->`` :class:`ValueHead`
-    ``-> (g, "state_value")`` ``[*, n_a, 1]``; ``model``: the HGAT keyword arguments (``cfg.model.kwargs()``)."""
-    actor = HGATActor.from_env(env, group=group, hidden_key="actor_hidden", **model)
+def hgat_actor(env, group: str, model: dict) -> HGATActor:
+    """``model=hgat``: an :class:`~torchrl_hgat.modules.HGATActor` ``-> (g, "logits")`` ``[*, n_a, n_actions]``
+    (hidden key ``"actor_hidden"``); ``model``: the HGAT keyword arguments (``cfg.model.kwargs()``)."""
+    return HGATActor.from_env(env, group=group, hidden_key="actor_hidden", **model)
+
+
+def hgat_critic(env, group: str, centralised: bool, model: dict) -> TensorDictSequential:
+    """``critic_model=hgat``: :class:`HGATFeatures` (``gru=False``: GAE runs it on each stored transition and its next
+    state with no carried state) ``->`` :class:`ValueHead` ``-> (g, "state_value")`` ``[*, n_a, 1]``."""
     features = HGATFeatures.from_env(env, group=group, **{**model, "gru": False})
     head = TensorDictModule(ValueHead(model["hidden"], centralised), in_keys=[(group, "critic_features")],
                             out_keys=[(group, "state_value")])
     critic = TensorDictSequential(features, head)
     critic.group = group
-    return ActorCritic(actor, critic)
+    return critic
 
 
 class PPO(Algorithm):
-    """Per group: :class:`ActorCritic` of two ``MultiAgentMLP``\\s on the flat observation
-    (:func:`~torchrl_hgat.algorithms._marl.flat_obs`; ``model=auto|mlp``) or of HGAT networks on the entity states
-    (``model=hgat``, :func:`hgat_actor_critic`): actor ``-> (g, "logits")`` ``[*, n_a, n_actions]``, critic
-    ``-> (g, "state_value")`` ``[*, n_a, 1]`` (centralised when ``centralised_critic``); ``loss_class`` with
-    ``MultiAgentGAE``; no target network. Collection samples pi; evaluation is epsilon-categorical (as HGAT-AC)."""
+    """Per group: :class:`ActorCritic` of an actor ``-> (g, "logits")`` ``[*, n_a, n_actions]`` and a critic
+    ``-> (g, "state_value")`` ``[*, n_a, 1]`` (centralised when ``centralised_critic``), each a ``MultiAgentMLP`` on the
+    flat observation (:func:`~torchrl_hgat.algorithms._marl.flat_obs`; ``model=auto|mlp``, ``critic_model=mlp``) or
+    an HGAT network on the entity states (``model=hgat``, ``critic_model=hgat``: :func:`hgat_actor`,
+    :func:`hgat_critic`); ``critic_model=auto`` is the critic of ``model=``. ``loss_class`` with ``MultiAgentGAE``;
+    no target network. Collection samples pi; evaluation is epsilon-categorical (as HGAT-AC)."""
 
     on_policy = True
     scratch_keys = ("logits",)
     models = ("auto", "mlp", "hgat")  # auto and mlp: the same MLPs
+    critic_models = ("auto", "mlp", "hgat")
     centralised_critic: ClassVar[bool]
     loss_class: ClassVar[type]
 
     def __init__(self, cfg) -> None:
         super().__init__(cfg)
-        self.hgat = cfg.model.name == "hgat"
+        self.hgat = cfg.model.name == "hgat"  # the actor
+        self.hgat_critic = self.hgat if cfg.model.critic == "auto" else cfg.model.critic == "hgat"
         self.losses = {}  # group -> its loss, whose critic process_batch runs
 
     @property
     def egocentric(self) -> bool:
-        """``model.frame=egocentric`` runs with ``model=hgat`` (the HGAT networks read it), not on the MLPs."""
-        return self.hgat
+        """``model.frame=egocentric`` runs where an HGAT network reads it (the actor or the critic); an MLP beside
+        it reads the padded vector of absolute states, as always."""
+        return self.hgat or self.hgat_critic
 
     def make_network(self, env, group):
-        if self.hgat:
-            return hgat_actor_critic(env, group, self.centralised_critic, self.model_kwargs())
+        model = self.model_kwargs()
         obs, size = flat_obs(env, group)
         n_agents, n_actions = group_sizes(env, group)
         width = dict(n_agents=n_agents, hidden=self.cfg.model.hidden, depth=self.config.depth,
                      activation=self.config.activation)
-        actor = TensorDictModule(agent_mlp(size, n_actions, centralized=False, **width), in_keys=[(group, obs)],
-                                 out_keys=[(group, "logits")])
-        critic = TensorDictModule(agent_mlp(size, 1, centralized=self.centralised_critic, **width),
-                                  in_keys=[(group, obs)], out_keys=[(group, "state_value")])
-        actor.group = critic.group = group
-        actor.out_name, actor.n_actions = "logits", n_actions
+        if self.hgat:
+            actor = hgat_actor(env, group, model)
+        else:
+            actor = TensorDictModule(agent_mlp(size, n_actions, centralized=False, **width), in_keys=[(group, obs)],
+                                     out_keys=[(group, "logits")])
+            actor.group, actor.out_name, actor.n_actions = group, "logits", n_actions
+        if self.hgat_critic:
+            critic = hgat_critic(env, group, self.centralised_critic, model)
+        else:
+            critic = TensorDictModule(agent_mlp(size, 1, centralized=self.centralised_critic, **width),
+                                      in_keys=[(group, obs)], out_keys=[(group, "state_value")])
+            critic.group = group
         return ActorCritic(actor, critic)
 
     def env_transforms(self, env, groups):
-        """The padded vector for the MLPs; none for ``model=hgat`` (it reads the entity states and masks)."""
-        return [] if self.hgat else flat_obs_transforms(env, groups, self.cfg.model.normalize_states)
+        """The padded vector where an MLP reads it; none where both networks are HGAT (they read the entity states
+        and masks)."""
+        if self.hgat and self.hgat_critic:
+            return []
+        return flat_obs_transforms(env, groups, self.cfg.model.normalize_states)
 
     def env_modules(self, net):
         return [net.actor]
@@ -177,7 +192,8 @@ class PPO(Algorithm):
                       terminated=(group, "terminated"))
         # the HGAT drops the entities nobody observes (data-dependent shapes, which torch.vmap cannot batch): GAE
         # then runs the critic on the transitions and on their next states one after the other
-        loss.make_value_estimator(ValueEstimators.MAGAE, gamma=a.gamma, lmbda=a.lmbda, deactivate_vmap=self.hgat)
+        loss.make_value_estimator(ValueEstimators.MAGAE, gamma=a.gamma, lmbda=a.lmbda,
+                                  deactivate_vmap=self.hgat_critic)
         loss.loss_mask_key = (group, "alive")  # dead prey take no part in the loss; no mask where absent
         self.losses[group] = loss
         return loss

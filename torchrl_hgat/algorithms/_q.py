@@ -1,9 +1,11 @@
 """What the Q-learning algorithms (``hgat_vb``, ``dqn``, ``dgn``, ``iql``) share, whatever their network: the DQN
-fields of their configs, epsilon-greedy acting, the one DQN loss (:class:`~torchrl_hgat.objectives.RecurrentDQNLoss`)
-and a hard target copy. An algorithm adds its network (``make_network``) and what else its network reads."""
+fields of their configs, epsilon-greedy acting, the one DQN loss (:class:`~torchrl_hgat.objectives.RecurrentDQNLoss`),
+a hard target copy and the choice of Q-network (``model=auto`` the algorithm's own, or any of
+:data:`~.q_networks.Q_MODELS`, :func:`~.q_networks.make_q_network`)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 from tensordict.nn import TensorDictSequential
 from torchrl.objectives import HardUpdate
@@ -12,6 +14,7 @@ from ..config import option
 from ..modules import egreedy_policy
 from ..objectives import RecurrentDQNLoss
 from .base import Algorithm
+from .q_networks import Q_MODELS, make_q_network, q_network_transforms
 
 
 @dataclass
@@ -28,13 +31,46 @@ class QLearningConfig:
     eps_end: float = option(0.3, "exploration epsilon after annealing (paper: 0.3)")
     eps_hold_frames: int = option(0, "frames at eps_init before annealing starts")
     eps_decay_frames: int = option(100_000, "frames over which epsilon goes linearly from eps_init to eps_end")
+    depth: int = option(2, "hidden layers of model=mlp, relation convolutions of model=dgn (the HGAT's "
+                           "communication layers are model.n_hops)", min=1)
 
 
 class QLearning(Algorithm):
-    """Per group: the network (writing ``(a, "action_value")``) -> ``QValueModule`` -> ``EGreedyModule``;
-    :class:`RecurrentDQNLoss`; ``HardUpdate`` every ``algo.target_update_interval`` updates."""
+    """Per group: the Q-network (writing ``(a, "action_value")``) -> ``QValueModule`` -> ``EGreedyModule``;
+    :class:`RecurrentDQNLoss`; ``HardUpdate`` every ``algo.target_update_interval`` updates.
+
+    ``model=auto`` (or the name in :attr:`own_model`) is the algorithm's own network (:meth:`own_network`,
+    :meth:`own_transforms`); another of :data:`~.q_networks.Q_MODELS` is built by
+    :func:`~.q_networks.make_q_network` with ``algo.depth``. bf16 and the egocentric frame exist for the HGAT."""
 
     scratch_keys = ("action_value", "chosen_action_value")
+    models = ("auto", *Q_MODELS)
+    #: the ``model=NAME`` that ``auto`` is
+    own_model: ClassVar[str]
+
+    def __init__(self, cfg) -> None:
+        super().__init__(cfg)
+        self.network = self.own_model if cfg.model.name == "auto" else cfg.model.name
+        self.bf16 = self.egocentric = self.network == "hgat"
+
+    def own_network(self, env, group):
+        """The algorithm's own Q-network of ``group`` (``model=auto``); here the generic one of :attr:`own_model`."""
+        return make_q_network(self.own_model, env, group, self.model_kwargs(), self.config.depth)
+
+    def own_transforms(self, env, groups):
+        """What :meth:`own_network` reads beyond the env's entries."""
+        return q_network_transforms(self.own_model, env, groups, self.cfg.model.normalize_states)
+
+    def make_network(self, env, group):
+        if self.network == self.own_model:
+            return self.own_network(env, group)
+        return make_q_network(self.network, env, group, self.model_kwargs(), self.config.depth,
+                              getattr(self.config, "activation", "relu"))
+
+    def env_transforms(self, env, groups):
+        if self.network == self.own_model:
+            return self.own_transforms(env, groups)
+        return q_network_transforms(self.network, env, groups, self.cfg.model.normalize_states)
 
     def policy(self, nets, eps):
         return TensorDictSequential(*[egreedy_policy(net, eps_init=eps) for net in nets.values()])

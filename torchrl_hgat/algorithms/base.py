@@ -52,7 +52,8 @@ class Algorithm(ABC):
     the config has ``n_steps > 1``), :meth:`replay_buffer` and :meth:`epsilon_at`.
 
     ``models`` names the ``model=NAME`` values the algorithm trains (``cfg.model.name``, which its builders
-    read); :meth:`check_model` refuses the others with ``models_note`` as the reason.
+    read); :meth:`check_model` refuses the others with ``models_note`` as the reason; ``critic_models`` and
+    ``critic_models_note`` do the same for ``critic_model=NAME`` (``cfg.model.critic``).
     """
 
     config_class: ClassVar[type]
@@ -67,6 +68,10 @@ class Algorithm(ABC):
     models: ClassVar[tuple[str, ...]] = ("auto",)
     #: why it trains no other model (the end of :meth:`check_model`'s refusal)
     models_note: ClassVar[str] = "it trains its own network only"
+    #: the ``critic_model=NAME`` values it trains (``auto``: the critic ``model=`` gives, or no critic)
+    critic_models: ClassVar[tuple[str, ...]] = ("auto",)
+    #: why it trains no other critic
+    critic_models_note: ClassVar[str] = "it has no critic"
 
     def __init__(self, cfg) -> None:
         if not isinstance(cfg.algo, self.config_class):
@@ -144,11 +149,15 @@ class Algorithm(ABC):
                              f"model=hgat under mappo and ippo); set model.frame=absolute")
 
     def check_model(self) -> None:
-        """Raise :class:`~torchrl_hgat.config.ConfigError` for a ``model=NAME`` not among :attr:`models`."""
-        name = self.cfg.model.name
+        """Raise :class:`~torchrl_hgat.config.ConfigError` for a ``model=NAME`` not among :attr:`models` or a
+        ``critic_model=NAME`` not among :attr:`critic_models`."""
+        name, critic = self.cfg.model.name, self.cfg.model.critic
         if name not in self.models:
             raise ConfigError(f"model={name}: algo={self.config.name} trains model={'|'.join(self.models)} only "
                               f"({self.models_note})")
+        if critic not in self.critic_models:
+            raise ConfigError(f"critic_model={critic}: algo={self.config.name} trains "
+                              f"critic_model={'|'.join(self.critic_models)} only ({self.critic_models_note})")
 
     def train_parameters(self, loss: LossModule) -> list[nn.Parameter]:
         """What the group's optimiser trains: the loss's parameters that take gradients (not the targets)."""

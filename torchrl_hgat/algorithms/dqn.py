@@ -8,13 +8,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from tensordict.nn import TensorDictModule
-from torch import nn
-from torchrl.modules import MultiAgentMLP
-
 from ..config import option
 from ..transforms import PaddedObservation, padded_size
 from ._q import QLearning, QLearningConfig
+from .q_networks import PaddedQNet
 from .registry import register
 
 
@@ -27,17 +24,6 @@ class DQNConfig(QLearningConfig):
     depth: int = option(2, "hidden layers of the MLP (width: model.hidden)", min=1)
 
 
-class PaddedQNet(TensorDictModule):
-    """``(a, "padded_obs")`` ``[*, n_a, D]`` -> ``(a, "action_value")`` ``[*, n_a, n_actions]`` through TorchRL's
-    ``MultiAgentMLP`` (``share_params=True``, ``centralized=False``)."""
-
-    def __init__(self, group: str, n_agents: int, n_inputs: int, n_actions: int, hidden: int, depth: int) -> None:
-        mlp = MultiAgentMLP(n_agent_inputs=n_inputs, n_agent_outputs=n_actions, n_agents=n_agents, centralized=False,
-                            share_params=True, depth=depth, num_cells=hidden, activation_class=nn.ReLU)
-        super().__init__(mlp, in_keys=[(group, "padded_obs")], out_keys=[(group, "action_value")])
-        self.group, self.n_actions = group, n_actions
-
-
 @register
 class DQN(QLearning):
     """Epsilon-greedy, :class:`RecurrentDQNLoss` (one-step TD targets, nothing recurrent here) and ``HardUpdate``
@@ -45,15 +31,14 @@ class DQN(QLearning):
     :class:`PaddedObservation`."""
 
     config_class = DQNConfig
-    bf16 = False  # TorchRL's MultiAgentMLP, no compute dtype
+    bf16 = False  # of model=auto: TorchRL's MultiAgentMLP, no compute dtype
     egocentric = False  # the padded vector of absolute states
-    models = ("auto", "mlp")  # the same network
-    models_note = "dqn is the MLP baseline; Q-learning on the HGAT is algo=hgat_vb"
+    own_model = "mlp"
 
-    def make_network(self, env, group):
+    def own_network(self, env, group):
         n_agents = env.full_observation_spec[(group, "state")].shape[-2]
         n_actions = env.full_action_spec[(group, "action")].space.n
         return PaddedQNet(group, n_agents, padded_size(env, group), n_actions, self.cfg.model.hidden, self.config.depth)
 
-    def env_transforms(self, env, groups):
+    def own_transforms(self, env, groups):
         return [PaddedObservation.from_env(env, groups, self.cfg.model.normalize_states)]

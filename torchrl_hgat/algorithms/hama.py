@@ -78,6 +78,7 @@ class HAMA(MADDPG):
     config_class = HAMAConfig
     models = ("auto",)
     models_note = "its networks are HAMA's own: the HGAT actor without communication, the HAMA critic"
+    critic_models_note = "its critic is HAMA's own"
 
     def make_network(self, env, group):
         m = self.model_kwargs()  # fp32: the critic has no bf16 path

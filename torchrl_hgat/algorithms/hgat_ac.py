@@ -54,6 +54,8 @@ class HGATAC(Algorithm):
     egocentric = True
     models = ("auto", "hgat")  # the same networks
     models_note = "its actor and critic are the HGAT; PPO on an MLP or the HGAT is algo=mappo or ippo"
+    critic_models = ("auto", "hgat")
+    critic_models_note = "its critic is the recurrent HGAT Q-critic over the actions (eq. 15)"
 
     def make_network(self, env, group):
         kwargs = self.model_kwargs()

@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..config import option
-from ..modules import HGATQNet
 from ._q import QLearning, QLearningConfig
 from .registry import register
 
@@ -19,14 +18,10 @@ class HGATVBConfig(QLearningConfig):
 
 @register
 class HGATVB(QLearning):
-    """Per group: :class:`HGATQNet` -> ``QValueModule`` -> ``EGreedyModule``; :class:`RecurrentDQNLoss`;
+    """Per group: :class:`~torchrl_hgat.modules.HGATQNet` (``model=auto|hgat``) -> ``QValueModule`` -> ``EGreedyModule``; :class:`RecurrentDQNLoss`;
     ``HardUpdate`` every ``target_update_interval`` updates."""
 
     config_class = HGATVBConfig
-    bf16 = True
+    bf16 = True  # of model=auto
     egocentric = True
-    models = ("auto", "hgat")  # the same network
-    models_note = "its Q-network is the HGAT; Q-learning on an MLP is algo=dqn or iql"
-
-    def make_network(self, env, group):
-        return HGATQNet.from_env(env, group=group, **self.model_kwargs())
+    own_model = "hgat"

@@ -3,7 +3,7 @@ through TorchRL's ``IPPOLoss`` and ``MultiAgentGAE`` (shared pieces: :mod:`._ppo
 
 On UAV recon and predator–prey both read the padded vector, whose length grows with N: a checkpoint runs only
 at the size it was trained at. On a VMAS task whose observation does not depend on N it runs at any N, and so does
-``model=hgat`` (HGAT actor and critic on the entity states: :func:`~torchrl_hgat.algorithms._ppo.hgat_actor_critic`)."""
+``model=hgat`` (HGAT actor and critic on the entity states: :func:`~torchrl_hgat.algorithms._ppo.hgat_actor`, :func:`~torchrl_hgat.algorithms._ppo.hgat_critic`)."""
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -7,12 +7,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from tensordict.nn import TensorDictModule, TensorDictSequential
-from torchrl.modules import QValueModule
-
 from ..config import option
-from ._marl import agent_mlp, flat_obs, flat_obs_transforms, group_sizes
+from ._marl import flat_obs_transforms
 from ._q import QLearning
+from .q_networks import FlatQNet
 from .registry import register
 
 
@@ -38,38 +36,16 @@ class IQLConfig:
     eps_decay_frames: int = option(100_000, "frames over which epsilon goes linearly from eps_init to eps_end")
 
 
-class FlatQNet(TensorDictModule):
-    """``(a, obs)`` ``[*, n_a, D]`` -> ``(a, "action_value")`` ``[*, n_a, n_actions]``: a shared decentralised
-    ``MultiAgentMLP``; ``obs`` is ``"observation"`` or ``"padded_obs"`` (:func:`flat_obs`)."""
-
-    def __init__(self, env, group: str, hidden: int, depth: int, activation: str = "tanh") -> None:
-        obs, size = flat_obs(env, group)
-        n_agents, n_actions = group_sizes(env, group)
-        super().__init__(agent_mlp(size, n_actions, n_agents, False, hidden, depth, activation), in_keys=[(group, obs)],
-                         out_keys=[(group, "action_value")])
-        self.group, self.n_actions = group, n_actions
-
-
-def greedy_q(qnet: FlatQNet) -> TensorDictSequential:
-    """``qnet -> QValueModule``: also writes the greedy ``(a, "action")`` and ``(a, "chosen_action_value")``
-    ``[*, n_a, 1]`` (the value network TorchRL's Q losses evaluate on the next state; QMIX's mixer loss)."""
-    a = qnet.group
-    return TensorDictSequential(qnet, QValueModule(action_space="categorical", action_value_key=(a, "action_value"),
-                                                   out_keys=[(a, "action"), (a, "action_value"),
-                                                             (a, "chosen_action_value")]))
-
-
 @register
 class IQL(QLearning):
     """Per group: :class:`FlatQNet` -> ``QValueModule`` -> ``EGreedyModule``; :class:`RecurrentDQNLoss` (TD(0),
     target network; the network has no memory, so nothing recurrent) on ``(a, "reward")``; ``HardUpdate``."""
 
     config_class = IQLConfig
-    models = ("auto", "mlp")  # the same network
-    models_note = "iql is the TorchRL MLP baseline; Q-learning on the HGAT is algo=hgat_vb"
+    own_model = "mlp"
 
-    def make_network(self, env, group):
+    def own_network(self, env, group):
         return FlatQNet(env, group, self.cfg.model.hidden, self.config.depth, self.config.activation)
 
-    def env_transforms(self, env, groups):
+    def own_transforms(self, env, groups):
         return flat_obs_transforms(env, groups, self.cfg.model.normalize_states)

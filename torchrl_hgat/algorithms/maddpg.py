@@ -81,6 +81,8 @@ class MADDPG(Algorithm):
     config_class = MADDPGConfig
     models = ("auto", "mlp")  # the same networks
     models_note = "maddpg's centralised critic reads every agent's padded vector and action, of fixed size"
+    critic_models = ("auto", "mlp")
+    critic_models_note = "its critic is the centralised MLP on every agent's padded vector and action"
     scratch_keys = ("logits",)
 
     def make_network(self, env, group):

@@ -4,7 +4,7 @@ group, through TorchRL's ``MAPPOLoss`` and ``MultiAgentGAE`` (shared pieces: :mo
 The critic reads every agent's flat observation of the group (``MultiAgentMLP(centralized=True)``); its input
 grows with N, so a checkpoint runs only at the size it was trained at. ``model=hgat`` trains HGAT networks instead,
 at any N: the critic is centralised by the mean over the world's agents of its last hidden layer
-(:func:`~torchrl_hgat.algorithms._ppo.hgat_actor_critic`)."""
+(:func:`~torchrl_hgat.algorithms._ppo.hgat_critic`); ``critic_model=`` sets the critic alone."""
 from __future__ import annotations
 
 from dataclasses import dataclass

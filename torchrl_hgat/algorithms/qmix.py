@@ -23,7 +23,8 @@ from ..config import option
 from ..modules import egreedy_policy
 from ._marl import flat_obs, flat_obs_transforms, group_sizes
 from .base import Algorithm
-from .iql import FlatQNet, IQLConfig, greedy_q
+from .iql import IQLConfig
+from .q_networks import FlatQNet, greedy_q
 from .registry import register
 
 
@@ -89,6 +90,7 @@ class QMIX(Algorithm):
     config_class = QMIXConfig
     models = ("auto", "mlp")  # the same network
     models_note = "qmix's mixer reads fixed-size agent inputs"
+    critic_models_note = "it has no critic (its mixer is part of model=)"
     scratch_keys = ("action_value", "chosen_action_value")
 
     def make_network(self, env, group):

@@ -5,7 +5,8 @@ Components (one file each): ``env`` (:mod:`.env`), ``model`` (:mod:`.model`), ``
 each algorithm's config dataclass lives in its own file beside the algorithm (``torchrl_hgat/algorithms/``)
 and is found through :data:`ALGO_CONFIGS`, which :func:`torchrl_hgat.algorithms.register` fills: this package
 imports no algorithm and no env (it reaches the envs by ``"module:name"`` paths, :mod:`.env`). ``env=NAME`` and
-``algo=NAME`` pick the variant, ``model=NAME`` the network (``model.name``: :data:`~.model.MODELS`); every other
+``algo=NAME`` pick the variant, ``model=NAME`` the network (``model.name``: :data:`~.model.MODELS`) and
+``critic_model=NAME`` the critic's where the algorithm has one (``model.critic``: :data:`~.model.CRITIC_MODELS`); every other
 override is ``component.field=value`` (e.g. ``env.n_uavs=30 training.total_frames=200000 model.dtype=bf16``).
 Each field's help text is in its ``metadata["help"]``; ``torchrl-hgat train --help`` prints them all.
 """
@@ -22,10 +23,10 @@ from typing import Any, get_type_hints
 from ._field import option
 from .collector import CollectorConfig
 from .env import ENVS, UAVReconConfig
-from .model import MODELS, ModelConfig
+from .model import CRITIC_MODELS, MODELS, ModelConfig
 from .training import TrainingConfig
 
-__all__ = ["ALGO_CONFIGS", "Config", "ConfigError", "MODELS", "SECTIONS", "algo_configs", "check", "check_extras", "installed", "option", "parse_overrides", "describe", "to_dict",
+__all__ = ["ALGO_CONFIGS", "CRITIC_MODELS", "Config", "ConfigError", "MODELS", "SECTIONS", "algo_configs", "check", "check_extras", "installed", "option", "parse_overrides", "describe", "to_dict",
            "from_dict"]
 
 #: the components of a :class:`Config`, in order
@@ -158,8 +159,12 @@ def parse_overrides(overrides: list[str], base: Config | None = None) -> Config:
             if value not in MODELS:
                 raise ConfigError(f"model must be one of {MODELS}, got {value!r}")
             cfg.model.name = value
+        elif key == "critic_model":
+            if value not in CRITIC_MODELS:
+                raise ConfigError(f"critic_model must be one of {CRITIC_MODELS}, got {value!r}")
+            cfg.model.critic = value
     for key, value in pairs:
-        if key in ("env", "algo", "model"):
+        if key in ("env", "algo", "model", "critic_model"):
             continue
         if key.count(".") != 1:
             raise ConfigError(f"unknown config key {key!r}: use component.field with component in {SECTIONS}")
@@ -170,6 +175,8 @@ def parse_overrides(overrides: list[str], base: Config | None = None) -> Config:
         component = getattr(cfg, section)
         if name == "name" and section in ("env", "algo", "model"):
             raise ConfigError(f"{key} cannot be set: choose the variant with {section}=NAME")
+        if section == "model" and name == "critic":
+            raise ConfigError(f"{key} cannot be set: choose the critic with critic_model=NAME")
         hints = get_type_hints(type(component))
         if name not in hints:
             allowed = ", ".join(f.name for f in dataclasses.fields(component))
@@ -189,8 +196,8 @@ def from_dict(data: dict) -> Config:
     """Inverse of :func:`to_dict`; a dict without a ``collector`` section (older checkpoints) gets its defaults."""
     env = ENVS[data["env"]["name"]](**data["env"])
     algo = algo_configs()[data["algo"]["name"]](**data["algo"])
-    # stored before model.frame / model.name existed: the absolute frame, the algorithm's own network
-    model = {"frame": "absolute", "name": "auto", **data["model"]}
+    # stored before model.frame / model.name / model.critic existed: the absolute frame, the algorithm's own networks
+    model = {"frame": "absolute", "name": "auto", "critic": "auto", **data["model"]}
     return Config(env=env, algo=algo, model=ModelConfig(**model), training=TrainingConfig(**data["training"]),
                   collector=CollectorConfig(**data.get("collector", {})))
 
@@ -199,13 +206,14 @@ def describe() -> str:
     """Every component's fields with type, default and help, for ``--help``."""
     algos = algo_configs()
     lines = ["Variants: env=" + "|".join(ENVS) + "   algo=" + "|".join(algos) + "   model=" + "|".join(MODELS)
+             + "   critic_model=" + "|".join(CRITIC_MODELS)
              + " (auto: the algorithm's own network; which algorithm takes which: docs/training.md)"]
     sections = [("env", cls) for cls in ENVS.values()] + [("algo", cls) for cls in algos.values()]
     sections += [("model", ModelConfig), ("training", TrainingConfig), ("collector", CollectorConfig)]
     for section, cls in sections:
         lines.append(f"\n[{section}] {cls.__name__}: {cls.__doc__.strip().splitlines()[0]}")
         for f in dataclasses.fields(cls):
-            if f.name == "name":
+            if f.name == "name" or (section == "model" and f.name == "critic"):  # set with model= / critic_model=
                 continue
             default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
             lines.append(f"  {section}.{f.name} = {default!r}  — {f.metadata.get('help', '')}")

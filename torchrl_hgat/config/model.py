@@ -10,17 +10,24 @@ from ._field import option
 BF16_MIN_SPEEDUP = 1.3
 """``model.dtype=auto`` picks bf16 on a CPU only where a bf16 matmul runs at least this many times as fast as fp32."""
 
-MODELS = ("auto", "hgat", "mlp")
+MODELS = ("auto", "hgat", "mlp", "dgn")
 """``model=NAME``: ``auto`` the algorithm's own network, ``hgat`` the HGAT networks, ``mlp`` a parameter-shared MLP on
-the flat observation; each algorithm declares the names it trains (``Algorithm.models``, docs/training.md)."""
+the flat observation, ``dgn`` DGN's relation convolutions (a Q-network); each algorithm declares the names it trains
+(``Algorithm.models``, docs/training.md)."""
+
+CRITIC_MODELS = ("auto", "hgat", "mlp")
+"""``critic_model=NAME``, the critic's network where an algorithm has one: ``auto`` the one ``model=`` gives, ``hgat``,
+``mlp``; each algorithm declares the names it trains (``Algorithm.critic_models``)."""
 
 
 @dataclass
 class ModelConfig:
     """HGAT encoder, observation and communication attention, GRU core."""
 
-    name: str = option("auto", "network (set with model=NAME): auto = the algorithm's own, hgat, mlp",
+    name: str = option("auto", "network (set with model=NAME): auto = the algorithm's own, hgat, mlp, dgn",
                        choices=MODELS)
+    critic: str = option("auto", "the critic's network where the algorithm has one (set with critic_model=NAME): "
+                                 "auto = the one model= gives, hgat, mlp", choices=CRITIC_MODELS)
     hidden: int = option(256, "width of the encoders, attention, GRU and FC layers", min=1)
     heads: int = option(4, "attention heads per HGAT layer", min=1)
     n_hops: int = option(1, "stacked communication layers (message hops)", min=1)
@@ -44,9 +51,9 @@ class ModelConfig:
                         choices=("absolute", "egocentric"))
 
     def kwargs(self, device: str = "cpu") -> dict:
-        """Keyword arguments of :class:`~torchrl_hgat.modules.HGATQNet` and friends (every field but ``name``),
-        ``dtype`` resolved."""
-        kwargs = {k: v for k, v in asdict(self).items() if k != "name"}
+        """Keyword arguments of :class:`~torchrl_hgat.modules.HGATQNet` and friends (every field but ``name`` and
+        ``critic``), ``dtype`` resolved."""
+        kwargs = {k: v for k, v in asdict(self).items() if k not in ("name", "critic")}
         return {**kwargs, "dtype": resolve_dtype(self.dtype, device)}
 
 
