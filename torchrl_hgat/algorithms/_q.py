@@ -14,7 +14,7 @@ from ..config import option
 from ..modules import egreedy_policy
 from ..objectives import RecurrentDQNLoss
 from .base import Algorithm
-from .q_networks import Q_MODELS, make_q_network, q_network_transforms
+from .q_networks import DUELING_MODELS, Q_MODELS, make_q_network, q_network_transforms
 
 
 @dataclass
@@ -33,6 +33,8 @@ class QLearningConfig:
     eps_decay_frames: int = option(100_000, "frames over which epsilon goes linearly from eps_init to eps_end")
     depth: int = option(2, "hidden layers of model=mlp, relation convolutions of model=dgn (the HGAT's "
                            "communication layers are model.n_hops)", min=1)
+    dueling: bool = option(False, "a dueling Q-head, Q = V + A - mean A (Wang et al. 2016), for the HGAT and DGN "
+                                  "Q-networks")
 
 
 class QLearning(Algorithm):
@@ -55,7 +57,8 @@ class QLearning(Algorithm):
 
     def own_network(self, env, group):
         """The algorithm's own Q-network of ``group`` (``model=auto``); here the generic one of :attr:`own_model`."""
-        return make_q_network(self.own_model, env, group, self.model_kwargs(), self.config.depth)
+        return make_q_network(self.own_model, env, group, self.model_kwargs(), self.config.depth,
+                              dueling=self.config.dueling)
 
     def own_transforms(self, env, groups):
         """What :meth:`own_network` reads beyond the env's entries."""
@@ -65,12 +68,19 @@ class QLearning(Algorithm):
         if self.network == self.own_model:
             return self.own_network(env, group)
         return make_q_network(self.network, env, group, self.model_kwargs(), self.config.depth,
-                              getattr(self.config, "activation", "relu"))
+                              getattr(self.config, "activation", "relu"), self.config.dueling)
 
     def env_transforms(self, env, groups):
         if self.network == self.own_model:
             return self.own_transforms(env, groups)
         return q_network_transforms(self.network, env, groups, self.cfg.model.normalize_states)
+
+    def check(self):
+        super().check()
+        if self.config.dueling and self.network not in DUELING_MODELS:
+            raise ValueError(f"algo.dueling=true: the dueling head exists for model={'|'.join(DUELING_MODELS)}; "
+                             f"algo={self.config.name} model={self.cfg.model.name} trains the "
+                             f"{self.network} Q-network")
 
     def policy(self, nets, eps):
         return TensorDictSequential(*[egreedy_policy(net, eps_init=eps) for net in nets.values()])

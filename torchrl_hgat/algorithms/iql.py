@@ -27,7 +27,9 @@ class IQLConfig:
     loss_function: str = option("l2", "TD loss", choices=("l2", "l1", "smooth_l1"))
     target_update_interval: int = option(5, "copy the online network to the target every this many updates (as "
                                             "algo=dqn; the sota recipe soft-updates with tau 0.005)", min=1)
-    depth: int = option(2, "hidden layers of the Q-network MLP (width: model.hidden)", min=1)
+    depth: int = option(2, "hidden layers of the Q-network MLP (width: model.hidden); model=dgn: its relation "
+                           "convolutions", min=1)
+    dueling: bool = option(False, "a dueling Q-head, Q = V + A - mean A, for model=hgat|dgn")
     activation: str = option("tanh", "hidden-layer activation of the Q-network MLP (the sota recipe's: tanh; "
                                      "algo=dqn's: relu)", choices=("tanh", "relu"))
     eps_init: float = option(0.9, "exploration epsilon at the start (as HGAT-VB; sota recipe: 0.3)")

@@ -21,6 +21,22 @@ from ._marl import agent_mlp, flat_obs, flat_obs_transforms, group_sizes
 Q_MODELS = ("hgat", "mlp", "dgn")
 """The ``model=NAME`` values every Q-learning algorithm trains (besides ``auto``, its own)."""
 
+DUELING_MODELS = ("hgat", "dgn")
+"""The Q-networks whose last layer :class:`DuelingHead` can replace (the MLP's is inside TorchRL's ``MultiAgentMLP``)."""
+
+
+class DuelingHead(nn.Module):
+    """``features [*, H] -> Q [*, n_actions]`` with ``Q = V + A - mean_a A`` (Wang et al. 2016): ``V`` a Linear to one
+    value, ``A`` a Linear to one advantage per action."""
+
+    def __init__(self, hidden: int, n_actions: int) -> None:
+        super().__init__()
+        self.value, self.advantage = nn.Linear(hidden, 1), nn.Linear(hidden, n_actions)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        advantage = self.advantage(features)
+        return self.value(features) + advantage - advantage.mean(-1, keepdim=True)
+
 
 class PaddedQNet(TensorDictModule):
     """``(a, "padded_obs")`` ``[*, n_a, D]`` -> ``(a, "action_value")`` ``[*, n_a, n_actions]`` through TorchRL's
@@ -98,19 +114,27 @@ class DGNQNet(TensorDictModuleBase):
         return tensordict
 
 
-def make_q_network(name: str, env, group: str, model: dict, depth: int, activation: str = "relu") -> nn.Module:
+def make_q_network(name: str, env, group: str, model: dict, depth: int, activation: str = "relu",
+                   dueling: bool = False) -> nn.Module:
     """The Q-network ``name`` (:data:`Q_MODELS`) of ``group``; ``model``: ``cfg.model.kwargs()`` (width, heads,
     attention, dtype, frame); ``depth``: the MLP's hidden layers (``mlp``) or the relation convolutions (``dgn``);
-    ``activation``: the MLP's."""
-    if name == "hgat":
-        return HGATQNet.from_env(env, group=group, **model)
+    ``activation``: the MLP's; ``dueling``: a :class:`DuelingHead` in place of the last Linear (``hgat``, ``dgn``)."""
+    if name not in Q_MODELS:
+        raise ValueError(f"Q-network must be one of {Q_MODELS}, got {name!r}")
+    if dueling and name not in DUELING_MODELS:
+        raise ValueError(f"a dueling head exists for the Q-networks {DUELING_MODELS}, not {name!r}")
+    n_actions = group_sizes(env, group)[1]
     if name == "mlp":
         return FlatQNet(env, group, model["hidden"], depth, activation)
-    if name == "dgn":
-        n_actions = group_sizes(env, group)[1]
-        return DGNQNet(group, padded_size(env, group), n_actions, model["hidden"], model["heads"], depth,
-                       model["attn_impl"])
-    raise ValueError(f"Q-network must be one of {Q_MODELS}, got {name!r}")
+    if name == "hgat":
+        net = HGATQNet.from_env(env, group=group, **model)
+        if dueling:
+            net.core.recurrent.head = DuelingHead(model["hidden"], n_actions)
+        return net
+    net = DGNQNet(group, padded_size(env, group), n_actions, model["hidden"], model["heads"], depth, model["attn_impl"])
+    if dueling:
+        net.q_head = DuelingHead(model["hidden"] * (depth + 1), n_actions)
+    return net
 
 
 def q_network_transforms(name: str, env, groups: list[str], normalize_states: bool) -> list:

@@ -93,6 +93,11 @@ class QMIX(Algorithm):
     critic_models_note = "it has no critic (its mixer is part of model=)"
     scratch_keys = ("action_value", "chosen_action_value")
 
+    def check(self):
+        super().check()
+        if self.config.dueling:
+            raise ValueError("algo.dueling=true: qmix's agent network is the MLP, which has no dueling head")
+
     def make_network(self, env, group):
         a = self.config
         return QMixNet(env, group, self.cfg.model.hidden, a.depth, a.mixing_embed_dim, a.activation)
