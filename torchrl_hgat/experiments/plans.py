@@ -141,6 +141,13 @@ PLANS: dict[str, Plan] = {
         sets=(*_DRGN_SCREEN, "training.checkpoint_every=5"), one_at_a_time=True,
         grid=("training.lr=3e-4,3e-3", "algo.target_update_interval=50,200", "algo.double_dqn=true", "algo.n_steps=3",
               "algo.eps_end=0.05", "training.reward_scale=10", "training.batch_size=32"), episodes=100),
+    "drgn_recipe": Plan(
+        "issue 20's combined recipe: HGAT-VB in the named setting with the knob screen's winners together, the "
+        "paper's replay ratio (128 updates per 3,200 frames), lr 3e-3 and a target copy every 200 updates (base), and "
+        "that with 3-step returns, 96,000 frames, 2 seeds (runs/sweep_drgn_recipe, resumed over sessions)",
+        sets=(*_DRGN_SCREEN, "training.checkpoint_every=5", "training.updates_per_batch=128", "training.lr=3e-3",
+              "algo.target_update_interval=200"),
+        grid=("algo.n_steps=3",), episodes=100),
     "pp_frames": Plan(
         "issue 22: HGAT-VB predator-prey 5 v 5, both sides learning, in the absolute and the egocentric frame, fp32, "
         "192,000 frames, one seed; then benchmarks/predator_prey_scaling.py on the two checkpoints",
