@@ -147,7 +147,7 @@ PLANS: dict[str, Plan] = {
         "that with 3-step returns, 96,000 frames, 2 seeds (runs/sweep_drgn_recipe, resumed over sessions)",
         sets=(*_DRGN_SCREEN, "training.checkpoint_every=5", "training.updates_per_batch=128", "training.lr=3e-3",
               "algo.target_update_interval=200"),
-        grid=("algo.n_steps=3",), episodes=100),
+        grid=("algo.n_steps=3",), one_at_a_time=True, episodes=100),
     "pp_frames": Plan(
         "issue 22: HGAT-VB predator-prey 5 v 5, both sides learning, in the absolute and the egocentric frame, fp32, "
         "192,000 frames, one seed; then benchmarks/predator_prey_scaling.py on the two checkpoints",
