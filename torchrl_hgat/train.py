@@ -264,6 +264,13 @@ def update(learners: dict[str, Learner], buffer, reward_scale: float = 1.0, grad
     return logs
 
 
+def set_learning_rate(learners: dict[str, Learner], lr: float) -> None:
+    """Every group's optimiser runs its next updates at ``lr`` (``training.lr_schedule``)."""
+    for ln in learners.values():
+        for group in ln.optimizer.param_groups:
+            group["lr"] = lr
+
+
 def time_limit_reached(cfg: Config, counters: dict) -> bool:
     """Whether ``training.time_limit_minutes`` (0: none) is spent by ``counters["train_seconds"]`` (collection and
     updates; neither checkpoint writing nor the final evaluation counts)."""
@@ -384,6 +391,8 @@ def _train(cfg: Config) -> dict:
                 buffer.extend(algorithm.process_batch(data.exclude(*scratch), groups).reshape(-1))
             # update
             losses, owed, done = {}, t.updates_per_batch if counters["frames"] >= t.warmup_frames else 0, 0
+            if t.lr_schedule != "constant":
+                set_learning_rate(learners, t.lr_at(counters["frames"]))
             with watch("update"):
                 with watch("update/snapshot"):  # what a batch cut short rolls back to
                     saved = copy.deepcopy(learner_states(learners)) if owed else None
@@ -417,8 +426,9 @@ def _train(cfg: Config) -> dict:
                 timers["time/collect_policy"] = seconds.get("collect/policy", 0.0)
                 timers["time/collect_env"] = seconds.get("collect/env", 0.0)
                 timers["time/collect_other"] = timers["time/collect"] - timers["time/collect_policy"] - timers["time/collect_env"]
+            scheduled = {"lr": t.lr_at(counters["frames"])} if t.lr_schedule != "constant" else {}
             log.write({"frames": counters["frames"], "updates": counters["updates"],
-                       "seconds": counters["train_seconds"], "epsilon": eps,
+                       "seconds": counters["train_seconds"], "epsilon": eps, **scheduled,
                        "frames_per_second": counters["frames"] / max(counters["train_seconds"], 1e-9), **stats,
                        **{f"train/{g}_{k}": v for g, d in losses.items() for k, v in d.items()}, **timers},
                       data.numel())

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from tensordict.nn import TensorDictSequential
-from torchrl.objectives import HardUpdate
+from torchrl.objectives import HardUpdate, SoftUpdate
 
 from ..config import option
 from ..modules import egreedy_policy
@@ -27,6 +27,8 @@ class QLearningConfig:
     double_dqn: bool = option(False, "pick the next action with the online network")
     loss_function: str = option("l2", "TD loss", choices=("l2", "l1", "smooth_l1"))
     target_update_interval: int = option(5, "copy the online network to the target every this many updates")
+    target_tau: float = option(0.0, "soft target update instead of the copy: target += tau (online - target) after "
+                                    "every update (0: the hard copy every target_update_interval)", min=0, max=1)
     eps_init: float = option(0.9, "exploration epsilon at the start (authors' code: 0.9)")
     eps_end: float = option(0.3, "exploration epsilon after annealing (paper: 0.3)")
     eps_hold_frames: int = option(0, "frames at eps_init before annealing starts")
@@ -39,7 +41,8 @@ class QLearningConfig:
 
 class QLearning(Algorithm):
     """Per group: the Q-network (writing ``(a, "action_value")``) -> ``QValueModule`` -> ``EGreedyModule``;
-    :class:`RecurrentDQNLoss`; ``HardUpdate`` every ``algo.target_update_interval`` updates.
+    :class:`RecurrentDQNLoss`; ``HardUpdate`` every ``algo.target_update_interval`` updates, or ``SoftUpdate`` with
+    ``algo.target_tau > 0``.
 
     ``model=auto`` (or the name in :attr:`own_model`) is the algorithm's own network (:meth:`own_network`,
     :meth:`own_transforms`); another of :data:`~.q_networks.Q_MODELS` is built by
@@ -90,4 +93,6 @@ class QLearning(Algorithm):
         return RecurrentDQNLoss(net, group, gamma=a.gamma, double_dqn=a.double_dqn, loss_function=a.loss_function)
 
     def make_target_updater(self, loss):
+        if self.config.target_tau > 0:
+            return SoftUpdate(loss, tau=self.config.target_tau)
         return HardUpdate(loss, value_network_update_interval=self.config.target_update_interval)

@@ -27,6 +27,8 @@ class IQLConfig:
     loss_function: str = option("l2", "TD loss", choices=("l2", "l1", "smooth_l1"))
     target_update_interval: int = option(5, "copy the online network to the target every this many updates (as "
                                             "algo=dqn; the sota recipe soft-updates with tau 0.005)", min=1)
+    target_tau: float = option(0.0, "soft target update instead of the copy: target += tau (online - target) after "
+                                    "every update (0: the hard copy every target_update_interval)", min=0, max=1)
     depth: int = option(2, "hidden layers of the Q-network MLP (width: model.hidden); model=dgn: its relation "
                            "convolutions", min=1)
     dueling: bool = option(False, "a dueling Q-head, Q = V + A - mean A, for model=hgat|dgn")

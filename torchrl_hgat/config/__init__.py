@@ -89,8 +89,8 @@ def _coerce(text: str, typ, key: str):
 
 
 def check(cfg: Config) -> None:
-    """Raise :class:`ConfigError` naming the full key of any value outside its field's ``choices``, ``min``
-    (inclusive) or ``gt`` (exclusive) bound, any non-finite float (``nan``, ``inf``) and any empty string but
+    """Raise :class:`ConfigError` naming the full key of any value outside its field's ``choices``, ``min`` or
+    ``max`` (inclusive) or ``gt`` (exclusive) bound, any non-finite float (``nan``, ``inf``) and any empty string but
     where the field allows one (``empty_ok``)."""
     for name in SECTIONS:
         component = getattr(cfg, name)
@@ -104,6 +104,8 @@ def check(cfg: Config) -> None:
                 raise ConfigError(f"{name}.{f.name} must be one of {tuple(meta['choices'])}, got {value!r}")
             if "min" in meta and value < meta["min"]:
                 raise ConfigError(f"{name}.{f.name} must be >= {meta['min']}, got {value!r}")
+            if "max" in meta and value > meta["max"]:
+                raise ConfigError(f"{name}.{f.name} must be <= {meta['max']}, got {value!r}")
             if "gt" in meta and not value > meta["gt"]:
                 raise ConfigError(f"{name}.{f.name} must be > {meta['gt']}, got {value!r}")
 

@@ -1,6 +1,7 @@
 """Training component: the schedule in frames and updates, optimiser, logging and checkpoints."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from ._field import option
@@ -17,7 +18,11 @@ class TrainingConfig:
     batch_size: int = option(128, "transitions per minibatch (paper: 128)", min=1)
     buffer_size: int = option(50_000, "replay buffer capacity in transitions (paper: 50K)", min=1)
     warmup_frames: int = option(3200, "frames collected before the first update", min=0)
-    lr: float = option(1e-3, "Adam learning rate (paper: 1e-3)", gt=0)
+    lr: float = option(1e-3, "Adam learning rate (paper: 1e-3); with lr_schedule, the rate at the start", gt=0)
+    lr_schedule: str = option("constant", "learning rate against frames: constant (lr), or linear or cosine from lr "
+                                          "at 0 frames to lr_end at total_frames (then lr_end)",
+                              choices=("constant", "linear", "cosine"))
+    lr_end: float = option(0.0, "the learning rate at total_frames under lr_schedule=linear|cosine", min=0)
     grad_clip: float = option(10.0, "max global gradient norm (0 disables clipping)", min=0)
     reward_scale: float = option(1.0, "rewards are multiplied by this in the loss")
     seed: int = option(0, "seed of torch, the env and the replay buffer")
@@ -42,3 +47,13 @@ class TrainingConfig:
                              "refills); the run keeps the checkpoint's config, and only total_frames, time_limit_minutes, "
                              "eval_episodes, eval_epsilon, progress, checkpoint_every, snapshot_minutes, log_every and "
                              "threads of training may change", empty_ok=True)
+
+    def lr_at(self, frames: int) -> float:
+        """The learning rate after ``frames`` frames: ``lr``, or ``lr`` -> ``lr_end`` over ``total_frames`` (linear, or
+        half a cosine period) under ``lr_schedule``."""
+        progress = min(frames / self.total_frames, 1.0)
+        if self.lr_schedule == "linear":
+            return self.lr * (1 - progress) + self.lr_end * progress
+        if self.lr_schedule == "cosine":
+            return self.lr_end + (self.lr - self.lr_end) * (1 + math.cos(math.pi * progress)) / 2
+        return self.lr
