@@ -136,11 +136,23 @@ PLANS: dict[str, Plan] = {
         grid=("training.updates_per_batch=32,128",), episodes=100),
     "drgn_knobs": Plan(
         "issue 20's knob screen: HGAT-VB in the named setting, the base (32 updates per 3,200 frames, lr 1e-3, hard "
-        "target copy every 5 updates, 1-step, epsilon to 0.3, batch 128) and one knob changed at a time, 96,000 "
-        "frames, 2 seeds (runs/sweep_drgn_knobs, resumed over sessions)",
+        "target copy every 5 updates, 1-step, epsilon to 0.3, batch 128, hidden 128) and one knob changed at a time, "
+        "96,000 frames, 2 seeds (runs/sweep_drgn_knobs, resumed over sessions; the points from the dueling head on "
+        "were added in session 10)",
         sets=(*_DRGN_SCREEN, "training.checkpoint_every=5"), one_at_a_time=True,
         grid=("training.lr=3e-4,3e-3", "algo.target_update_interval=50,200", "algo.double_dqn=true", "algo.n_steps=3",
-              "algo.eps_end=0.05", "training.reward_scale=10", "training.batch_size=32"), episodes=100),
+              "algo.eps_end=0.05", "training.reward_scale=10", "training.batch_size=32,256", "algo.dueling=true",
+              "algo.target_tau=0.01", "training.lr_schedule=cosine"), episodes=100),
+    "drgn_hidden": Plan(
+        "issue 20's hidden sizes: drgn_knobs's base at model.hidden 64 and 256 (its base is 128), 96,000 frames, 2 seeds",
+        sets=(*(o for o in _DRGN_SCREEN if override_key(o) != "model.hidden"), "training.checkpoint_every=5"),
+        grid=("model.hidden=64,256",), episodes=100),
+    "drgn_onpolicy": Plan(
+        "issue 20's on-policy HGAT: MAPPO's and IPPO's losses on the HGAT (model=hgat) in the named setting, the knob "
+        "screen's schedule (32 updates of 128 per 3,200 frames, lr 1e-3), 96,000 frames, 2 seeds",
+        sets=(*(o for o in _DRGN_SCREEN if override_key(o) != "algo.eps_decay_frames"), "model=hgat",
+              "training.checkpoint_every=5"),
+        grid=("algo=mappo,ippo",), episodes=100),
     "drgn_recipe": Plan(
         "issue 20's combined recipe: HGAT-VB in the named setting with the knob screen's winners together, the "
         "paper's replay ratio (128 updates per 3,200 frames), lr 3e-3 and a target copy every 200 updates (base), and "
