@@ -1,0 +1,197 @@
+"""Transfer at constant density, by frame (issue 22): UAV recon policies trained at N = 20, several seeds per label
+(e.g. the absolute and the egocentric frame), evaluated at larger N next to the greedy heuristic and random.
+
+Each size keeps the paper's density (6 PoIs per UAV, area 200·sqrt(N/20)); each case is one
+``torchrl-hgat evaluate`` subprocess (``--chunk`` worlds at a time) whose JSON lands in ``OUT/evals/`` and is
+skipped when it exists, so a stopped run resumes. Episodes fall with N (``--episodes`` at N = 20, then
+``max(1, E·40/N)``: 64, 25, 2, 1 at 20, 100, 1,000, 10,000). A label's cell is the mean over its checkpoints
+(seeds) of each one's mean coverage, with the spread over seeds; ``kept`` is that mean over the label's own
+N = 20 mean at the same epsilon. The greedy heuristic reads the dense masks (``env.masks=dense``); above
+``--greedy-max`` UAVs it is not run.
+
+``python benchmarks/frame_transfer.py --checkpoint absolute=A0.pt absolute=A1.pt egocentric=E0.pt egocentric=E1.pt
+[--sizes 20 100 1000 10000] [--epsilons 0 0.3] [--episodes 64] [--workers 2] [--out DIR]`` writes
+``DIR/transfer.json``, ``transfer.md`` and ``transfer.png``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import sys
+from pathlib import Path
+
+from torchrl_hgat.bookkeeping import cpu_model, versions
+from torchrl_hgat.experiments.launch import CLI, run_pool, run_python
+
+
+def world(n_uavs: int) -> list[str]:
+    """Config overrides of the paper's density at ``n_uavs`` UAVs."""
+    return [f"env.n_uavs={n_uavs}", f"env.n_pois={6 * n_uavs}", f"env.area_size={200.0 * math.sqrt(n_uavs / 20):.4f}"]
+
+
+def episodes_at(n_uavs: int, episodes_at_20: int) -> int:
+    """Episodes of a case at ``n_uavs`` UAVs: ``episodes_at_20`` at 20, fewer at larger N (at least one)."""
+    return max(1, min(episodes_at_20, episodes_at_20 * 40 // n_uavs))
+
+
+def parse_checkpoints(items: list[str]) -> dict[str, list[Path]]:
+    """``["absolute=a0.pt", "absolute=a1.pt", ...]`` -> ``{"absolute": [a0.pt, a1.pt], ...}`` (order kept)."""
+    labels: dict[str, list[Path]] = {}
+    for item in items:
+        label, sep, path = item.partition("=")
+        if not sep or not label or not path:
+            raise SystemExit(f"--checkpoint items are LABEL=PATH, got {item!r}")
+        labels.setdefault(label, []).append(Path(path))
+    return labels
+
+
+def cases(labels: dict[str, list[Path]], sizes, epsilons, episodes_at_20: int, greedy_max: int, evals: Path) -> list:
+    """Every case ``(name, policy args, epsilon, n_uavs, episodes, json path)``: each checkpoint at each size and
+    epsilon; random at each size, greedy up to ``greedy_max`` UAVs, both at epsilon 0."""
+    out = []
+    for n in sizes:
+        k = episodes_at(n, episodes_at_20)
+        for label, paths in labels.items():
+            for seed, path in enumerate(paths):
+                for eps in epsilons:
+                    name = f"{label}_{seed}_n{n}_eps{eps:g}"
+                    out.append((name, ["--checkpoint", str(path)], eps, n, k, evals / f"{name}.json"))
+        for baseline in ("random", "greedy"):
+            if baseline == "greedy" and n > greedy_max:
+                continue
+            name = f"{baseline}_n{n}_eps0"
+            out.append((name, ["--baseline", baseline], 0.0, n, k, evals / f"{name}.json"))
+    return out
+
+
+def evaluate(all_cases: list, workers: int, seed: int) -> dict[str, str]:
+    """Run the cases whose JSON is missing, ``workers`` subprocesses at a time (0: one after the other)."""
+    def job(case):
+        name, policy, eps, n, k, path = case
+        masks = "env.masks=dense" if "greedy" in policy else "env.masks=auto"
+        argv = [*CLI, "evaluate", *policy, "--episodes", str(k), "--epsilon", str(eps), "--seed", str(seed),
+                "--chunk", str(max(1, 1000 // n)), "--out", str(path), *world(n), masks]
+        return name, f" ({k} episodes)", lambda: run_python(argv, path.with_suffix(".log"))
+
+    pending = [case for case in all_cases if not case[-1].exists()]
+    print(f"evaluating {len(pending)} of {len(all_cases)} cases", flush=True)
+    return run_pool([job(case) for case in pending], workers, "evaluating")
+
+
+def table(labels: dict[str, list[Path]], all_cases: list, sizes, epsilons) -> list[dict]:
+    """One row per (policy, epsilon, N): the mean over seeds of the cases' mean coverage, the spread over seeds
+    (std; 0 with one seed), the mean episode std, and ``kept`` (over the policy's own N = 20 mean)."""
+    read = {case[0]: json.loads(case[-1].read_text()) for case in all_cases if case[-1].exists()}
+    rows = []
+    policies = [(label, len(paths)) for label, paths in labels.items()] + [("greedy", 1), ("random", 1)]
+    for label, n_seeds in policies:
+        for eps in (epsilons if label in labels else (0.0,)):
+            base = None
+            for n in sizes:
+                names = ([f"{label}_{s}_n{n}_eps{eps:g}" for s in range(n_seeds)] if label in labels
+                         else [f"{label}_n{n}_eps0"])
+                found = [read[name]["metrics"] for name in names if name in read]
+                if not found:
+                    continue
+                means = [m["coverage"]["mean"] for m in found]
+                row = {"policy": label, "epsilon": eps, "n_uavs": n, "seeds": len(found),
+                       "episodes": read[names[0]]["episodes"] if names[0] in read else None,
+                       "coverage": statistics.fmean(means), "seed_spread": statistics.pstdev(means),
+                       "episode_std": statistics.fmean(m["coverage"]["std"] for m in found),
+                       "per_seed": means}
+                base = row["coverage"] if n == min(sizes) else base
+                row["kept"] = row["coverage"] / base if base else None
+                rows.append(row)
+    return rows
+
+
+def markdown(rows: list[dict], sizes, command: str) -> str:
+    lines = ["# Transfer at constant density, by frame", "", f"Command: `{command}`", "",
+             "Coverage: mean over seeds of each policy's mean over seeded episodes (± spread over seeds); in "
+             "brackets the share of the policy's own N = 20 coverage at the same epsilon.", "",
+             "| policy | ε | " + " | ".join(f"N = {n:,}" for n in sizes) + " |",
+             "| --- | --- | " + " | ".join("---" for _ in sizes) + " |"]
+    keys = list(dict.fromkeys((r["policy"], r["epsilon"]) for r in rows))
+    for policy, eps in keys:
+        cells = []
+        for n in sizes:
+            r = next((r for r in rows if (r["policy"], r["epsilon"], r["n_uavs"]) == (policy, eps, n)), None)
+            cells.append("not run" if r is None else f"{r['coverage']:.3f} ± {r['seed_spread']:.3f}"
+                         + (f" ({100 * r['kept']:.0f}%)" if n != sizes[0] and r["kept"] else ""))
+        lines.append(f"| {policy} | {eps:g} | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append("Episodes per case: " + ", ".join(f"{next(r['episodes'] for r in rows if r['n_uavs'] == n)} at N = "
+                                                   f"{n:,}" for n in sizes if any(r["n_uavs"] == n for r in rows)))
+    return "\n".join(lines) + "\n"
+
+
+def plot(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter, ScalarFormatter
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    keys = list(dict.fromkeys((r["policy"], r["epsilon"]) for r in rows))
+    for policy, eps in keys:
+        sel = [r for r in rows if (r["policy"], r["epsilon"]) == (policy, eps)]
+        style = "--" if policy in ("greedy", "random") else ("-" if eps == 0 else ":")
+        ax.errorbar([r["n_uavs"] for r in sel], [r["coverage"] for r in sel], [r["seed_spread"] for r in sel],
+                    fmt="o" + style, capsize=3, label=f"{policy}, ε = {eps:g}")
+    sizes = sorted({r["n_uavs"] for r in rows})
+    ax.set_xscale("log")
+    ax.set_xticks(sizes)
+    ax.xaxis.set_major_formatter(ScalarFormatter())
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.set_xlabel("N (UAVs; 6N PoIs, constant density)")
+    ax.set_ylabel("coverage")
+    ax.set_title("Policies trained at N = 20, run at N")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--checkpoint", nargs="+", required=True, metavar="LABEL=PATH",
+                   help="policies trained at N = 20; a label given more than once holds its seeds")
+    p.add_argument("--sizes", type=int, nargs="+", default=[20, 100, 1000, 10000])
+    p.add_argument("--epsilons", type=float, nargs="+", default=[0.0, 0.3])
+    p.add_argument("--episodes", type=int, default=64, help="episodes at N = 20 (fewer at larger N)")
+    p.add_argument("--greedy-max", type=int, default=1000, help="largest N the greedy heuristic runs at (dense masks)")
+    p.add_argument("--seed", type=int, default=1000, help="seed of the evaluation worlds")
+    p.add_argument("--workers", type=int, default=2, help="evaluations at once (one thread each)")
+    p.add_argument("--out", default="benchmarks/results/egocentric/transfer")
+    args = p.parse_args(argv)
+    sizes = sorted(args.sizes)
+    labels = parse_checkpoints(args.checkpoint)
+    missing = [str(path) for paths in labels.values() for path in paths if not path.exists()]
+    if missing:
+        raise SystemExit(f"--checkpoint: no such file {', '.join(missing)}")
+    out = Path(args.out)
+    load = os.getloadavg()[0]
+    all_cases = cases(labels, sizes, args.epsilons, args.episodes, args.greedy_max, out / "evals")
+    failed = evaluate(all_cases, args.workers, args.seed)
+    rows = table(labels, all_cases, sizes, args.epsilons)
+    command = "python benchmarks/frame_transfer.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    result = {"command": command, "machine": {"cpu": cpu_model(), "cores": os.cpu_count(),
+                                              "load_at_start_and_end": [load, os.getloadavg()[0]]},
+              "versions": versions(), "checkpoints": {k: [str(p) for p in v] for k, v in labels.items()},
+              "rows": rows, "failed": failed}
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "transfer.json").write_text(json.dumps(result, indent=2))
+    (out / "transfer.md").write_text(markdown(rows, sizes, command))
+    plot(rows, out / "transfer.png")
+    print((out / "transfer.md").read_text())
+    for name, failure in failed.items():
+        print(f"FAILED {name}: {failure}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,55 @@
+"""benchmarks/frame_transfer.py: the cases it plans, the table it aggregates (hand-made evaluations), and one
+tiny end-to-end run that resumes."""
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+import frame_transfer  # noqa: E402
+
+EGO = ROOT / "benchmarks" / "results" / "egocentric" / "hgat_vb_uav_n20_egocentric_160k.pt"
+
+
+def test_episodes_fall_with_n_and_labels_collect_their_seeds():
+    assert [frame_transfer.episodes_at(n, 64) for n in (20, 100, 1000, 10000)] == [64, 25, 2, 1]
+    labels = frame_transfer.parse_checkpoints(["a=x0.pt", "b=y.pt", "a=x1.pt"])
+    assert labels == {"a": [Path("x0.pt"), Path("x1.pt")], "b": [Path("y.pt")]}
+    with pytest.raises(SystemExit, match="LABEL=PATH"):
+        frame_transfer.parse_checkpoints(["x.pt"])
+
+
+def test_cases_and_table_by_hand(tmp_path):
+    labels = {"ego": [Path("e0.pt"), Path("e1.pt")]}
+    cases = frame_transfer.cases(labels, [20, 1000], [0.0], 64, 300, tmp_path)
+    assert [c[0] for c in cases] == ["ego_0_n20_eps0", "ego_1_n20_eps0", "random_n20_eps0", "greedy_n20_eps0",
+                                     "ego_0_n1000_eps0", "ego_1_n1000_eps0", "random_n1000_eps0"]  # greedy <= 300
+    coverage = {"ego_0_n20_eps0": 0.4, "ego_1_n20_eps0": 0.2, "ego_0_n1000_eps0": 0.3, "ego_1_n1000_eps0": 0.15,
+                "random_n20_eps0": 0.1, "greedy_n20_eps0": 0.35}
+    for name, value in coverage.items():
+        (tmp_path / f"{name}.json").write_text(json.dumps(
+            {"episodes": 2, "metrics": {"coverage": {"mean": value, "std": 0.01, "n": 2}}}))
+    rows = {(r["policy"], r["n_uavs"]): r for r in frame_transfer.table(labels, cases, [20, 1000], [0.0])}
+    assert rows[("ego", 20)]["coverage"] == pytest.approx(0.3) and rows[("ego", 20)]["seed_spread"] == pytest.approx(0.1)
+    assert rows[("ego", 1000)]["coverage"] == pytest.approx(0.225) and rows[("ego", 1000)]["kept"] == pytest.approx(0.75)
+    assert ("random", 1000) not in rows and rows[("greedy", 20)]["coverage"] == pytest.approx(0.35)
+    text = frame_transfer.markdown(list(rows.values()), [20, 1000], "cmd")
+    assert "| ego | 0 | 0.300 ± 0.100 | 0.225 ± 0.075 (75%) |" in text
+    assert "| random | 0 | 0.100 ± 0.000 | not run |" in text
+
+
+@pytest.mark.slow
+def test_a_tiny_run_writes_its_table_and_resumes(tmp_path, capsys):
+    args = ["--checkpoint", f"ego={EGO}", f"ego={EGO}", "--sizes", "4", "8", "--epsilons", "0", "--episodes", "2",
+            "--greedy-max", "4", "--workers", "0", "--out", str(tmp_path)]
+    assert frame_transfer.main(args) == 0
+    result = json.loads((tmp_path / "transfer.json").read_text())
+    ego = [r for r in result["rows"] if r["policy"] == "ego"]
+    assert [r["n_uavs"] for r in ego] == [4, 8] and all(r["seeds"] == 2 for r in ego)
+    assert all(r["seed_spread"] == 0 for r in ego)  # the same checkpoint twice: the same seeded episodes
+    assert (tmp_path / "transfer.png").stat().st_size > 0 and "| ego | 0 |" in (tmp_path / "transfer.md").read_text()
+    capsys.readouterr()
+    assert frame_transfer.main(args) == 0
+    assert "evaluating 0 of 7 cases" in capsys.readouterr().out
