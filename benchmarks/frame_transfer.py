@@ -6,8 +6,8 @@ Each size keeps the paper's density (6 PoIs per UAV, area 200·sqrt(N/20)); each
 skipped when it exists, so a stopped run resumes. Episodes fall with N (``--episodes`` at N = 20, then
 ``max(1, E·40/N)``: 64, 25, 2, 1 at 20, 100, 1,000, 10,000). A label's cell is the mean over its checkpoints
 (seeds) of each one's mean coverage, with the spread over seeds; ``kept`` is that mean over the label's own
-N = 20 mean at the same epsilon. The greedy heuristic reads the dense masks (``env.masks=dense``); above
-``--greedy-max`` UAVs it is not run.
+N = 20 mean at the same epsilon. Every case runs with ``env.masks=auto``: dense masks at small N, neighbour lists
+from the states above (the networks and the greedy heuristic act the same on both).
 
 ``python benchmarks/frame_transfer.py --checkpoint absolute=A0.pt absolute=A1.pt egocentric=E0.pt egocentric=E1.pt
 [--sizes 20 100 1000 10000] [--epsilons 0 0.3] [--episodes 64] [--workers 2] [--out DIR]`` writes
@@ -48,9 +48,9 @@ def parse_checkpoints(items: list[str]) -> dict[str, list[Path]]:
     return labels
 
 
-def cases(labels: dict[str, list[Path]], sizes, epsilons, episodes_at_20: int, greedy_max: int, evals: Path) -> list:
+def cases(labels: dict[str, list[Path]], sizes, epsilons, episodes_at_20: int, evals: Path) -> list:
     """Every case ``(name, policy args, epsilon, n_uavs, episodes, json path)``: each checkpoint at each size and
-    epsilon; random at each size, greedy up to ``greedy_max`` UAVs, both at epsilon 0."""
+    epsilon; random and greedy at each size, at epsilon 0."""
     out = []
     for n in sizes:
         k = episodes_at(n, episodes_at_20)
@@ -60,8 +60,6 @@ def cases(labels: dict[str, list[Path]], sizes, epsilons, episodes_at_20: int, g
                     name = f"{label}_{seed}_n{n}_eps{eps:g}"
                     out.append((name, ["--checkpoint", str(path)], eps, n, k, evals / f"{name}.json"))
         for baseline in ("random", "greedy"):
-            if baseline == "greedy" and n > greedy_max:
-                continue
             name = f"{baseline}_n{n}_eps0"
             out.append((name, ["--baseline", baseline], 0.0, n, k, evals / f"{name}.json"))
     return out
@@ -71,9 +69,8 @@ def evaluate(all_cases: list, workers: int, seed: int) -> dict[str, str]:
     """Run the cases whose JSON is missing, ``workers`` subprocesses at a time (0: one after the other)."""
     def job(case):
         name, policy, eps, n, k, path = case
-        masks = "env.masks=dense" if "greedy" in policy else "env.masks=auto"
         argv = [*CLI, "evaluate", *policy, "--episodes", str(k), "--epsilon", str(eps), "--seed", str(seed),
-                "--chunk", str(max(1, 1000 // n)), "--out", str(path), *world(n), masks]
+                "--chunk", str(max(1, 1000 // n)), "--out", str(path), *world(n), "env.masks=auto"]
         return name, f" ({k} episodes)", lambda: run_python(argv, path.with_suffix(".log"))
 
     pending = [case for case in all_cases if not case[-1].exists()]
@@ -163,7 +160,6 @@ def main(argv=None) -> int:
     p.add_argument("--sizes", type=int, nargs="+", default=[20, 100, 1000, 10000])
     p.add_argument("--epsilons", type=float, nargs="+", default=[0.0, 0.3])
     p.add_argument("--episodes", type=int, default=64, help="episodes at N = 20 (fewer at larger N)")
-    p.add_argument("--greedy-max", type=int, default=1000, help="largest N the greedy heuristic runs at (dense masks)")
     p.add_argument("--seed", type=int, default=1000, help="seed of the evaluation worlds")
     p.add_argument("--workers", type=int, default=2, help="evaluations at once (one thread each)")
     p.add_argument("--out", default="benchmarks/results/egocentric/transfer")
@@ -175,7 +171,7 @@ def main(argv=None) -> int:
         raise SystemExit(f"--checkpoint: no such file {', '.join(missing)}")
     out = Path(args.out)
     load = os.getloadavg()[0]
-    all_cases = cases(labels, sizes, args.epsilons, args.episodes, args.greedy_max, out / "evals")
+    all_cases = cases(labels, sizes, args.epsilons, args.episodes, out / "evals")
     failed = evaluate(all_cases, args.workers, args.seed)
     rows = table(labels, all_cases, sizes, args.epsilons)
     command = "python benchmarks/frame_transfer.py " + " ".join(sys.argv[1:] if argv is None else argv)

@@ -14,7 +14,7 @@ For N in --sizes at the paper's density (area 200·sqrt(N/20), 6 PoIs per UAV, a
 segment-softmax attention (env.masks=none). Dense is skipped where its masks alone would pass --dense-max-gb.
 
 Then the quality of transfer at scale: coverage (eps = 0.3 and 0) of an N = 20 HGAT-VB checkpoint at larger N,
-next to random and the greedy heuristic (greedy needs O(N²·n) memory: skipped above N = 300); fewer episodes at
+next to random and the greedy heuristic (on neighbour lists above the dense-mask size, as the networks); fewer episodes at
 larger N (64 at N = 20, one at N = 10,000, where an episode is a million agent-decisions).
 
 ``python benchmarks/scaling.py [--sizes 20 100 300 1000 3000 10000] [--threads 1] [--checkpoint PT]
@@ -118,10 +118,9 @@ def quality(checkpoint: str, sizes, episodes_at_20: int, threads: int) -> list[d
         episodes = max(1, min(episodes_at_20, episodes_at_20 * 40 // n_uavs))  # 64, 25, 8, 2, 1 at 20 .. 10000
         runs = [("hgat_vb (trained at 20)", ["--checkpoint", checkpoint], "0.3"),
                 ("hgat_vb (trained at 20)", ["--checkpoint", checkpoint], "0"), ("random", ["--baseline", "random"], "0")]
-        if n_uavs <= 300:
-            runs.append(("greedy", ["--baseline", "greedy"], "0"))
+        runs.append(("greedy", ["--baseline", "greedy"], "0"))
         for name, policy, eps in runs:
-            masks = "env.masks=dense" if name == "greedy" else "env.masks=auto"
+            masks = "env.masks=auto"
             out = Path(tmp) / f"quality_{n_uavs}_{name.split()[0]}_{eps}.json"
             cmd = [sys.executable, "-m", "torchrl_hgat", "evaluate", *policy, "--episodes", str(episodes),
                    "--epsilon", eps, "--chunk", str(max(1, 1000 // n_uavs)), "--out", str(out), *world(n_uavs), masks]

@@ -23,9 +23,9 @@ def test_episodes_fall_with_n_and_labels_collect_their_seeds():
 
 def test_cases_and_table_by_hand(tmp_path):
     labels = {"ego": [Path("e0.pt"), Path("e1.pt")]}
-    cases = frame_transfer.cases(labels, [20, 1000], [0.0], 64, 300, tmp_path)
+    cases = frame_transfer.cases(labels, [20, 1000], [0.0], 64, tmp_path)
     assert [c[0] for c in cases] == ["ego_0_n20_eps0", "ego_1_n20_eps0", "random_n20_eps0", "greedy_n20_eps0",
-                                     "ego_0_n1000_eps0", "ego_1_n1000_eps0", "random_n1000_eps0"]  # greedy <= 300
+                                     "ego_0_n1000_eps0", "ego_1_n1000_eps0", "random_n1000_eps0", "greedy_n1000_eps0"]
     coverage = {"ego_0_n20_eps0": 0.4, "ego_1_n20_eps0": 0.2, "ego_0_n1000_eps0": 0.3, "ego_1_n1000_eps0": 0.15,
                 "random_n20_eps0": 0.1, "greedy_n20_eps0": 0.35}
     for name, value in coverage.items():
@@ -34,7 +34,7 @@ def test_cases_and_table_by_hand(tmp_path):
     rows = {(r["policy"], r["n_uavs"]): r for r in frame_transfer.table(labels, cases, [20, 1000], [0.0])}
     assert rows[("ego", 20)]["coverage"] == pytest.approx(0.3) and rows[("ego", 20)]["seed_spread"] == pytest.approx(0.1)
     assert rows[("ego", 1000)]["coverage"] == pytest.approx(0.225) and rows[("ego", 1000)]["kept"] == pytest.approx(0.75)
-    assert ("random", 1000) not in rows and rows[("greedy", 20)]["coverage"] == pytest.approx(0.35)
+    assert ("random", 1000) not in rows and rows[("greedy", 20)]["coverage"] == pytest.approx(0.35)  # not evaluated
     text = frame_transfer.markdown(list(rows.values()), [20, 1000], "cmd")
     assert "| ego | 0 | 0.300 ± 0.100 | 0.225 ± 0.075 (75%) |" in text
     assert "| random | 0 | 0.100 ± 0.000 | not run |" in text
@@ -43,7 +43,7 @@ def test_cases_and_table_by_hand(tmp_path):
 @pytest.mark.slow
 def test_a_tiny_run_writes_its_table_and_resumes(tmp_path, capsys):
     args = ["--checkpoint", f"ego={EGO}", f"ego={EGO}", "--sizes", "4", "8", "--epsilons", "0", "--episodes", "2",
-            "--greedy-max", "4", "--workers", "0", "--out", str(tmp_path)]
+            "--workers", "0", "--out", str(tmp_path)]
     assert frame_transfer.main(args) == 0
     result = json.loads((tmp_path / "transfer.json").read_text())
     ego = [r for r in result["rows"] if r["policy"] == "ego"]
@@ -52,4 +52,4 @@ def test_a_tiny_run_writes_its_table_and_resumes(tmp_path, capsys):
     assert (tmp_path / "transfer.png").stat().st_size > 0 and "| ego | 0 |" in (tmp_path / "transfer.md").read_text()
     capsys.readouterr()
     assert frame_transfer.main(args) == 0
-    assert "evaluating 0 of 7 cases" in capsys.readouterr().out
+    assert "evaluating 0 of 8 cases" in capsys.readouterr().out

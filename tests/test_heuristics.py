@@ -1,4 +1,5 @@
 """Heuristic policies: exact action choices on hand-built TensorDicts, and runs through the envs."""
+import pytest
 import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictSequential
@@ -280,3 +281,29 @@ def test_predator_prey_heuristics_act_the_same_without_masks():
     assert not dense["next", "prey", "alive"][:, -1].all()  # some prey were caught, so the alive rule is exercised
     for key in (("predator", "action"), ("prey", "action"), ("next", "predator", "reward"), ("next", "prey", "reward")):
         assert torch.equal(dense[key], none[key]), key
+
+
+def test_greedy_without_masks_acts_as_with_them():
+    """The neighbour-list path (env.masks=none) gives the dense path's terms and actions on the same states: a dense
+    rollout's states read once with their masks and once without."""
+    env = UAVReconEnv(num_envs=6, n_uavs=16, n_pois=60, area_size=70.0, episode_length=12, masks="dense", seed=3)
+    greedy = GreedyCoveragePolicy(area_size=70.0)
+    ro = env.rollout(12, greedy, break_when_any_done=False).reshape(-1)
+    masks = [("uav", "obs_mask", "poi"), ("uav", "obs_mask", "uav"), ("uav", "comm_mask", "uav")]
+    bare = ro.exclude(*masks, ("uav", "action"))
+    pos, poi = ro["uav", "state"][..., :2], ro["poi", "state"]
+    eye = torch.eye(16, dtype=torch.bool)
+    dense = greedy._dense_terms(pos, poi, ro["uav", "obs_mask", "poi"], ro["uav", "comm_mask", "uav"] & ~eye)
+    sparse = greedy._sparse_terms(pos, poi)
+    for d, s in zip(dense[:4], sparse):
+        torch.testing.assert_close(s, d, rtol=1e-5, atol=1e-5)
+    assert sparse[1].any() and (~sparse[1]).any() and sparse[2].abs().sum() > 0  # both cases occur
+    assert torch.equal(greedy(bare)["uav", "action"], ro["uav", "action"])
+
+
+def test_greedy_without_masks_runs_in_an_env_that_emits_none():
+    env = UAVReconEnv(num_envs=2, n_uavs=8, n_pois=30, area_size=50.0, episode_length=5, masks="none", seed=0)
+    ro = env.rollout(5, GreedyCoveragePolicy(area_size=50.0))
+    assert ro["uav", "action"].shape == (2, 5, 8) and ("uav", "obs_mask", "poi") not in ro.keys(True)
+    with pytest.raises(ValueError, match="team-memory greedy heuristic reads the dense masks"):
+        env.rollout(2, TeamMemoryGreedyPolicy(area_size=50.0))

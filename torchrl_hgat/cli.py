@@ -56,7 +56,8 @@ def _baseline_policy(name: str, env):
 
         return RandomPolicy("uav", generator=torch.Generator(device=base.device).manual_seed(0))
     greedy = TeamMemoryGreedyPolicy if name == "greedy_memory" else GreedyCoveragePolicy
-    return greedy(recon_range=base.recon_range, area_size=base.area_size, max_speed=base.max_speed, acc=base.acc)
+    return greedy(recon_range=base.recon_range, area_size=base.area_size, max_speed=base.max_speed, acc=base.acc,
+                  obs_range=base.obs_range, comm_range=base.comm_range)
 
 
 def _check_env_overrides(command: str, overrides: list[str], variant: bool = False) -> None:

@@ -20,6 +20,7 @@ from tensordict.nn import TensorDictModuleBase
 
 from .config import ConfigError
 from .envs import ACTION_DIRECTIONS, squared_distance
+from .envs.neighbours import radius_edges
 
 __all__ = [
     "RandomPolicy",
@@ -97,7 +98,8 @@ class GreedyCoveragePolicy(TensorDictModuleBase):
     """Greedy coverage controller for UAV recon.
 
     Reads ``(uav, "state")`` ``[B, N, 4]``, ``(poi, "state")`` ``[B, n, 2]``,
-    ``(uav, "obs_mask", poi)`` ``[B, N, n]`` and ``(uav, "comm_mask", uav)`` ``[B, N, N]``;
+    ``(uav, "obs_mask", poi)`` ``[B, N, n]`` and ``(uav, "comm_mask", uav)`` ``[B, N, N]``, or, where the env emits
+    no masks (``env.masks=none``), the same rule from the states (``obs_range``, ``comm_range``) as neighbour lists;
     writes ``(uav, "action")`` ``[B, N]``.
 
     A PoI is *claimed* by a neighbour (a UAV it hears, not itself) that covers it and is closer
@@ -106,7 +108,8 @@ class GreedyCoveragePolicy(TensorDictModuleBase):
     them; it is pushed apart from neighbours closer than ``2·recon_range`` and off the walls.
     With nothing to cover it explores: it keeps its heading at full speed (initially away from
     its neighbours, else toward the area centre), turning back at the walls.
-    Memory: ``O(B·N²·n)`` for the claims.
+    Memory: ``O(B·N²·n)`` for the claims with the dense masks; with none, ``O(edges)`` (the claims are joined
+    over the communication and cover edges), so it runs at thousands of UAVs.
     """
 
     def __init__(
@@ -120,28 +123,22 @@ class GreedyCoveragePolicy(TensorDictModuleBase):
         dt: float = 1.0,
         group: str = "uav",
         target_group: str = "poi",
+        obs_range: float = 15.0,
+        comm_range: float = 30.0,
     ):
         super().__init__()
         self.recon_range, self.area_size, self.max_speed, self.acc = recon_range, area_size, max_speed, acc
+        self.obs_range, self.comm_range = obs_range, comm_range
         self.gain, self.repulsion, self.dt = gain, repulsion, dt
         self.group, self.target_group = group, target_group
         self.in_keys = [(group, "state"), (target_group, "state"),
                         (group, "obs_mask", target_group), (group, "comm_mask", group)]
         self.out_keys = [(group, "action")]
 
-    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        g, t = self.group, self.target_group
-        if (g, "obs_mask", t) not in tensordict.keys(True):
-            raise ValueError("the greedy heuristic reads the dense masks: run the env with masks='dense' "
-                             "(env.masks=dense)")
-        state = tensordict.get((g, "state"))
-        pos, vel = state[..., :2], state[..., 2:4]                          # [B, N, 2]
-        poi = tensordict.get((t, "state"))[..., :2]                         # [B, n, 2]
-        sees = tensordict.get((g, "obs_mask", t))                           # [B, N, n]
-        n_agents = pos.shape[-2]
-        eye = torch.eye(n_agents, dtype=torch.bool, device=pos.device)
-        hears = tensordict.get((g, "comm_mask", g)) & ~eye                  # [B, N, N]
-
+    def _dense_terms(self, pos, poi, sees, hears):
+        """From the dense masks (``sees [B, N, n]``, ``hears [B, N, N]`` without self): the centroid of each UAV's
+        observed unclaimed PoIs ``[B, N, 2]``, whether it has one ``[B, N, 1]``, the push from neighbours closer than
+        2R ``[B, N, 2]``, the sum of the offsets from its neighbours ``[B, N, 2]`` and ``covers [B, N, n]``."""
         d = squared_distance(pos, poi)                                      # [B, N, n]
         covers = d < self.recon_range ** 2
         # claimed[b,i,k]: some neighbour j of i covers k and is closer to it than i
@@ -150,7 +147,6 @@ class GreedyCoveragePolicy(TensorDictModuleBase):
         free = (sees & ~claimed).to(pos.dtype)
         count = free.sum(-1, keepdim=True)                                  # [B, N, 1]
         centroid = (free @ poi) / count.clamp_min(1.0)
-        has_target = count > 0
 
         # spread from neighbours closer than 2R
         diff = pos.unsqueeze(-2) - pos.unsqueeze(-3)                        # [B, i, j, 2]
@@ -158,12 +154,78 @@ class GreedyCoveragePolicy(TensorDictModuleBase):
         crowd = hears.unsqueeze(-1) & (dist < 2 * self.recon_range)
         weight = torch.clamp(1.0 - dist / (2 * self.recon_range), min=0.0)
         push = (torch.where(crowd, _unit(diff) * weight, 0.0)).sum(-2)      # [B, N, 2]
+        offsets = torch.where(hears.unsqueeze(-1), diff, 0.0).sum(-2)
+        return centroid, count > 0, push, offsets, covers
+
+    def _sparse_terms(self, pos, poi):
+        """:meth:`_dense_terms`' first four from neighbour lists of the states (the env's rule: ``obs_range``,
+        ``comm_range``; ``covers``: ``recon_range``), ``pos [B, N, 2]``, ``poi [B, n, 2]``: the claims are the
+        triples (i, j, k) of a communication edge (i, j) and a cover edge (j, k), joined on j."""
+        B, N, n = pos.shape[0], pos.shape[1], poi.shape[1]
+        device, R = pos.device, self.recon_range
+        obs = radius_edges(pos, poi, self.obs_range)                        # (world, i, k): i observes k
+        cover = radius_edges(pos, poi, R)                                   # (world, j, k), sorted by world, j
+        comm = radius_edges(pos, pos, self.comm_range)
+        comm = comm.keep(comm.recv != comm.send)                            # (world, i, j): i hears j
+        counts = torch.bincount(cover.world * N + cover.recv, minlength=B * N)
+        starts = counts.cumsum(0) - counts
+        row = comm.world * N + comm.send
+        degree = counts[row]                                                # cover edges of each edge's j
+        edge = torch.repeat_interleave(torch.arange(len(comm), device=device), degree)
+        within = torch.arange(int(degree.sum()), device=device) - torch.repeat_interleave(degree.cumsum(0) - degree,
+                                                                                          degree)
+        k = cover.send[torch.repeat_interleave(starts[row], degree) + within]
+        w, i, j = comm.world[edge], comm.recv[edge], comm.send[edge]
+
+        def sq(a, b):  # the envs' rule, elementwise
+            dx, dy = a[..., 0] - b[..., 0], a[..., 1] - b[..., 1]
+            return dx * dx + dy * dy
+
+        claim = sq(pos[w, j], poi[w, k]) < sq(pos[w, i], poi[w, k])
+        obs_key, order = ((obs.world * N + obs.recv) * n + obs.send).sort()
+        claim_key = ((w * N + i) * n + k)[claim]
+        claimed = torch.zeros(len(obs), dtype=torch.bool, device=device)
+        if len(obs) and claim_key.numel():
+            at = torch.searchsorted(obs_key, claim_key).clamp_max(len(obs) - 1)
+            claimed[order[at[obs_key[at] == claim_key]]] = True
+        free = ~claimed
+        rows = (obs.world * N + obs.recv)[free]
+        count = torch.zeros(B * N, 1, dtype=pos.dtype, device=device).index_add_(
+            0, rows, torch.ones(rows.numel(), 1, dtype=pos.dtype, device=device))
+        total = torch.zeros(B * N, 2, dtype=pos.dtype, device=device).index_add_(
+            0, rows, poi[obs.world[free], obs.send[free]])
+        centroid = (total / count.clamp_min(1.0)).view(B, N, 2)
+
+        diff = pos[comm.world, comm.recv] - pos[comm.world, comm.send]      # [E, 2]
+        dist = diff.norm(dim=-1, keepdim=True)
+        weight = torch.clamp(1.0 - dist / (2 * R), min=0.0)
+        near = torch.where(dist < 2 * R, _unit(diff) * weight, 0.0)
+        recv = comm.world * N + comm.recv
+        push = torch.zeros(B * N, 2, dtype=pos.dtype, device=device).index_add_(0, recv, near).view(B, N, 2)
+        offsets = torch.zeros(B * N, 2, dtype=pos.dtype, device=device).index_add_(0, recv, diff).view(B, N, 2)
+        return centroid, (count > 0).view(B, N, 1), push, offsets
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        g, t = self.group, self.target_group
+        state = tensordict.get((g, "state"))
+        pos, vel = state[..., :2], state[..., 2:4]                          # [*, N, 2]
+        poi = tensordict.get((t, "state"))[..., :2]                         # [*, n, 2]
+        if (g, "obs_mask", t) in tensordict.keys(True):
+            sees = tensordict.get((g, "obs_mask", t))                       # [*, N, n]
+            eye = torch.eye(pos.shape[-2], dtype=torch.bool, device=pos.device)
+            hears = tensordict.get((g, "comm_mask", g)) & ~eye              # [*, N, N]
+            centroid, has_target, push, offsets, covers = self._dense_terms(pos, poi, sees, hears)
+        else:  # no masks: the same rule as neighbour lists
+            lead = pos.shape[:-2]
+            terms = self._sparse_terms(pos.reshape(-1, *pos.shape[-2:]), poi.reshape(-1, *poi.shape[-2:]))
+            centroid, has_target, push, offsets = (x.reshape(*lead, *x.shape[-2:]) for x in terms)
+            sees = covers = None
         walls = _wall_push(pos, self.area_size, self.recon_range)
 
         seek = _cap(self.gain * (centroid - pos), self.max_speed)
         heading = _unit(vel)
         still = (heading == 0).all(-1, keepdim=True)
-        away = _unit(torch.where(hears.unsqueeze(-1), diff, 0.0).sum(-2))
+        away = _unit(offsets)
         start = torch.where((away == 0).all(-1, keepdim=True),
                             _unit(self.area_size / 2 - pos), away)
         heading = torch.where(still, start, heading)
@@ -186,7 +248,8 @@ class GreedyCoveragePolicy(TensorDictModuleBase):
 
 
     def remembered_target(self, pos, poi, sees, covers):
-        """Where a UAV with nothing observed to cover flies instead of exploring: None (no memory) here."""
+        """Where a UAV with nothing observed to cover flies instead of exploring: None (no memory) here. ``sees``
+        and ``covers`` are the dense ``[B, N, n]`` masks, None where the env emits none."""
         return None
 
 
@@ -206,6 +269,9 @@ class TeamMemoryGreedyPolicy(GreedyCoveragePolicy):
         self._seen = self._poi = None
 
     def remembered_target(self, pos, poi, sees, covers):
+        if sees is None:
+            raise ValueError("the team-memory greedy heuristic reads the dense masks: run the env with "
+                             "masks='dense' (env.masks=dense)")
         if self._poi is None or self._poi.shape != poi.shape:
             self._seen = torch.zeros(poi.shape[:-1], dtype=torch.bool, device=poi.device)
         else:  # a new episode in a world: its PoIs moved
