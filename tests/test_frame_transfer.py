@@ -10,7 +10,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 import frame_transfer  # noqa: E402
 
-EGO = ROOT / "benchmarks" / "results" / "egocentric" / "hgat_vb_uav_n20_egocentric_160k.pt"
+EGO = ROOT / "benchmarks" / "results" / "egocentric" / "hgat_vb_uav_n20_egocentric_160k_s0.pt"
 
 
 def test_episodes_fall_with_n_and_labels_collect_their_seeds():
