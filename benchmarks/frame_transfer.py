@@ -132,7 +132,7 @@ def plot(rows: list[dict], path: Path) -> None:
     import matplotlib.pyplot as plt
     from matplotlib.ticker import NullFormatter, ScalarFormatter
 
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig, ax = plt.subplots(figsize=(9, 4.5))
     keys = list(dict.fromkeys((r["policy"], r["epsilon"]) for r in rows))
     for policy, eps in keys:
         sel = [r for r in rows if (r["policy"], r["epsilon"]) == (policy, eps)]
@@ -148,7 +148,7 @@ def plot(rows: list[dict], path: Path) -> None:
     ax.set_ylabel("coverage")
     ax.set_title("Policies trained at N = 20, run at N")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.tight_layout()
     fig.savefig(path, dpi=100)
 
