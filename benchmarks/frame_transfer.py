@@ -17,19 +17,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import statistics
 import sys
 from pathlib import Path
 
+from scaling import world  # the paper's density at N (benchmarks/ is on the path of a script run from there)
 from torchrl_hgat.bookkeeping import cpu_model, versions
 from torchrl_hgat.experiments.launch import CLI, run_pool, run_python
-
-
-def world(n_uavs: int) -> list[str]:
-    """Config overrides of the paper's density at ``n_uavs`` UAVs."""
-    return [f"env.n_uavs={n_uavs}", f"env.n_pois={6 * n_uavs}", f"env.area_size={200.0 * math.sqrt(n_uavs / 20):.4f}"]
 
 
 def episodes_at(n_uavs: int, episodes_at_20: int) -> int:

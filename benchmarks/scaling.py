@@ -120,10 +120,9 @@ def quality(checkpoint: str, sizes, episodes_at_20: int, threads: int) -> list[d
                 ("hgat_vb (trained at 20)", ["--checkpoint", checkpoint], "0"), ("random", ["--baseline", "random"], "0")]
         runs.append(("greedy", ["--baseline", "greedy"], "0"))
         for name, policy, eps in runs:
-            masks = "env.masks=auto"
             out = Path(tmp) / f"quality_{n_uavs}_{name.split()[0]}_{eps}.json"
             cmd = [sys.executable, "-m", "torchrl_hgat", "evaluate", *policy, "--episodes", str(episodes),
-                   "--epsilon", eps, "--chunk", str(max(1, 1000 // n_uavs)), "--out", str(out), *world(n_uavs), masks]
+                   "--epsilon", eps, "--chunk", str(max(1, 1000 // n_uavs)), "--out", str(out), *world(n_uavs), "env.masks=auto"]
             start = time.perf_counter()
             subprocess.run(cmd, check=True, capture_output=True, text=True,
                            env={"OMP_NUM_THREADS": str(threads), "PATH": "/usr/bin:/bin"})

@@ -176,12 +176,9 @@ class GreedyCoveragePolicy(TensorDictModuleBase):
                                                                                           degree)
         k = cover.send[torch.repeat_interleave(starts[row], degree) + within]
         w, i, j = comm.world[edge], comm.recv[edge], comm.send[edge]
-
-        def sq(a, b):  # the envs' rule, elementwise
-            dx, dy = a[..., 0] - b[..., 0], a[..., 1] - b[..., 1]
-            return dx * dx + dy * dy
-
-        claim = sq(pos[w, j], poi[w, k]) < sq(pos[w, i], poi[w, k])
+        target = poi[w, k].unsqueeze(-2)                                    # [T, 1, 2]
+        claim = (squared_distance(pos[w, j].unsqueeze(-2), target) < squared_distance(pos[w, i].unsqueeze(-2), target))
+        claim = claim.view(-1)
         obs_key, order = ((obs.world * N + obs.recv) * n + obs.send).sort()
         claim_key = ((w * N + i) * n + k)[claim]
         claimed = torch.zeros(len(obs), dtype=torch.bool, device=device)

@@ -391,8 +391,9 @@ def _train(cfg: Config) -> dict:
                 buffer.extend(algorithm.process_batch(data.exclude(*scratch), groups).reshape(-1))
             # update
             losses, owed, done = {}, t.updates_per_batch if counters["frames"] >= t.warmup_frames else 0, 0
-            if t.lr_schedule != "constant":
-                set_learning_rate(learners, t.lr_at(counters["frames"]))
+            scheduled = {"lr": t.lr_at(counters["frames"])} if t.lr_schedule != "constant" else {}
+            if scheduled:
+                set_learning_rate(learners, scheduled["lr"])
             with watch("update"):
                 with watch("update/snapshot"):  # what a batch cut short rolls back to
                     saved = copy.deepcopy(learner_states(learners)) if owed else None
@@ -426,7 +427,6 @@ def _train(cfg: Config) -> dict:
                 timers["time/collect_policy"] = seconds.get("collect/policy", 0.0)
                 timers["time/collect_env"] = seconds.get("collect/env", 0.0)
                 timers["time/collect_other"] = timers["time/collect"] - timers["time/collect_policy"] - timers["time/collect_env"]
-            scheduled = {"lr": t.lr_at(counters["frames"])} if t.lr_schedule != "constant" else {}
             log.write({"frames": counters["frames"], "updates": counters["updates"],
                        "seconds": counters["train_seconds"], "epsilon": eps, **scheduled,
                        "frames_per_second": counters["frames"] / max(counters["train_seconds"], 1e-9), **stats,

@@ -147,22 +147,24 @@ class PPO(Algorithm):
 
     def make_network(self, env, group):
         model = self.model_kwargs()
-        obs, size = flat_obs(env, group)
         n_agents, n_actions = group_sizes(env, group)
-        width = dict(n_agents=n_agents, hidden=self.cfg.model.hidden, depth=self.config.depth,
-                     activation=self.config.activation)
+
+        def mlp(n_out: int, centralized: bool, out_name: str) -> TensorDictModule:
+            """A ``MultiAgentMLP`` on the flat observation ``-> (group, out_name)`` ``[*, n_a, n_out]``."""
+            obs, size = flat_obs(env, group)
+            net = TensorDictModule(agent_mlp(size, n_out, n_agents, centralized, self.cfg.model.hidden,
+                                             self.config.depth, self.config.activation),
+                                   in_keys=[(group, obs)], out_keys=[(group, out_name)])
+            net.group = group
+            return net
+
         if self.hgat:
             actor = hgat_actor(env, group, model)
         else:
-            actor = TensorDictModule(agent_mlp(size, n_actions, centralized=False, **width), in_keys=[(group, obs)],
-                                     out_keys=[(group, "logits")])
-            actor.group, actor.out_name, actor.n_actions = group, "logits", n_actions
-        if self.hgat_critic:
-            critic = hgat_critic(env, group, self.centralised_critic, model)
-        else:
-            critic = TensorDictModule(agent_mlp(size, 1, centralized=self.centralised_critic, **width),
-                                      in_keys=[(group, obs)], out_keys=[(group, "state_value")])
-            critic.group = group
+            actor = mlp(n_actions, False, "logits")
+            actor.out_name, actor.n_actions = "logits", n_actions
+        critic = (hgat_critic(env, group, self.centralised_critic, model) if self.hgat_critic
+                  else mlp(1, self.centralised_critic, "state_value"))
         return ActorCritic(actor, critic)
 
     def env_transforms(self, env, groups):

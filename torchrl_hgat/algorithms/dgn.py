@@ -19,7 +19,6 @@ from dataclasses import dataclass
 from ..config import option
 from ..objectives import DGNLoss
 from ._q import QLearning, QLearningConfig
-from .q_networks import DGNQNet  # noqa: F401  (its network, re-exported)
 from .registry import register
 
 
@@ -34,8 +33,8 @@ class DGNConfig(QLearningConfig):
 
 @register
 class DGN(QLearning):
-    """Epsilon-greedy and ``HardUpdate`` as DQN and HGAT-VB, on a :class:`DGNQNet` per group (``model=auto|dgn``,
-    with the padded vector), with :class:`DGNLoss` (DQN's loss, plus the temporal relation regulariser when
+    """Epsilon-greedy and ``HardUpdate`` as DQN and HGAT-VB, on a :class:`~torchrl_hgat.algorithms.q_networks.DGNQNet`
+    per group (``model=auto|dgn``, with the padded vector), with :class:`DGNLoss` (DQN's loss, plus the temporal relation regulariser when
     ``relation_coef > 0``)."""
 
     config_class = DGNConfig
