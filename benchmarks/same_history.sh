@@ -3,10 +3,11 @@
 # with 3-step returns; DQN and HGAT-AC on UAV recon) with the library of each commit and compares their
 # history.jsonl row by row, timing columns (seconds, frames_per_second, time/*) left out.
 # Usage: bash benchmarks/same_history.sh OLD_COMMIT [NEW_COMMIT=HEAD]    (run from the repository root)
+# Both commits need model.frame (session 9 on); the runs pin the absolute frame, the default before session 11.
 set -euo pipefail
 old=$1; new=${2:-HEAD}
 work=$(mktemp -d)
-common=(model.hidden=32 model.dtype=fp32 training.threads=1 training.frames_per_batch=320 training.total_frames=1920
+common=(model.hidden=32 model.dtype=fp32 model.frame=absolute training.threads=1 training.frames_per_batch=320 training.total_frames=1920
         training.updates_per_batch=4 training.batch_size=32 training.warmup_frames=320 training.progress=false
         training.eval_episodes=0 training.checkpoint_every=0 training.logger=none)
 for rev in "$old" "$new"; do

@@ -58,7 +58,7 @@ def cell(n_uavs: int, path: str, threads: int, steps: int) -> dict:
     worlds = max(1, 1000 // n_uavs)
     masks = "dense" if path == "dense" else "none"
     cfg = parse_overrides([*world(n_uavs), f"env.masks={masks}", f"env.num_envs={worlds}", f"model.hidden={HIDDEN}",
-                           "model.dtype=fp32", "algo.n_steps=1"])
+                           "model.dtype=fp32", "model.frame=absolute", "algo.n_steps=1"])
     algorithm = get_algorithm(cfg)
     nets = algorithm.build_networks(cfg.env.make(num_envs=1))
     env = algorithm.make_env(nets, seed=0)

@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-RECIPE = ["env.num_envs=32", "model.hidden=64", "model.dtype=fp32", "training.seed=0",
+RECIPE = ["env.num_envs=32", "model.hidden=64", "model.dtype=fp32", "model.frame=absolute", "training.seed=0",
           "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.warmup_frames=3200",
           "algo.eps_decay_frames=100000", "training.checkpoint_every=0", "training.eval_episodes=0",
           "training.progress=false", "training.logger=none"]

@@ -164,7 +164,7 @@ def recipe(task_name: str, method: str, seed: int, frames: int, dtype: str = "fp
     fixed = [f"training.fixed_groups={task.fixed_groups}"] if task.fixed_groups else []
     limit = time_limit(seconds, extra)
     return [*task.env, f"env.{task.n_field}={task.n}", f"algo={algo_of(method)}", *model, "model.hidden=128",
-            f"model.dtype={dtype}", *fixed, "env.num_envs=32", f"training.frames_per_batch={batch}",
+            f"model.dtype={dtype}", "model.frame=absolute", *fixed, "env.num_envs=32", f"training.frames_per_batch={batch}",
             "training.updates_per_batch=32", f"training.warmup_frames={batch}", *eps, f"training.total_frames={frames}",
             *limit, f"training.seed={seed}", "training.threads=1", "training.progress=false",
             "training.eval_episodes=0", "training.checkpoint_every=10", "training.logger=none", *extra]

@@ -63,7 +63,8 @@ def wrapped(n: int, steps: int) -> dict:
     from torchrl_hgat.train import check_config
 
     torch.manual_seed(0)
-    cfg = parse_overrides([*overrides(n), "algo=hgat_vb", "model.hidden=128", "model.dtype=fp32"])
+    cfg = parse_overrides([*overrides(n), "algo=hgat_vb", "model.hidden=128", "model.dtype=fp32",
+                           "model.frame=absolute"])
     algorithm = check_config(cfg)
     nets = algorithm.build_networks(cfg.env.make(num_envs=1))
     env = algorithm.make_env(nets, num_envs=1, seed=0)

@@ -17,7 +17,7 @@ from torchrl_hgat.envs import PredatorPreyEnv, UAVReconEnv, squared_distance
 from torchrl_hgat.modules import HGATActor, HGATCritic, HGATQNet
 from torchrl_hgat.modules.frame import EgocentricFrame
 from torchrl_hgat.modules.networks import _HGATModule
-from torchrl_hgat.train import train
+from torchrl_hgat.train import check_config, train
 
 H = 16
 # the exported policies of the committed results (benchmarks/results/<benchmark>/*.pt), all from before model.frame
@@ -248,13 +248,29 @@ TINY = ["env.num_envs=8", "env.n_uavs=5", "env.n_pois=10", "env.area_size=60", "
 
 
 def test_frame_option_and_checkpoints_without_it():
-    assert parse_overrides([]).model.frame == "absolute"
+    assert parse_overrides([]).model.frame == "auto"
+    assert parse_overrides(["model.frame=absolute"]).model.frame == "absolute"
     assert parse_overrides(["model.frame=egocentric"]).model.frame == "egocentric"
     with pytest.raises(ConfigError, match="model.frame must be one of"):
         parse_overrides(["model.frame=polar"])
     old = to_dict(parse_overrides(["model.frame=egocentric"]))
     del old["model"]["frame"]  # a config stored before the field existed
     assert checkpoint_config({"config": old}).model.frame == "absolute"
+
+
+@pytest.mark.parametrize("overrides, expected", [
+    *[([f"algo={a}"], "egocentric") for a in ("hgat_vb", "hgat_ac")],
+    *[([f"algo={a}"], "absolute") for a in ("dqn", "dgn", "hama", "maddpg", "mappo", "ippo", "iql", "qmix")],
+    (["algo=dqn", "model=hgat"], "egocentric"), (["algo=mappo", "model=hgat"], "egocentric"),
+    (["algo=ippo", "model=mlp", "critic_model=hgat"], "egocentric"),
+    (["algo=hgat_vb", "model.frame=absolute"], "absolute")])
+def test_the_auto_frame_is_egocentric_where_the_networks_read_it(overrides, expected):
+    cfg = parse_overrides([*overrides, "env.n_uavs=3", "env.n_pois=5", "model.hidden=16", "model.dtype=fp32"])
+    algorithm = check_config(cfg)
+    assert algorithm.frame() == expected and algorithm.model_kwargs()["frame"] == expected
+    nets = algorithm.build_networks(cfg.env.make(num_envs=1))
+    frames = {m.frame for net in nets.values() for m in net.modules() if isinstance(m, _HGATModule)}
+    assert frames <= {expected} and (expected == "absolute" or frames)
 
 
 @pytest.mark.parametrize("algo", ["hgat_vb", "hgat_ac"])

@@ -4,6 +4,7 @@ cases (env overrides, their own paths, a custom evaluator or command); a run res
 import contextlib
 import io
 import json
+import shutil
 import statistics
 
 import pytest
@@ -79,6 +80,31 @@ def test_a_second_sweep_trains_nothing_and_a_changed_one_is_refused(swept, capsy
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "holds a run trained with other settings: training.lr=0.01" in err, err
     assert before == {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in files}
+
+
+def test_a_sweep_continued_from_a_committed_folder_trains_only_the_named_points(swept, tmp_path, capsys):
+    out, _ = swept
+    committed = tmp_path / "committed"  # what a results folder keeps: the evaluations and the histories
+    shutil.copytree(out / "evals", committed / "evals", ignore=shutil.ignore_patterns("*.log"))
+    for history in (out / "runs").glob("*/history.jsonl"):
+        (committed / "runs" / history.parent.name).mkdir(parents=True)
+        shutil.copy(history, committed / "runs" / history.parent.name)
+    argv = ["sweep", "--grid", "model.hidden=16,32,24", *sweep_argv(committed)[3:]]
+    assert cli_main([*argv, "--points", "model.hidden-64"]) == 2
+    err = capsys.readouterr().err
+    assert "--points must name points of the sweep, one of model.hidden-16, model.hidden-32, model.hidden-24" in err
+    assert cli_main([*argv, "--points", "model.hidden-24"]) == 0
+    printed = capsys.readouterr().out
+    assert "training 2 of 2 runs (0 resumed)" in printed and "evaluating 4 of 4 run/epsilon cases" in printed
+    before = {e["point"]: e for e in json.loads((out / "sweep.json").read_text())["points"]}
+    after = {e["point"]: e for e in json.loads((committed / "sweep.json").read_text())["points"]}
+    assert set(after) == {*POINTS, "model.hidden-24"} and all(e["rank"] for e in after.values())
+    for point in POINTS:
+        assert after[point]["evaluations"] == before[point]["evaluations"]
+        last = [read_history(committed / "runs" / name / "history.jsonl")[-1] for name in after[point]["runs"]]
+        assert after[point]["frames"] == 320 and before[point]["frames"] == 320
+        assert after[point]["train_seconds"] == pytest.approx(statistics.fmean(r["seconds"] for r in last))
+    assert not (committed / "runs" / f"{POINTS[0]}__seed-0" / "checkpoint.pt").exists()
 
 
 @pytest.mark.slow

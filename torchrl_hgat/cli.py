@@ -214,8 +214,12 @@ def _sweep(args) -> int:
         raise ConfigError(f"--rank must be an evaluation metric of every point, one of {common}, got {plan.rank!r}")
     out = args.out or f"runs/{args.plan}"
     writable_dir(out, "--out")
+    names = list(configs)
+    unknown = [p for p in args.points or () if p not in names]
+    if unknown:
+        raise ConfigError(f"--points must name points of the sweep, one of {', '.join(names)}; got {unknown}")
     result = sweep(runs, configs, out, plan.episodes, epsilons, args.eval_seed, args.workers, plan.rank,
-                   args.ascending, _command())
+                   args.ascending, _command(), points=args.points)
     if result["failed"]:
         print(f"torchrl-hgat: error: {len(result['failed'])} runs or evaluations failed: "
               + ", ".join(result["failed"]), file=sys.stderr)
@@ -297,6 +301,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="runs and evaluations at once (subprocesses, one thread each); 0: in this process")
     sw.add_argument("--out", help="folder of the runs, evaluations and results (reused; with --plan NAME, default "
                                   "runs/NAME)")
+    sw.add_argument("--points", nargs="+", help="train and evaluate only these points (their folder names, e.g. "
+                                                "base or algo.dueling-true); the table holds every point --out has "
+                                                "evaluations of")
     sw.add_argument("--rank", help="evaluation metric that ranks the points (default coverage)")
     sw.add_argument("--ascending", action="store_true", help="rank lowest first (e.g. --rank energy)")
     sw.set_defaults(func=_sweep, usage_error=sw.error)

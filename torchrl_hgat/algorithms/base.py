@@ -131,9 +131,16 @@ class Algorithm(ABC):
                         extra_transforms=[lambda base: self.env_transforms(base, list(nets))])
 
     def model_kwargs(self) -> dict:
-        """``cfg.model``'s network keyword arguments, ``dtype`` resolved (fp32 unless the algorithm runs bf16)."""
-        kwargs = self.cfg.model.kwargs(self.cfg.training.device)
+        """``cfg.model``'s network keyword arguments, ``dtype`` resolved (fp32 unless the algorithm runs bf16) and
+        ``frame`` (:meth:`frame`)."""
+        kwargs = {**self.cfg.model.kwargs(self.cfg.training.device), "frame": self.frame()}
         return kwargs if self.bf16 else {**kwargs, "dtype": "fp32"}
+
+    def frame(self) -> str:
+        """``model.frame`` resolved: ``auto`` is egocentric where every network reads it (:attr:`egocentric`),
+        absolute elsewhere."""
+        frame = getattr(self.cfg.model, "frame", "absolute")
+        return ("egocentric" if self.egocentric else "absolute") if frame == "auto" else frame
 
     def check_dtype(self) -> None:
         """Raise ``ValueError`` for ``model.dtype=bf16`` on an algorithm whose networks run in fp32 only."""

@@ -44,11 +44,12 @@ class ModelConfig:
                                     "lists (thousands of agents); auto: dense where the env emits masks, sparse where "
                                     "it emits none (env.masks)", choices=("auto", "dense", "sparse"))
     normalize_states: bool = option(True, "the network scales entity states to about [-1, 1] (env.state_scale())")
-    frame: str = option("absolute", "inputs of the HGAT networks: absolute (the paper: every entity's state in the "
-                                    "world frame) or egocentric (other entities relative to the agent, messages with "
-                                    "the sender's relative position, the walls as the agent's own border distances "
-                                    "in units of the observation range; no absolute position; docs/network.md)",
-                        choices=("absolute", "egocentric"))
+    frame: str = option("auto", "inputs of the HGAT networks: absolute (the paper: every entity's state in the "
+                                "world frame) or egocentric (other entities relative to the agent, messages with the "
+                                "sender's relative position, the walls as the agent's own border distances in units "
+                                "of the observation range; no absolute position; docs/network.md); auto: egocentric "
+                                "where the algorithm's networks read it (the HGAT ones), absolute elsewhere",
+                        choices=("auto", "absolute", "egocentric"))
 
     def kwargs(self, device: str = "cpu") -> dict:
         """Keyword arguments of :class:`~torchrl_hgat.modules.HGATQNet` and friends (every field but ``name`` and

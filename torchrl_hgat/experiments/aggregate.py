@@ -20,6 +20,18 @@ def _std(values: list[float]) -> float:
     return (sum((v - mu) ** 2 for v in values) / len(values)) ** 0.5
 
 
+def _counters(folder: Path) -> dict | None:
+    """A run's ``frames`` and ``train_seconds``: its ``summary.json`` counters, else its ``history.jsonl``'s last
+    row (a committed result folder keeps the history only); None where it has neither."""
+    from ..plots import read_history
+
+    summary = read_json(folder / "summary.json")
+    if summary is not None and "counters" in summary:
+        return summary["counters"]
+    rows = read_history(folder / "history.jsonl") if (folder / "history.jsonl").exists() else []
+    return {"frames": rows[-1]["frames"], "train_seconds": rows[-1]["seconds"]} if rows else None
+
+
 def aggregate(runs: list[Run], out, epsilons, rank: str, ascending: bool = False) -> list[dict]:
     """One entry per point, best first by ``rank``'s mean at ``epsilons[0]`` (highest first unless
     ``ascending``; points without that figure last, ``"rank": None``)::
@@ -29,7 +41,7 @@ def aggregate(runs: list[Run], out, epsilons, rank: str, ascending: bool = False
 
     ``values`` are the runs' means over their evaluation episodes (``<out>/evals/RUN_epsE.json``), in seed order;
     ``mean`` and ``std`` are taken over them. ``frames`` and ``train_seconds`` are the means of the runs'
-    ``summary.json`` counters.
+    counters (:func:`_counters`).
     """
     points: dict[str, list[Run]] = {}
     for run in runs:
@@ -46,7 +58,7 @@ def aggregate(runs: list[Run], out, epsilons, rank: str, ascending: bool = False
                 m: {"mean": _mean(v), "std": _std(v), "values": v, "seeds": [run.seed for run, _ in found],
                     "episodes": found[0][1]["metrics"][m]["n"]}
                 for m in found[0][1]["metrics"] for v in [[data["metrics"][m]["mean"] for _, data in found]]}
-        counters = [s["counters"] for run in members if (s := read_json(run.folder(out) / "summary.json"))]
+        counters = [c for run in members if (c := _counters(run.folder(out)))]
         table.append({"point": point, "overrides": list(members[0].overrides), "runs": [r.name for r in members],
                       "seeds": [r.seed for r in members], "evaluations": evaluations,
                       "frames": _mean([c["frames"] for c in counters]) if counters else None,

@@ -88,7 +88,8 @@ def sweep_plan(grid: list[str], sets: list[str], seeds: int, one_at_a_time: bool
     """The runs of a sweep: every point of the Cartesian product of ``grid`` (``KEY=V1,V2,...`` items) after
     the ``sets`` overrides, each at seeds ``0..seeds-1``; with the parsed config of each point. With
     ``one_at_a_time`` the points are the base (``sets`` alone, named ``base``) and one point per grid value,
-    the other keys left at the base's values (a screen of many knobs at the cost of one run per value).
+    the other keys left at the base's values (a screen of many knobs at the cost of one run per value); there a
+    ``sets`` item may set a grid key, the base's value of it.
 
     Everything is checked before it is returned: each ``--set`` item, each grid value (with the ``--set`` items),
     then each point's whole config, once (:func:`torchrl_hgat.train.check_config`). A failure raises one :class:`ConfigError`
@@ -106,7 +107,7 @@ def sweep_plan(grid: list[str], sets: list[str], seeds: int, one_at_a_time: bool
     values = parse_grid(grid)
     check_reserved(values, "--grid")
     both = [k for k in values if k in {override_key(o) for o in sets}]
-    if both:
+    if both and not one_at_a_time:
         raise ConfigError(f"--grid and --set both set {both}")
     for key, options in values.items():
         for value in options:

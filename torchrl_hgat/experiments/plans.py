@@ -62,23 +62,25 @@ def plan_runs(plan: Plan) -> tuple[list[Run], dict[str, Config]]:
     return sweep_plan(list(plan.grid), sets, plan.seeds, plan.one_at_a_time)
 
 
-# the benchmarks/*.sh scripts named below are gone, these plans replaced them (docs/experiments.md, "Named plans")
+# the benchmarks/*.sh scripts named below are gone, these plans replaced them (docs/experiments.md, "Named plans");
+# every plan pins model.frame (absolute but where it varies it): its committed results predate the egocentric default
 # benchmarks/budget_runs.sh's recipe: hidden 128, 32 worlds, 32 updates per 3,200 frames, epsilon 0.9 -> 0.3 over
 # 200K frames, stopped by time (--seconds), not frames
-_BUDGET = ("model.hidden=128", "env.num_envs=32", "training.frames_per_batch=3200", "training.updates_per_batch=32",
-           "training.total_frames=100000000", "training.warmup_frames=3200", "algo.eps_decay_frames=200000",
-           "training.checkpoint_every=10")
+_BUDGET = ("model.hidden=128", "model.frame=absolute", "env.num_envs=32", "training.frames_per_batch=3200",
+           "training.updates_per_batch=32", "training.total_frames=100000000", "training.warmup_frames=3200",
+           "algo.eps_decay_frames=200000", "training.checkpoint_every=10")
 # benchmarks/ac_runs.sh's: the same at equal frames, fp32, no end-of-run evaluation
-_AC = ("model.hidden=128", "model.dtype=fp32", "env.num_envs=32", "training.frames_per_batch=3200",
-       "training.updates_per_batch=32", "training.warmup_frames=3200", "algo.eps_decay_frames=200000",
-       "training.checkpoint_every=10", "training.eval_episodes=0")
+_AC = ("model.hidden=128", "model.dtype=fp32", "model.frame=absolute", "env.num_envs=32",
+       "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.warmup_frames=3200",
+       "algo.eps_decay_frames=200000", "training.checkpoint_every=10", "training.eval_episodes=0")
 # benchmarks/headline_runs.sh's: bf16, 3-step returns, a checkpoint every 33 minutes of training
-_HEADLINE = ("model.hidden=128", "model.dtype=bf16", "algo.n_steps=3", "env.num_envs=32",
+_HEADLINE = ("model.hidden=128", "model.dtype=bf16", "model.frame=absolute", "algo.n_steps=3", "env.num_envs=32",
              "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.total_frames=100000000",
              "training.warmup_frames=3200", "algo.eps_decay_frames=200000", "training.checkpoint_every=10",
              "training.snapshot_minutes=33")
 # issue 20's screens in the named setting: 96,000 frames (30 batches of 3,200), epsilon 0.9 -> 0.3 over 48,000
-_DRGN_SCREEN = ("env=uav_recon_drgn", "env.n_uavs=20", "model.hidden=128", "model.dtype=fp32", "env.num_envs=32",
+_DRGN_SCREEN = ("env=uav_recon_drgn", "env.n_uavs=20", "model.hidden=128", "model.dtype=fp32", "model.frame=absolute",
+                "env.num_envs=32",
                 "training.frames_per_batch=3200", "training.warmup_frames=3200", "algo.eps_decay_frames=48000",
                 "training.total_frames=96000", "training.eval_episodes=0", "training.logger=none")
 #: every named plan, by name (``torchrl-hgat sweep --plan NAME``, ``--list-plans``)
@@ -125,7 +127,8 @@ PLANS: dict[str, Plan] = {
     "drgn": Plan(
         "benchmarks/README.md 'HGAT-VB in the authors' earlier setting': env=uav_recon_drgn, fp32, 3-step, seeds 0, "
         "1, 640,000 frames or 25 min, 200 episodes at epsilon 0.3, 0 (drgn_runs.sh; folders are the sweep's)",
-        sets=("env=uav_recon_drgn", "model.hidden=128", "model.dtype=fp32", "algo.n_steps=3", "env.num_envs=32",
+        sets=("env=uav_recon_drgn", "model.hidden=128", "model.dtype=fp32", "model.frame=absolute", "algo.n_steps=3",
+              "env.num_envs=32",
               "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.total_frames=640000",
               "training.warmup_frames=3200", "algo.eps_decay_frames=200000", "training.checkpoint_every=10",
               "training.eval_episodes=0", "training.logger=none"), seeds=2, seconds=1500, episodes=200),
@@ -156,10 +159,10 @@ PLANS: dict[str, Plan] = {
     "drgn_recipe": Plan(
         "issue 20's combined recipe: HGAT-VB in the named setting with the knob screen's winners together, the "
         "paper's replay ratio (128 updates per 3,200 frames), lr 3e-3 and a target copy every 200 updates (base), and "
-        "that with 3-step returns, 96,000 frames, 2 seeds (runs/sweep_drgn_recipe, resumed over sessions)",
+        "that with 3-step returns and that in the egocentric frame, 96,000 frames, 2 seeds (runs/sweep_drgn_recipe)",
         sets=(*_DRGN_SCREEN, "training.checkpoint_every=5", "training.updates_per_batch=128", "training.lr=3e-3",
               "algo.target_update_interval=200"),
-        grid=("algo.n_steps=3",), one_at_a_time=True, episodes=100),
+        grid=("algo.n_steps=3", "model.frame=egocentric"), one_at_a_time=True, episodes=100),
     "pp_frames": Plan(
         "issue 22: HGAT-VB predator-prey 5 v 5, both sides learning, in the absolute and the egocentric frame, fp32, "
         "192,000 frames, one seed; then benchmarks/predator_prey_scaling.py on the two checkpoints",
