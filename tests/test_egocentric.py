@@ -273,6 +273,18 @@ def test_the_auto_frame_is_egocentric_where_the_networks_read_it(overrides, expe
     assert frames <= {expected} and (expected == "absolute" or frames)
 
 
+@pytest.mark.parametrize("algo, expected", [("hgat_vb", "egocentric"), ("dqn", "absolute")])
+def test_a_run_in_the_auto_frame_says_which_and_its_checkpoint_loads_in_it(tmp_path, capsys, algo, expected):
+    tiny = [o for o in TINY if not o.startswith("model.frame")]
+    assert cli_main(["train", f"algo={algo}", *tiny, "training.total_frames=160", "training.updates_per_batch=1",
+                     f"training.out_dir={tmp_path}"]) == 0
+    assert f"model.frame=auto -> {expected}" in capsys.readouterr().err
+    state = load_checkpoint(tmp_path / "checkpoint.pt")
+    assert state["config"]["model"]["frame"] == "auto"
+    nets = load_networks(state, checkpoint_config(state).env.make(num_envs=1))
+    assert {m.frame for net in nets.values() for m in net.modules() if isinstance(m, _HGATModule)} <= {expected}
+
+
 @pytest.mark.parametrize("algo", ["hgat_vb", "hgat_ac"])
 def test_egocentric_training_runs_and_a_policy_trained_at_5_evaluates_at_10(tmp_path, algo):
     cfg = parse_overrides([*TINY, f"algo={algo}", f"training.out_dir={tmp_path}"])

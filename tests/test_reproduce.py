@@ -36,7 +36,8 @@ def test_the_runs_are_experiments_runs_with_the_recipe_and_their_evaluation_case
     ac, no_h, pp = runs[1], runs[-1], runs[2]
     assert isinstance(ac, Run) and (ac.point, ac.seed, ac.method, ac.env, ac.n) == ("uav_n20_hgat_ac", 1, "hgat_ac",
                                                                                    "uav_recon", 20)
-    recipe_ = ("model.hidden=128", "model.dtype=fp32", "env.num_envs=32", "training.frames_per_batch=3200",
+    recipe_ = ("model.hidden=128", "model.dtype=fp32", "model.frame=absolute", "env.num_envs=32",
+               "training.frames_per_batch=3200",
                "training.updates_per_batch=32", "training.warmup_frames=3200", "algo.eps_decay_frames=16000",
                "training.total_frames=32000", "training.eval_episodes=0", "training.checkpoint_every=10",
                "training.logger=none", "model.hidden=64")  # env.n_prey=3 applies to predator-prey only
@@ -54,7 +55,7 @@ def test_the_runs_are_experiments_runs_with_the_recipe_and_their_evaluation_case
 
 
 def test_seconds_add_a_time_limit_to_the_recipe_and_are_checked():
-    assert recipe("dqn", "uav_recon", 20, 0, 32000, seconds=90)[10:13] == [
+    assert recipe("dqn", "uav_recon", 20, 0, 32000, seconds=90)[11:14] == [
         "training.total_frames=32000", "training.time_limit_minutes=1.5", "training.seed=0"]
     assert not any("time_limit" in o for o in recipe("dqn", "uav_recon", 20, 0, 32000))
     with pytest.raises(ConfigError, match=r"^--seconds must be > 0, got 0$"):

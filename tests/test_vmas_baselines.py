@@ -128,7 +128,8 @@ def test_the_runs_are_experiments_runs_and_their_cases_are_at_n_and_2n():
     assert isinstance(run, Run) and (run.point, run.seed, run.task, run.method, run.algo) == (
         "uav_recon_iql", 1, "uav_recon", "iql", "iql")
     assert run.overrides == (
-        "env=uav_recon", "env.n_uavs=20", "algo=iql", "model.hidden=128", "model.dtype=fp32", "env.num_envs=32",
+        "env=uav_recon", "env.n_uavs=20", "algo=iql", "model.hidden=128", "model.dtype=fp32", "model.frame=absolute",
+        "env.num_envs=32",
         "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.warmup_frames=3200",
         "algo.eps_decay_frames=3200", "training.total_frames=6400", "training.time_limit_minutes=1.5",
         "training.eval_episodes=0", "training.checkpoint_every=10", "training.logger=none", "env.n_pois=30")

@@ -83,16 +83,16 @@ def edge_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, recv: torc
     (the sparse form of :func:`relative_attention`).
     """
     R, h = q.shape[0], q.shape[1]
-    dot = (q[recv] * k[send]).sum(-1)
+    dot = (q.index_select(0, recv) * k.index_select(0, send)).sum(-1)
     if rel is not None:
         q_rel = torch.einsum("rhd,chd->rhc", q, rel_key)  # [R, h, c]
-        dot = dot + (q_rel[recv] * rel.to(q_rel.dtype).unsqueeze(-2)).sum(-1)
+        dot = dot + (q_rel.index_select(0, recv) * rel.to(q_rel.dtype).unsqueeze(-2)).sum(-1)
     scores = dot.float() * (1.0 / math.sqrt(q.shape[-1]))  # [E, h]
     index = recv.unsqueeze(-1).expand(-1, h)
     top = scores.new_full((R, h), float("-inf")).scatter_reduce(0, index, scores.detach(), "amax")
-    weight = (scores - top[recv]).exp()
-    weight = weight / weight.new_zeros(R, h).index_add(0, recv, weight)[recv]
-    out = (weight.unsqueeze(-1) * v[send].float()).to(v.dtype)
+    weight = (scores - top.index_select(0, recv)).exp()
+    weight = weight / weight.new_zeros(R, h).index_add(0, recv, weight).index_select(0, recv)
+    out = (weight.unsqueeze(-1) * v.index_select(0, send).float()).to(v.dtype)
     out = v.new_zeros(R, h, v.shape[-1]).index_add(0, recv, out)
     if rel is None:
         return out
@@ -115,7 +115,7 @@ def observed_senders(senders: torch.Tensor, edges: Edges, n_recv: int) -> tuple[
     """
     recv, send = edges.flat(n_recv, senders.shape[-2])
     kept, send = torch.unique(send, return_inverse=True)
-    return senders.reshape(-1, senders.shape[-1])[kept], FlatEdges(recv, send)
+    return senders.reshape(-1, senders.shape[-1]).index_select(0, kept), FlatEdges(recv, send)
 
 
 def observed_only(senders: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
