@@ -1,5 +1,6 @@
 """A newcomer's mistakes end in one line naming the problem (exit code 2); results reproduce from their seed."""
 import json
+from pathlib import Path
 
 import pytest
 import torch
@@ -99,6 +100,18 @@ def test_export_writes_the_policy_alone(capsys, tmp_path, checkpoint):
         results.append(capsys.readouterr().out.strip().splitlines()[-1])
     assert results[0] == results[1]  # printed without --out, and identical
     one_line_error(capsys, ["train", f"resume={exported}", "training.total_frames=640"], "holds a policy only")
+    # the run folder lies outside the working directory: the policy keeps its name, not the machine's path
+    assert state["config"]["training"]["out_dir"] == Path(full["config"]["training"]["out_dir"]).name
+    assert not Path(state["exported_from"]).is_absolute()
+
+
+def test_exported_folders_are_relative_to_the_working_directory(tmp_path, monkeypatch):
+    from torchrl_hgat.checkpoint import relative_path
+
+    monkeypatch.chdir(tmp_path)
+    assert relative_path(str(tmp_path / "runs" / "a")) == "runs/a"
+    assert relative_path("runs/b") == "runs/b"
+    assert relative_path(str(tmp_path.parent / "elsewhere" / "c")) == "c"
 
 
 def test_evaluation_reproduces_from_its_seed(tmp_path, checkpoint):

@@ -6,6 +6,7 @@ import fnmatch
 import re
 import shutil
 import subprocess
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -30,6 +31,20 @@ def test_no_tracked_text_file_holds_an_absolute_machine_path():
     found = [f"{name}:{text[:m.start()].count(chr(10)) + 1}: {m.group(0)}"
              for name, text in tracked_text_files() for m in [ABSOLUTE.search(text)] if m]
     assert not found, "absolute paths (write them relative to the repo or the out dir):\n" + "\n".join(found[:20])
+
+
+def test_no_tracked_checkpoint_holds_an_absolute_machine_path():
+    """Checkpoints and exported policies are zip archives whose pickled config is stored uncompressed."""
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout")
+    names = subprocess.run(["git", "ls-files", "-z", "*.pt"], cwd=ROOT, capture_output=True, text=True,
+                           check=True).stdout
+    found = []
+    for name in filter(None, names.split("\0")):
+        with zipfile.ZipFile(ROOT / name) as archive:
+            text = "".join(archive.read(member).decode("latin-1") for member in archive.namelist())
+        found += [f"{name}: {m.group(0)}" for m in [ABSOLUTE.search(text)] if m]
+    assert not found, "absolute paths (export again, or rewrite training.out_dir relative):\n" + "\n".join(found)
 
 
 def test_the_pattern_catches_machine_paths_and_leaves_others():

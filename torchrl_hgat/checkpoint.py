@@ -91,10 +91,27 @@ def load_networks(state: dict, env, groups=None) -> dict:
     return nets
 
 
+def relative_path(path: str) -> str:
+    """``path`` relative to the working directory where it lies below it, else its last part if absolute (what an
+    exported policy records of the folders it was trained in, without the machine's absolute paths)."""
+    p = Path(path)
+    if not p.is_absolute():
+        return path
+    try:
+        return p.relative_to(Path.cwd().resolve()).as_posix()
+    except ValueError:
+        return p.name
+
+
 def export_policy(checkpoint, out) -> Path:
     """Write the policy of ``checkpoint`` alone to ``out``: config, networks, counters and versions, without the
-    losses' target copies, the optimisers, the RNG and logger state. ``evaluate``, ``tournament`` and
-    :func:`load_networks` read it as they read a checkpoint; it cannot resume training."""
+    losses' target copies, the optimisers, the RNG and logger state; the config's folders relative
+    (:func:`relative_path`). ``evaluate``, ``tournament`` and :func:`load_networks` read it as they read a
+    checkpoint; it cannot resume training."""
     state = load_checkpoint(checkpoint)
     keep = {k: state[k] for k in ("config", "networks", "counters", "epsilon", "versions") if k in state}
-    return save_checkpoint(out, {**keep, "exported_from": str(checkpoint)})
+    if "config" in keep:
+        training = {**keep["config"]["training"]}
+        training.update({k: relative_path(training[k]) for k in ("out_dir", "resume") if training.get(k)})
+        keep["config"] = {**keep["config"], "training": training}
+    return save_checkpoint(out, {**keep, "exported_from": relative_path(str(checkpoint))})
