@@ -3,13 +3,15 @@
     python examples/quickstart.py [--frames 320000] [--out outputs/quickstart] [--resume]
 
 Trains for ``--frames`` frames (a frame = one world-step) on the paper's world (20 UAVs, 120 PoIs, T = 100)
-with a small fp32 network, a fixed seed and one torch thread (the thread count changes the order of float
-sums, and one thread keeps its speed on a machine whose other core is busy), so the result is the same
-wherever it runs on a CPU of the same kind; another CPU kind rounds some sums differently, a greedy action
-flips now and then, and the figures move by up to about 0.01 (benchmarks/README.md); only the time it takes
-varies. Ctrl-C stops it with what it has (``training.png``, the checkpoint) and ``--resume`` goes on from there. It then evaluates the policy over 64 seeded episodes under the paper's protocol (epsilon = 0.3)
-and greedily (epsilon = 0), next to the random policy and the greedy coverage heuristic, and writes to
-``--out``: ``results.json``, ``training.png``, ``evaluation.png`` and ``episode.gif`` (one greedy episode).
+with a small fp32 network in the egocentric frame (``model.frame=auto``, the default), a fixed seed and one
+torch thread (the thread count changes the order of float sums, and one thread keeps its speed on a machine whose
+other core is busy), so the result is the same wherever it runs on a CPU of the same kind; another CPU kind
+rounds some sums differently, a greedy action flips now and then, and the figures move by up to about 0.01
+(benchmarks/README.md); only the time it takes varies. Ctrl-C stops it with what it has (``training.png``, the
+checkpoint) and ``--resume`` goes on from there. It then evaluates the policy over 64 seeded episodes under the
+paper's protocol (epsilon = 0.3) and greedily (epsilon = 0), next to the random policy and the greedy coverage
+heuristic, and writes to ``--out``: ``results.json``, ``training.png``, ``evaluation.png`` and ``episode.gif``
+(one greedy episode).
 A few minutes of CPU training beat the random policy's coverage; the paper's figures need far longer runs
 (see benchmarks/README.md). The expected result is committed in ``benchmarks/results/quickstart/quickstart.json``.
 """
