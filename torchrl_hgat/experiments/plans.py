@@ -163,6 +163,15 @@ PLANS: dict[str, Plan] = {
         sets=(*_DRGN_SCREEN, "training.checkpoint_every=5", "training.updates_per_batch=128", "training.lr=3e-3",
               "algo.target_update_interval=200"),
         grid=("algo.n_steps=3", "model.frame=egocentric"), one_at_a_time=True, episodes=100),
+    "drgn_recipe_long": Plan(
+        "issue 20: drgn_recipe's winner (the recipe in the egocentric frame) at 320,000 frames with the default "
+        "epsilon schedule (0.9 -> 0.3 over 100,000 frames), 2 seeds, 200 episodes: does it hold past 96,000 frames, "
+        "before it becomes HGAT-VB's default",
+        sets=(*(o for o in _DRGN_SCREEN if override_key(o) not in ("model.frame", "training.total_frames",
+                                                                     "algo.eps_decay_frames")),
+              "model.frame=egocentric", "training.total_frames=320000", "training.checkpoint_every=5",
+              "training.updates_per_batch=128", "training.lr=3e-3", "algo.target_update_interval=200"),
+        episodes=200),
     "pp_frames": Plan(
         "issue 22: HGAT-VB predator-prey 5 v 5, both sides learning, in the absolute and the egocentric frame, fp32, "
         "192,000 frames, one seed; then benchmarks/predator_prey_scaling.py on the two checkpoints",
