@@ -35,11 +35,10 @@ from torchrl_hgat.heuristics import GreedyCoveragePolicy, RandomPolicy
 from torchrl_hgat.plots import plot_metric_bars, plot_training, read_history, rollout_gif
 from torchrl_hgat.train import resume_config, train
 
-# One torch thread on an idle 2-core Intel Xeon @ 2.00GHz (Skylake, AVX512, no AMX): training frames per second
-# (benchmarks/results/thread_contention/thread_contention.json), and seconds for the start, the evaluation and the
-# GIF.
-REFERENCE_FRAMES_PER_SECOND = 500
-REFERENCE_EVAL_SECONDS = 40
+# The committed run's training frames per second (benchmarks/results/quickstart/quickstart.json: one torch thread
+# on a 2-core AMD EPYC, AVX2, beside two busy processes), and seconds for the start, the evaluation and the GIF.
+REFERENCE_FRAMES_PER_SECOND = 270
+REFERENCE_EVAL_SECONDS = 150
 
 
 def main() -> None:
@@ -69,8 +68,8 @@ def main() -> None:
         cfg = parse_overrides([f"training.resume={checkpoint}", f"training.total_frames={args.frames}"],
                               base=resume_config(checkpoint))
     expected = args.frames / REFERENCE_FRAMES_PER_SECOND + REFERENCE_EVAL_SECONDS
-    print(f"training HGAT-VB on UAV recon for {args.frames} frames: about {expected / 60:.1f} min on an idle "
-          f"CPU like the reference, longer on a slower one (the result does not depend on it)")
+    print(f"training HGAT-VB on UAV recon for {args.frames} frames: about {expected / 60:.1f} min on a CPU like "
+          f"the reference's, other speeds elsewhere (the result does not depend on it)")
     busy = busy_cores()
     if busy is not None and busy > (os.cpu_count() or 1) - 1 + 0.5:
         print(f"warning: other processes keep {busy:.1f} of {os.cpu_count()} cores busy: this run shares its core "
