@@ -64,7 +64,8 @@ def main(argv=None) -> None:
     p.add_argument("overrides", nargs="*", help="config overrides, e.g. env.n_uavs=10 model.hidden=64")
     args = p.parse_args(argv)
 
-    base = ["model.dtype=fp32", "model.frame=absolute", f"env.num_envs={args.num_envs}", f"training.frames_per_batch={args.frames_per_batch}",
+    base = ["model.dtype=fp32", "model.frame=absolute", f"env.num_envs={args.num_envs}",
+            f"training.frames_per_batch={args.frames_per_batch}",
             f"collector.worker_threads={args.threads}", *args.overrides]
     torch.set_num_threads(args.threads)
     seed_everything(0)

@@ -331,7 +331,7 @@ def _train(cfg: Config) -> dict:
     if cfg.model.dtype == "auto":
         print(describe_dtype_choice(cfg.model.dtype, t.device) if algorithm.bf16 else
               f"model.dtype=auto -> fp32 (algo={cfg.algo.name} runs in fp32 only)", file=sys.stderr)
-    if getattr(cfg.model, "frame", "absolute") == "auto":
+    if cfg.model.frame == "auto":
         print(f"model.frame=auto -> {algorithm.frame()} (" + ("its networks read the egocentric frame)"
               if algorithm.egocentric else f"algo={cfg.algo.name}'s networks read absolute states)"), file=sys.stderr)
     seed_everything(t.seed)

@@ -80,9 +80,9 @@ _HEADLINE = ("model.hidden=128", "model.dtype=bf16", "model.frame=absolute", "al
              "training.snapshot_minutes=33")
 # issue 20's screens in the named setting: 96,000 frames (30 batches of 3,200), epsilon 0.9 -> 0.3 over 48,000
 _DRGN_SCREEN = ("env=uav_recon_drgn", "env.n_uavs=20", "model.hidden=128", "model.dtype=fp32", "model.frame=absolute",
-                "env.num_envs=32",
-                "training.frames_per_batch=3200", "training.warmup_frames=3200", "algo.eps_decay_frames=48000",
-                "training.total_frames=96000", "training.eval_episodes=0", "training.logger=none")
+                "env.num_envs=32", "training.frames_per_batch=3200", "training.warmup_frames=3200",
+                "algo.eps_decay_frames=48000", "training.total_frames=96000", "training.eval_episodes=0",
+                "training.logger=none")
 #: every named plan, by name (``torchrl-hgat sweep --plan NAME``, ``--list-plans``)
 PLANS: dict[str, Plan] = {
     "headline": Plan(
@@ -128,10 +128,10 @@ PLANS: dict[str, Plan] = {
         "benchmarks/README.md 'HGAT-VB in the authors' earlier setting': env=uav_recon_drgn, fp32, 3-step, seeds 0, "
         "1, 640,000 frames or 25 min, 200 episodes at epsilon 0.3, 0 (drgn_runs.sh; folders are the sweep's)",
         sets=("env=uav_recon_drgn", "model.hidden=128", "model.dtype=fp32", "model.frame=absolute", "algo.n_steps=3",
-              "env.num_envs=32",
-              "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.total_frames=640000",
-              "training.warmup_frames=3200", "algo.eps_decay_frames=200000", "training.checkpoint_every=10",
-              "training.eval_episodes=0", "training.logger=none"), seeds=2, seconds=1500, episodes=200),
+              "env.num_envs=32", "training.frames_per_batch=3200", "training.updates_per_batch=32",
+              "training.total_frames=640000", "training.warmup_frames=3200", "algo.eps_decay_frames=200000",
+              "training.checkpoint_every=10", "training.eval_episodes=0", "training.logger=none"),
+        seeds=2, seconds=1500, episodes=200),
     "drgn_replay_ratio": Plan(
         "benchmarks/results/sweeps/drgn_replay_ratio (issue 20): HGAT-VB in the named setting at the paper's replay "
         "ratio (128 updates per 3,200 frames) against ours (32), fp32, 96,000 frames, 2 seeds",

@@ -142,7 +142,8 @@ class HGATCore(nn.Module):
             mask = FlatEdges(*mask.flat(own.shape[-2], senders.shape[-2]))
         if isinstance(mask, FlatEdges):
             recv = own.reshape(-1, own.shape[-1]).index_select(0, mask.recv)
-            return mask, self.frame.relative(recv, senders.reshape(-1, senders.shape[-1]).index_select(0, mask.send), g)
+            send = senders.reshape(-1, senders.shape[-1]).index_select(0, mask.send)
+            return mask, self.frame.relative(recv, send, g)
         return mask, self.frame.relative(own.unsqueeze(-2), senders.unsqueeze(-3), g)
 
 
