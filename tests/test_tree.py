@@ -15,11 +15,17 @@ ROOT = Path(__file__).resolve().parents[1]
 ABSOLUTE = re.compile(r"(?<![\w.~/-])/(work|tmp|root|home|Users|mnt|opt|var/folders)/[\w.+-]")
 
 
-def tracked_text_files():
+def tracked_names(*patterns: str) -> list[str]:
+    """The tracked files (matching git pathspecs ``patterns``); the test is skipped outside a git checkout."""
     if shutil.which("git") is None or not (ROOT / ".git").exists():
         pytest.skip("not a git checkout")
-    names = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
-    for name in filter(None, names.split("\0")):
+    names = subprocess.run(["git", "ls-files", "-z", *patterns], cwd=ROOT, capture_output=True, text=True,
+                           check=True).stdout
+    return list(filter(None, names.split("\0")))
+
+
+def tracked_text_files():
+    for name in tracked_names():
         path = ROOT / name
         try:
             yield name, path.read_text()
@@ -35,12 +41,8 @@ def test_no_tracked_text_file_holds_an_absolute_machine_path():
 
 def test_no_tracked_checkpoint_holds_an_absolute_machine_path():
     """Checkpoints and exported policies are zip archives whose pickled config is stored uncompressed."""
-    if shutil.which("git") is None or not (ROOT / ".git").exists():
-        pytest.skip("not a git checkout")
-    names = subprocess.run(["git", "ls-files", "-z", "*.pt"], cwd=ROOT, capture_output=True, text=True,
-                           check=True).stdout
     found = []
-    for name in filter(None, names.split("\0")):
+    for name in tracked_names("*.pt"):
         with zipfile.ZipFile(ROOT / name) as archive:
             text = "".join(archive.read(member).decode("latin-1") for member in archive.namelist())
         found += [f"{name}: {m.group(0)}" for m in [ABSOLUTE.search(text)] if m]
@@ -56,11 +58,7 @@ def test_the_pattern_catches_machine_paths_and_leaves_others():
 
 def tracked_python(*folders: str):
     """``(path, ast tree)`` of every tracked ``.py`` file under ``folders`` (paths relative to the repo)."""
-    if shutil.which("git") is None or not (ROOT / ".git").exists():
-        pytest.skip("not a git checkout")
-    names = subprocess.run(["git", "ls-files", "-z", "--", *folders], cwd=ROOT, capture_output=True, text=True,
-                           check=True).stdout
-    for name in filter(None, names.split("\0")):
+    for name in tracked_names("--", *folders):
         if name.endswith(".py") and (ROOT / name).exists():
             yield name, ast.parse((ROOT / name).read_text(), filename=name)
 
@@ -194,10 +192,7 @@ def in_the_tree(path: str, files: list[str]) -> bool:
 
 
 def tracked_files() -> list[str]:
-    if shutil.which("git") is None or not (ROOT / ".git").exists():
-        pytest.skip("not a git checkout")
-    names = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
-    return [n for n in names.split("\0") if n and (ROOT / n).exists()]
+    return [n for n in tracked_names() if (ROOT / n).exists()]
 
 
 def test_every_result_a_committed_file_names_is_in_the_tree():
