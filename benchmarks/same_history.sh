@@ -3,21 +3,23 @@
 # with 3-step returns; DQN and HGAT-AC on UAV recon) with the library of each commit and compares their
 # history.jsonl row by row, timing columns (seconds, frames_per_second, time/*) left out.
 # Usage: bash benchmarks/same_history.sh OLD_COMMIT [NEW_COMMIT=HEAD]    (run from the repository root)
-# Both commits need model.frame (session 9 on); the runs pin the absolute frame, the default before session 11.
+# Both commits need model.frame (session 9 on); the runs pin the absolute frame, the default before session 11, and
+# HGAT-VB's lr and target copy before issue 20's recipe (session 12).
 set -euo pipefail
 old=$1; new=${2:-HEAD}
 work=$(mktemp -d)
 common=(model.hidden=32 model.dtype=fp32 model.frame=absolute training.threads=1 training.frames_per_batch=320 training.total_frames=1920
         training.updates_per_batch=4 training.batch_size=32 training.warmup_frames=320 training.progress=false
         training.eval_episodes=0 training.checkpoint_every=0 training.logger=none)
+vb=(training.lr=1e-3 algo.target_update_interval=5)
 for rev in "$old" "$new"; do
   mkdir -p "$work/$rev/src" && git archive "$rev" | tar -x -C "$work/$rev/src"
   mv "$work/$rev/src/envs" "$work/$rev/src/torchrl_hgat/envs"  # the layout pyproject's package-dir installs
   (cd "$work/$rev/src" &&
    python -m torchrl_hgat train env.num_envs=16 env.n_uavs=4 env.n_pois=12 env.area_size=80 env.episode_length=20 \
-     "${common[@]}" "training.out_dir=$work/$rev/vb_uav" > /dev/null &&
+     "${common[@]}" "${vb[@]}" "training.out_dir=$work/$rev/vb_uav" > /dev/null &&
    python -m torchrl_hgat train env=predator_prey env.num_envs=16 env.episode_length=20 algo.n_steps=3 \
-     "${common[@]}" "training.out_dir=$work/$rev/vb_pp" > /dev/null &&
+     "${common[@]}" "${vb[@]}" "training.out_dir=$work/$rev/vb_pp" > /dev/null &&
    for algo in dqn hgat_ac; do
      python -m torchrl_hgat train algo=$algo env.num_envs=16 env.n_uavs=4 env.n_pois=12 env.area_size=80 \
        env.episode_length=20 "${common[@]}" "training.out_dir=$work/$rev/${algo}_uav" > /dev/null

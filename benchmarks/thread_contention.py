@@ -25,8 +25,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from torchrl_hgat.algorithms.hgat_vb import FIRST_RECIPE
+
 RECIPE = ["env.num_envs=32", "model.hidden=64", "model.dtype=fp32", "model.frame=absolute", "training.seed=0",
-          "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.warmup_frames=3200",
+          *FIRST_RECIPE, "training.frames_per_batch=3200", "training.warmup_frames=3200",
           "algo.eps_decay_frames=100000", "training.checkpoint_every=0", "training.eval_episodes=0",
           "training.progress=false", "training.logger=none"]
 CASES = {"threads=2": (["training.threads=2"], {}),

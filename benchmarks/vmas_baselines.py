@@ -161,11 +161,14 @@ def recipe(task_name: str, method: str, seed: int, frames: int, dtype: str = "fp
     algo_fields = ALGORITHMS[algo_of(method)].config_class.__dataclass_fields__
     eps = [f"algo.eps_decay_frames={max(batch, min(200_000, frames // 2))}"] if "eps_decay_frames" in algo_fields else []
     model = [f"model={COMBINED[method][1]}"] if method in COMBINED else []
+    # HGAT-VB's target copy before issue 20's recipe (its default now), as IQL's and QMIX's
+    target = ["algo.target_update_interval=5"] if algo_of(method) == "hgat_vb" else []
     fixed = [f"training.fixed_groups={task.fixed_groups}"] if task.fixed_groups else []
     limit = time_limit(seconds, extra)
     return [*task.env, f"env.{task.n_field}={task.n}", f"algo={algo_of(method)}", *model, "model.hidden=128",
             f"model.dtype={dtype}", "model.frame=absolute", *fixed, "env.num_envs=32", f"training.frames_per_batch={batch}",
-            "training.updates_per_batch=32", f"training.warmup_frames={batch}", *eps, f"training.total_frames={frames}",
+            "training.updates_per_batch=32", "training.lr=1e-3", *target, f"training.warmup_frames={batch}", *eps,
+            f"training.total_frames={frames}",
             *limit, f"training.seed={seed}", "training.threads=1", "training.progress=false",
             "training.eval_episodes=0", "training.checkpoint_every=10", "training.logger=none", *extra]
 

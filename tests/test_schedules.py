@@ -30,7 +30,8 @@ def test_lr_at_by_hand():
 
 def test_a_run_updates_at_the_scheduled_rate(tmp_path, capsys):
     out = tmp_path / "run"
-    args = ["train", *TINY, "training.lr_schedule=linear", "training.lr_end=0", f"training.out_dir={out}"]
+    args = ["train", *TINY, "training.lr=1e-3", "training.lr_schedule=linear", "training.lr_end=0",
+            f"training.out_dir={out}"]
     assert cli_main(args) == 0, capsys.readouterr().err
     rows = [json.loads(line) for line in (out / "history.jsonl").read_text().splitlines()]
     assert [row["frames"] for row in rows] == [80, 160, 240, 320, 400]

@@ -118,6 +118,14 @@ def test_hgat_mappo_runs_as_mappo_with_the_hgat_model_on_every_task():
     assert "model=hgat" not in vb.recipe("discovery", "mappo", 0, 3200)
 
 
+@pytest.mark.parametrize("method", ["hgat_vb", "iql"])
+def test_the_q_learning_methods_share_one_recipe_hgat_vb_at_its_settings_before_its_own(method):
+    from torchrl_hgat.config import parse_overrides
+
+    cfg = parse_overrides(vb.recipe("uav_recon", method, 0, 6400))
+    assert (cfg.training.lr, cfg.training.updates_per_batch, cfg.algo.target_update_interval) == (1e-3, 32, 5)
+
+
 def test_the_runs_are_experiments_runs_and_their_cases_are_at_n_and_2n():
     from torchrl_hgat.experiments import Case, Run
 
@@ -130,8 +138,8 @@ def test_the_runs_are_experiments_runs_and_their_cases_are_at_n_and_2n():
     assert run.overrides == (
         "env=uav_recon", "env.n_uavs=20", "algo=iql", "model.hidden=128", "model.dtype=fp32", "model.frame=absolute",
         "env.num_envs=32",
-        "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.warmup_frames=3200",
-        "algo.eps_decay_frames=3200", "training.total_frames=6400", "training.time_limit_minutes=1.5",
+        "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.lr=1e-3",
+        "training.warmup_frames=3200", "algo.eps_decay_frames=3200", "training.total_frames=6400", "training.time_limit_minutes=1.5",
         "training.eval_episodes=0", "training.checkpoint_every=10", "training.logger=none", "env.n_pois=30")
     assert runs[0].overrides[:4] == ("env=vmas", "env.scenario=discovery", "env.n_agents=5", "algo=mappo")
     assert "env.n_pois=30" not in runs[0].overrides and "algo.eps_decay_frames=3200" not in runs[0].overrides  # PPO

@@ -27,7 +27,7 @@ from .model import CRITIC_MODELS, MODELS, ModelConfig
 from .training import TrainingConfig
 
 __all__ = ["ALGO_CONFIGS", "CRITIC_MODELS", "Config", "ConfigError", "MODELS", "SECTIONS", "algo_configs", "check", "check_extras", "installed", "option", "parse_overrides", "describe", "to_dict",
-           "from_dict"]
+           "from_dict", "training_defaults"]
 
 #: the components of a :class:`Config`, in order
 SECTIONS = ("env", "algo", "model", "training", "collector")
@@ -61,8 +61,28 @@ class Config:
     env: Any = field(default_factory=UAVReconConfig)
     algo: Any = field(default_factory=_default_algo)
     model: ModelConfig = field(default_factory=ModelConfig)
-    training: TrainingConfig = field(default_factory=TrainingConfig)
+    #: None: :class:`TrainingConfig`'s defaults with the algorithm's own (:func:`training_defaults`)
+    training: TrainingConfig | None = None
     collector: CollectorConfig = field(default_factory=CollectorConfig)
+
+    def __post_init__(self) -> None:
+        if self.training is None:
+            self.training = TrainingConfig(**training_defaults(type(self.algo)))
+
+
+def training_defaults(algo_config: type) -> dict[str, Any]:
+    """The ``training.*`` values that an algorithm's config class sets over :class:`TrainingConfig`'s defaults (its
+    class attribute ``training_defaults``; most have none): ``{"lr": 3e-3, ...}``."""
+    return dict(getattr(algo_config, "training_defaults", {}))
+
+
+def _switch_training_defaults(training: TrainingConfig, old: type, new: type) -> None:
+    """On ``algo=NAME``: the fields of ``old``'s training defaults back to :class:`TrainingConfig`'s, then ``new``'s."""
+    base = TrainingConfig()
+    for name in training_defaults(old):
+        setattr(training, name, getattr(base, name))
+    for name, value in training_defaults(new).items():
+        setattr(training, name, value)
 
 
 def _coerce(text: str, typ, key: str):
@@ -136,6 +156,9 @@ def check_extras(cfg: Config) -> None:
 def parse_overrides(overrides: list[str], base: Config | None = None) -> Config:
     """A :class:`Config` from ``base`` (defaults when None) and ``["env=predator_prey", "model.hidden=64", ...]``.
 
+    ``algo=NAME`` also sets that algorithm's training defaults (:func:`training_defaults`) and takes back the previous
+    algorithm's; ``training.*`` items, applied after every variant switch, override them.
+
     Raises :class:`ConfigError` naming any unknown key, malformed item or bad value.
     """
     cfg = copy.deepcopy(base) if base is not None else Config()
@@ -156,6 +179,7 @@ def parse_overrides(overrides: list[str], base: Config | None = None) -> Config:
             if value not in algos:
                 raise ConfigError(f"algo must be one of {tuple(algos)}, got {value!r}")
             if type(cfg.algo) is not algos[value]:
+                _switch_training_defaults(cfg.training, type(cfg.algo), algos[value])
                 cfg.algo = algos[value]()
         elif key == "model":
             if value not in MODELS:
@@ -214,6 +238,9 @@ def describe() -> str:
     sections += [("model", ModelConfig), ("training", TrainingConfig), ("collector", CollectorConfig)]
     for section, cls in sections:
         lines.append(f"\n[{section}] {cls.__name__}: {cls.__doc__.strip().splitlines()[0]}")
+        if section == "algo" and training_defaults(cls):
+            lines.append("  its training defaults: " + " ".join(f"training.{k}={v!r}"
+                                                                 for k, v in training_defaults(cls).items()))
         for f in dataclasses.fields(cls):
             if f.name == "name" or (section == "model" and f.name == "critic"):  # set with model= / critic_model=
                 continue

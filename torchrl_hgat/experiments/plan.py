@@ -83,13 +83,14 @@ def parse_grid(items: list[str]) -> dict[str, list[str]]:
     return grid
 
 
-def sweep_plan(grid: list[str], sets: list[str], seeds: int, one_at_a_time: bool = False
-               ) -> tuple[list[Run], dict[str, Config]]:
+def sweep_plan(grid: list[str], sets: list[str], seeds: int, one_at_a_time: bool = False,
+               algo_sets: dict[str, tuple[str, ...]] | None = None) -> tuple[list[Run], dict[str, Config]]:
     """The runs of a sweep: every point of the Cartesian product of ``grid`` (``KEY=V1,V2,...`` items) after
     the ``sets`` overrides, each at seeds ``0..seeds-1``; with the parsed config of each point. With
     ``one_at_a_time`` the points are the base (``sets`` alone, named ``base``) and one point per grid value,
     the other keys left at the base's values (a screen of many knobs at the cost of one run per value); there a
-    ``sets`` item may set a grid key, the base's value of it.
+    ``sets`` item may set a grid key, the base's value of it. ``algo_sets`` (``{algo name: items}``) go before
+    ``sets`` in the points that train that algorithm.
 
     Everything is checked before it is returned: each ``--set`` item, each grid value (with the ``--set`` items),
     then each point's whole config, once (:func:`torchrl_hgat.train.check_config`). A failure raises one :class:`ConfigError`
@@ -125,11 +126,13 @@ def sweep_plan(grid: list[str], sets: list[str], seeds: int, one_at_a_time: bool
         if name in configs:
             raise ConfigError(f"--grid points {point} and another share the folder name {name!r}: use other values")
         try:
-            configs[name] = parse_overrides([*sets, *point])
+            items = [*sets, *point]
+            items = [*(algo_sets or {}).get(parse_overrides(items).algo.name, ()), *items]
+            configs[name] = parse_overrides(items)
             check_config(configs[name])
         except ValueError as err:
             raise ConfigError(f"--grid point {' '.join(point) or '(none)'}: {err}") from None
-        runs += [Run(f"{name}__seed-{s}", name, (*sets, *point), s) for s in range(seeds)]
+        runs += [Run(f"{name}__seed-{s}", name, tuple(items), s) for s in range(seeds)]
     return runs, configs
 
 

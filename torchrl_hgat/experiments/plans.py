@@ -3,8 +3,9 @@ run by ``torchrl-hgat sweep --plan NAME`` (docs/experiments.md, "Named plans")."
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+from ..algorithms.hgat_vb import FIRST_RECIPE
 from ..config import Config
 from .plan import Run, override_key, sweep_plan, time_limit
 
@@ -24,6 +25,8 @@ class Plan:
     episodes: evaluation episodes per run and epsilon (``--episodes``).
     epsilons: test epsilons of the evaluation grid, the first ranks (``--epsilons``).
     rank: the evaluation metric that ranks the points (``--rank``).
+    algo_sets: ``{algo name: items}`` set before ``sets`` in the points that train that algorithm: the settings of
+        a result committed before the algorithm's defaults changed (no sweep option).
     """
 
     description: str
@@ -35,6 +38,7 @@ class Plan:
     episodes: int = 64
     epsilons: tuple[float, ...] = (0.3, 0.0)
     rank: str = "coverage"
+    algo_sets: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
 
 def with_options(plan: Plan, sets: list[str] | None = None, grid: list[str] | None = None, **fields) -> Plan:
@@ -59,11 +63,13 @@ def plan_runs(plan: Plan) -> tuple[list[Run], dict[str, Config]]:
     ``seconds`` as ``training.time_limit_minutes``), every config checked; a failure raises one
     :class:`~torchrl_hgat.config.ConfigError` line."""
     sets = [*plan.sets, *time_limit(plan.seconds, [*plan.sets, *plan.grid])]
-    return sweep_plan(list(plan.grid), sets, plan.seeds, plan.one_at_a_time)
+    return sweep_plan(list(plan.grid), sets, plan.seeds, plan.one_at_a_time, plan.algo_sets)
 
 
 # the benchmarks/*.sh scripts named below are gone, these plans replaced them (docs/experiments.md, "Named plans");
-# every plan pins model.frame (absolute but where it varies it): its committed results predate the egocentric default
+# every plan pins model.frame (absolute but where it varies it): its committed results predate the egocentric default;
+# and every plan that trains HGAT-VB at settings it does not set pins FIRST_RECIPE: they predate issue 20's recipe
+_FIRST = {"hgat_vb": FIRST_RECIPE}
 # benchmarks/budget_runs.sh's recipe: hidden 128, 32 worlds, 32 updates per 3,200 frames, epsilon 0.9 -> 0.3 over
 # 200K frames, stopped by time (--seconds), not frames
 _BUDGET = ("model.hidden=128", "model.frame=absolute", "env.num_envs=32", "training.frames_per_batch=3200",
@@ -88,37 +94,37 @@ PLANS: dict[str, Plan] = {
     "headline": Plan(
         "benchmarks/README.md 'Headline run': HGAT-VB, UAV recon N = 20, bf16, 100 min, snapshots every 33 min "
         "(headline_runs.sh's N = 20 run; folders are the sweep's)",
-        sets=(*_HEADLINE, "env.n_uavs=20"), seeds=1, seconds=6000, episodes=200),
+        sets=(*_HEADLINE, "env.n_uavs=20"), seeds=1, seconds=6000, episodes=200, algo_sets=_FIRST),
     "budget33": Plan(
         "benchmarks/README.md 'Equal budgets, 33 min': HGAT-VB at N = 10, 30, 40, 33 min each (headline_runs.sh's "
         "other runs; folders are the sweep's; N = 20 is the headline's 33-min snapshot)",
-        sets=_HEADLINE, grid=("env.n_uavs=10,30,40",), seeds=1, seconds=1980, episodes=200),
+        sets=_HEADLINE, grid=("env.n_uavs=10,30,40",), seeds=1, seconds=1980, episodes=200, algo_sets=_FIRST),
     "budget10_uav": Plan(
         "benchmarks/README.md 10-minute budget: HGAT-VB fp32 at N = 20 (base), 10, 30, 40 and HGAT-AC fp32 at N = 20, "
         "10 min each (budget_runs.sh's vb_uav_n*, ac_uav_n20; folders are the sweep's)",
         sets=(*_BUDGET, "model.dtype=fp32"), grid=("env.n_uavs=10,30,40", "algo=hgat_ac"), one_at_a_time=True,
-        seeds=1, seconds=600, episodes=200),
+        seeds=1, seconds=600, episodes=200, algo_sets=_FIRST),
     "budget10_variants": Plan(
         "benchmarks/README.md 'bf16 vs fp32' and 'Recipe variants': HGAT-VB N = 20 bf16 (base) and double DQN, 3-, "
         "5-step, 64 updates per batch, 10 min each (budget_runs.sh's vb_uav_n20_bf16*; folders are the sweep's)",
         sets=(*(o for o in _BUDGET if override_key(o) != "training.updates_per_batch"), "env.n_uavs=20",
               "model.dtype=bf16"),
         grid=("algo.double_dqn=true", "algo.n_steps=3,5", "training.updates_per_batch=64"), one_at_a_time=True,
-        seeds=1, seconds=600, episodes=200),
+        seeds=1, seconds=600, episodes=200, algo_sets=_FIRST),
     "budget10_h256": Plan(
         "benchmarks/README.md 'Recipe variants', hidden 256: HGAT-VB N = 20 bf16, 10 min (budget_runs.sh's "
         "vb_uav_n20_bf16_h256; folders are the sweep's)",
         sets=(*(o for o in _BUDGET if override_key(o) != "model.hidden"), "model.hidden=256", "env.n_uavs=20",
-              "model.dtype=bf16"), seeds=1, seconds=600, episodes=200),
+              "model.dtype=bf16"), seeds=1, seconds=600, episodes=200, algo_sets=_FIRST),
     "budget10_pp": Plan(
         "benchmarks/README.md predator-prey: HGAT-VB and HGAT-AC, both sides learning, bf16, 10 min each "
         "(budget_runs.sh's vb_pp, ac_pp; folders are the sweep's; the cross-play table is the tournament's)",
         sets=(*_BUDGET, "env=predator_prey", "model.dtype=bf16"), grid=("algo=hgat_vb,hgat_ac",), seeds=1,
-        seconds=600, episodes=200, epsilons=(0.0,), rank="score"),
+        seconds=600, episodes=200, epsilons=(0.0,), rank="score", algo_sets=_FIRST),
     "ac_uav": Plan(
         "benchmarks/README.md HGAT-AC 'Equal frames': HGAT-AC and HGAT-VB, UAV recon N = 20, fp32, 320,000 frames "
         "each (ac_runs.sh's first two runs; folders are the sweep's)",
-        sets=(*_AC, "training.total_frames=320000"), grid=("algo=hgat_ac,hgat_vb",), seeds=1, episodes=200),
+        sets=(*_AC, "training.total_frames=320000"), grid=("algo=hgat_ac,hgat_vb",), seeds=1, episodes=200, algo_sets=_FIRST),
     "ac_pp": Plan(
         "benchmarks/README.md predator-prey: HGAT-AC, both sides learning, fp32, 755,200 frames (ac_runs.sh's "
         "frames755k_ac_pp; folders are the sweep's; the cross-play table is the tournament's)",
@@ -131,12 +137,12 @@ PLANS: dict[str, Plan] = {
               "env.num_envs=32", "training.frames_per_batch=3200", "training.updates_per_batch=32",
               "training.total_frames=640000", "training.warmup_frames=3200", "algo.eps_decay_frames=200000",
               "training.checkpoint_every=10", "training.eval_episodes=0", "training.logger=none"),
-        seeds=2, seconds=1500, episodes=200),
+        seeds=2, seconds=1500, episodes=200, algo_sets=_FIRST),
     "drgn_replay_ratio": Plan(
         "benchmarks/results/sweeps/drgn_replay_ratio (issue 20): HGAT-VB in the named setting at the paper's replay "
         "ratio (128 updates per 3,200 frames) against ours (32), fp32, 96,000 frames, 2 seeds",
         sets=(*_DRGN_SCREEN, "training.lr=1e-3", "training.checkpoint_every=5"),
-        grid=("training.updates_per_batch=32,128",), episodes=100),
+        grid=("training.updates_per_batch=32,128",), episodes=100, algo_sets=_FIRST),
     "drgn_knobs": Plan(
         "issue 20's knob screen: HGAT-VB in the named setting, the base (32 updates per 3,200 frames, lr 1e-3, hard "
         "target copy every 5 updates, 1-step, epsilon to 0.3, batch 128, hidden 128) and one knob changed at a time, "
@@ -145,11 +151,11 @@ PLANS: dict[str, Plan] = {
         sets=(*_DRGN_SCREEN, "training.checkpoint_every=5"), one_at_a_time=True,
         grid=("training.lr=3e-4,3e-3", "algo.target_update_interval=50,200", "algo.double_dqn=true", "algo.n_steps=3",
               "algo.eps_end=0.05", "training.reward_scale=10", "training.batch_size=32,256", "algo.dueling=true",
-              "algo.target_tau=0.01", "training.lr_schedule=cosine"), episodes=100),
+              "algo.target_tau=0.01", "training.lr_schedule=cosine"), episodes=100, algo_sets=_FIRST),
     "drgn_hidden": Plan(
         "issue 20's hidden sizes: drgn_knobs's base at model.hidden 64 and 256 (its base is 128), 96,000 frames, 2 seeds",
         sets=(*(o for o in _DRGN_SCREEN if override_key(o) != "model.hidden"), "training.checkpoint_every=5"),
-        grid=("model.hidden=64,256",), episodes=100),
+        grid=("model.hidden=64,256",), episodes=100, algo_sets=_FIRST),
     "drgn_onpolicy": Plan(
         "issue 20's on-policy HGAT: MAPPO's and IPPO's losses on the HGAT (model=hgat) in the named setting, the knob "
         "screen's schedule (32 updates of 128 per 3,200 frames, lr 1e-3), 96,000 frames, 2 seeds",
@@ -179,12 +185,12 @@ PLANS: dict[str, Plan] = {
               "training.frames_per_batch=3200", "training.warmup_frames=3200", "algo.eps_decay_frames=96000",
               "training.total_frames=192000", "training.eval_episodes=0", "training.checkpoint_every=5",
               "training.logger=none"),
-        grid=("model.frame=absolute,egocentric",), seeds=1, epsilons=(0.0,), rank="score"),
+        grid=("model.frame=absolute,egocentric",), seeds=1, epsilons=(0.0,), rank="score", algo_sets=_FIRST),
     "uav_frames": Plan(
         "issue 22: HGAT-VB UAV recon N = 20 in the absolute and the egocentric frame, hidden 64, fp32, 160,000 "
         "frames, 2 seeds (benchmarks/results/egocentric/ holds one seed each, from the train CLI)",
         sets=("env.num_envs=32", "model.hidden=64", "model.dtype=fp32", "training.frames_per_batch=3200",
               "training.updates_per_batch=32", "training.total_frames=160000", "algo.eps_decay_frames=100000",
               "training.eval_episodes=0", "training.checkpoint_every=5", "training.logger=none"),
-        grid=("model.frame=absolute,egocentric",), episodes=200),
+        grid=("model.frame=absolute,egocentric",), episodes=200, algo_sets=_FIRST),
 }
