@@ -193,4 +193,14 @@ PLANS: dict[str, Plan] = {
               "training.updates_per_batch=32", "training.total_frames=160000", "algo.eps_decay_frames=100000",
               "training.eval_episodes=0", "training.checkpoint_every=5", "training.logger=none"),
         grid=("model.frame=absolute,egocentric",), episodes=200, algo_sets=_FIRST),
+    "uav_n1000": Plan(
+        "issue 22: HGAT-VB egocentric trained at N = 1,000 (6,000 PoIs in 1,414 x 1,414, the paper's density; the "
+        "sparse path), its recipe's lr and target copy, 40 updates of 3 worlds per 100 frames, epsilon to 0.3 over "
+        "15,000 frames, 2 hours, one seed; then benchmarks/frame_transfer.py at 1,000 and 10,000",
+        sets=("env.n_uavs=1000", "env.n_pois=6000", "env.area_size=1414.2", "env.num_envs=1", "model.hidden=128",
+              "model.dtype=fp32", "model.frame=egocentric", "training.batch_size=3", "training.buffer_size=4000",
+              "training.frames_per_batch=100", "training.updates_per_batch=40", "training.warmup_frames=100",
+              "training.total_frames=100000000", "algo.eps_decay_frames=15000", "training.checkpoint_every=20",
+              "training.eval_episodes=0", "training.logger=none"),
+        seeds=1, seconds=7200, episodes=8),
 }
