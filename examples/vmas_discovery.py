@@ -33,7 +33,8 @@ def main() -> None:
             "env.num_envs=32", "model.hidden=64", "model.dtype=fp32", "training.frames_per_batch=3200",
             "training.updates_per_batch=32", "training.lr=1e-3", f"training.total_frames={args.frames}",
             *(["algo.target_update_interval=5"] if algo == "hgat_vb" else []),  # HGAT-VB's before issue 20's recipe
-            "training.eval_episodes=0",            "training.threads=2", f"training.out_dir={out / algo}", "training.checkpoint_every=0"])
+            "training.eval_episodes=0", "training.threads=2", f"training.out_dir={out / algo}",
+            "training.checkpoint_every=0"])
         print(f"training {algo} on VMAS discovery for {args.frames} frames ...")
         checkpoint = train(cfg)["checkpoint"]
         for n_agents in (5, 10):
