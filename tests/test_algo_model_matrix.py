@@ -10,7 +10,7 @@ import torch
 from torch.distributions import Categorical
 
 from torchrl_hgat.algorithms import ALGORITHMS, get_algorithm
-from torchrl_hgat.algorithms._ppo import ValueHead
+from torchrl_hgat.algorithms._ppo import ValueHead, state_and_next_values
 from torchrl_hgat.checkpoint import checkpoint_config, load_checkpoint, load_networks
 from torchrl_hgat.cli import main as cli_main
 from torchrl_hgat.config import CRITIC_MODELS, MODELS, ConfigError, from_dict, parse_overrides, to_dict
@@ -190,3 +190,40 @@ def test_bad_pairs_and_unknown_models_are_refused_with_the_allowed_values(capsys
         cli_main(["train", "--help"])
     out = capsys.readouterr().out
     assert "model=auto|hgat|mlp|dgn" in out and "critic_model=auto|hgat|mlp" in out
+
+
+@pytest.mark.parametrize("name,env_args", [("mappo", ["env=uav_recon", *(o for o in TINY if o.startswith("env.")),
+                                                      "env.episode_length=4"]),
+                                           ("ippo", ["env=predator_prey", "env.n_predators=2", "env.n_prey=3",
+                                                     "env.area_size=20", "env.episode_length=4", "env.num_envs=4"])])
+def test_hgat_critic_gae_with_one_call_per_state_equals_two_calls(name, env_args):
+    """A 10-step batch of 3 worlds whose episodes end after steps 3 and 7 (predator-prey: or once every prey is
+    caught; prey die in between): GAE on
+    :func:`state_and_next_values` equals TorchRL's, which runs the critic on the transitions and their next states."""
+    torch.manual_seed(0)
+    cfg = parse_overrides([f"algo={name}", "model=hgat", *env_args, *(o for o in TINY if not o.startswith("env."))])
+    algorithm = check_config(cfg)
+    nets = algorithm.build_networks(cfg.env.make(num_envs=1))
+    env = algorithm.make_env(nets, num_envs=3, seed=0)
+    with torch.no_grad():
+        batch = env.rollout(10, algorithm.collection_policy(nets, 0.0), break_when_any_done=False)
+    resets = int(batch["next", "done"][:, :-1].sum())
+    assert resets >= 6  # every world's episode ends after step 3 and 7 at least (predator-prey: or when no prey is left)
+    groups = list(nets)
+    for g in groups:
+        algorithm.make_loss(g, nets[g])
+    fast = algorithm.process_batch(batch.clone(), groups)
+    algorithm.estimators.clear()  # every group's GAE through its loss's value estimator
+    slow = algorithm.process_batch(batch.clone(), groups)
+    for g in groups:
+        for key in ("advantage", "value_target"):
+            torch.testing.assert_close(fast[g, key], slow[g, key], rtol=1e-5, atol=1e-5)
+        rows = []  # the states the critic runs on, per call
+        hook = nets[g].critic.register_forward_hook(lambda module, args, out: rows.append(out.batch_size.numel()))
+        _, next_value = state_and_next_values(nets[g].critic, algorithm.losses[g].critic_network_params,
+                                              batch.clone(), (g, "state_value"))
+        hook.remove()
+        assert rows == [30, 3 + resets]  # every state, then the next states of the last step and before a reset
+        with torch.no_grad():
+            direct = nets[g].critic(batch.get("next").clone())[g, "state_value"]
+        torch.testing.assert_close(next_value, direct, rtol=1e-5, atol=1e-5)

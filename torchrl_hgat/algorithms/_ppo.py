@@ -24,6 +24,7 @@ from tensordict.nn import InteractionType, TensorDictModule, TensorDictSequentia
 from torch import nn
 from torchrl.modules import ProbabilisticActor
 from torchrl.objectives import ValueEstimators
+from torchrl.objectives.value import MultiAgentGAE
 
 from ..config import option
 from ..modules import HGATActor, HGATCritic, eps_categorical_policy
@@ -101,6 +102,31 @@ class ValueHead(nn.Module):
         return self.linear(features)
 
 
+#: the keys a GAE reads and writes, named as in the loss
+GAE_KEYS = ("advantage", "value", "value_target", "reward", "done", "terminated")
+
+
+def state_and_next_values(critic, params, batch, value_key):
+    """The critic's values ``value_key`` of a batch ``[worlds, time]`` ``(V(s_t), V(s_t+1))``, each ``[worlds, time, n_a, 1]``,
+    with one critic call per state: the next state of step ``t`` is the state of step ``t + 1`` wherever every
+    critic input is the same in both (the world was not reset after ``t``), and the critic runs on the other
+    next states only (the batch's last step, and a step before a reset). Equal, up to float noise, to GAE's two
+    calls, on the transitions and on their next states."""
+    keys, time, steps = critic.in_keys, batch.ndim - 1, batch.shape[-1]
+    states, following = batch.select(*keys), batch.get("next").select(*keys)
+    fresh = torch.zeros(batch.shape, dtype=torch.bool, device=batch.device)
+    fresh[..., -1] = True
+    for key in keys:
+        now, nxt = states.get(key).narrow(time, 1, steps - 1), following.get(key).narrow(time, 0, steps - 1)
+        fresh[..., :-1] |= (now != nxt).reshape(*now.shape[:batch.ndim], -1).any(-1)
+    with params.to_module(critic):
+        value = critic(states).get(value_key)
+        next_value = torch.empty_like(value)
+        next_value.narrow(time, 0, steps - 1).copy_(value.narrow(time, 1, steps - 1))
+        next_value[fresh] = critic(following[fresh]).get(value_key)
+    return value, next_value
+
+
 def hgat_actor(env, group: str, model: dict) -> HGATActor:
     """``model=hgat``: an :class:`~torchrl_hgat.modules.HGATActor` ``-> (g, "logits")`` ``[*, n_a, n_actions]``
     (hidden key ``"actor_hidden"``); ``model``: the HGAT keyword arguments (``cfg.model.kwargs()``)."""
@@ -138,6 +164,7 @@ class PPO(Algorithm):
         self.hgat = cfg.model.name == "hgat"  # the actor
         self.hgat_critic = self.hgat if cfg.model.critic == "auto" else cfg.model.critic == "hgat"
         self.losses = {}  # group -> its loss, whose critic process_batch runs
+        self.estimators = {}  # group -> GAE on the values of state_and_next_values (HGAT critics)
 
     @property
     def egocentric(self) -> bool:
@@ -192,10 +219,13 @@ class PPO(Algorithm):
                       value=(group, "state_value"), advantage=(group, "advantage"),
                       value_target=(group, "value_target"), reward=(group, "reward"), done=(group, "done"),
                       terminated=(group, "terminated"))
-        # the HGAT drops the entities nobody observes (data-dependent shapes, which torch.vmap cannot batch): GAE
-        # then runs the critic on the transitions and on their next states one after the other
+        # the HGAT drops the entities nobody observes (data-dependent shapes, which torch.vmap cannot batch): its
+        # values come from :func:`states_and_next_values`, and GAE reads them
         loss.make_value_estimator(ValueEstimators.MAGAE, gamma=a.gamma, lmbda=a.lmbda,
                                   deactivate_vmap=self.hgat_critic)
+        if self.hgat_critic:
+            self.estimators[group] = MultiAgentGAE(gamma=a.gamma, lmbda=a.lmbda, value_network=None)
+            self.estimators[group].set_keys(**{k: getattr(loss.tensor_keys, k) for k in GAE_KEYS})
         loss.loss_mask_key = (group, "alive")  # dead prey take no part in the loss; no mask where absent
         self.losses[group] = loss
         return loss
@@ -217,8 +247,15 @@ class PPO(Algorithm):
             if scale != 1.0:
                 td.set(("next", g, "reward"), td.get(("next", g, "reward")) * scale)
             with torch.no_grad():
-                loss.value_estimator(td, params=loss.critic_network_params,
-                                     target_params=loss.target_critic_network_params)
+                if g in self.estimators:
+                    value, next_value = state_and_next_values(loss.critic_network, loss.critic_network_params, td,
+                                                              loss.tensor_keys.value)
+                    td.set(loss.tensor_keys.value, value)
+                    td.set(("next", loss.tensor_keys.value), next_value)
+                    self.estimators[g](td)
+                else:
+                    loss.value_estimator(td, params=loss.critic_network_params,
+                                         target_params=loss.target_critic_network_params)
             for key in ("advantage", "value_target"):
                 batch.set((g, key), td.get((g, key)))
         return batch
