@@ -87,6 +87,7 @@ if str(ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(ROOT))
 
 from torchrl_hgat.algorithms import ALGORITHMS  # noqa: E402
+from torchrl_hgat.algorithms.hgat_vb import first_recipe  # noqa: E402
 from torchrl_hgat.config import parse_overrides  # noqa: E402
 from torchrl_hgat.experiments import Case, Run, evaluate_cases, train_runs  # noqa: E402
 from torchrl_hgat.experiments.launch import read_json  # noqa: E402
@@ -161,13 +162,11 @@ def recipe(task_name: str, method: str, seed: int, frames: int, dtype: str = "fp
     algo_fields = ALGORITHMS[algo_of(method)].config_class.__dataclass_fields__
     eps = [f"algo.eps_decay_frames={max(batch, min(200_000, frames // 2))}"] if "eps_decay_frames" in algo_fields else []
     model = [f"model={COMBINED[method][1]}"] if method in COMBINED else []
-    # HGAT-VB's target copy before issue 20's recipe (its default now), as IQL's and QMIX's
-    target = ["algo.target_update_interval=5"] if algo_of(method) == "hgat_vb" else []
     fixed = [f"training.fixed_groups={task.fixed_groups}"] if task.fixed_groups else []
     limit = time_limit(seconds, extra)
     return [*task.env, f"env.{task.n_field}={task.n}", f"algo={algo_of(method)}", *model, "model.hidden=128",
             f"model.dtype={dtype}", "model.frame=absolute", *fixed, "env.num_envs=32", f"training.frames_per_batch={batch}",
-            "training.updates_per_batch=32", "training.lr=1e-3", *target, f"training.warmup_frames={batch}", *eps,
+            *first_recipe(algo_of(method)), f"training.warmup_frames={batch}", *eps,
             f"training.total_frames={frames}",
             *limit, f"training.seed={seed}", "training.threads=1", "training.progress=false",
             "training.eval_episodes=0", "training.checkpoint_every=10", "training.logger=none", *extra]

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from torchrl_hgat.algorithms.hgat_vb import first_recipe
 from torchrl_hgat.config import parse_overrides
 from torchrl_hgat.tournament import markdown, tournament, write
 from torchrl_hgat.train import train
@@ -28,8 +29,7 @@ def main() -> None:
     for algo in ("hgat_vb", "hgat_ac"):
         cfg = parse_overrides([
             "env=predator_prey", f"algo={algo}", "env.num_envs=32", "model.hidden=64", "model.dtype=fp32",
-            "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.lr=1e-3",
-            *(["algo.target_update_interval=5"] if algo == "hgat_vb" else []),  # HGAT-VB's before issue 20's recipe
+            "training.frames_per_batch=3200", *first_recipe(algo),  # the settings before issue 20's recipe
             f"training.total_frames={args.frames}", "algo.eps_decay_frames=50000", "training.eval_episodes=0",
             f"training.out_dir={out / algo}", "training.checkpoint_every=0"])
         print(f"training {algo} on predator-prey for {args.frames} frames ...")

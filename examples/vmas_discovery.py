@@ -14,6 +14,7 @@ import argparse
 import json
 from pathlib import Path
 
+from torchrl_hgat.algorithms.hgat_vb import first_recipe
 from torchrl_hgat.cli import main as cli
 from torchrl_hgat.config import parse_overrides
 from torchrl_hgat.train import train
@@ -31,8 +32,7 @@ def main() -> None:
         cfg = parse_overrides([
             "env=vmas", "env.scenario=discovery", "env.n_agents=5", "env.n_targets=7", f"algo={algo}",
             "env.num_envs=32", "model.hidden=64", "model.dtype=fp32", "training.frames_per_batch=3200",
-            "training.updates_per_batch=32", "training.lr=1e-3", f"training.total_frames={args.frames}",
-            *(["algo.target_update_interval=5"] if algo == "hgat_vb" else []),  # HGAT-VB's before issue 20's recipe
+            *first_recipe(algo), f"training.total_frames={args.frames}",  # the settings before issue 20's recipe
             "training.eval_episodes=0", "training.threads=2", f"training.out_dir={out / algo}",
             "training.checkpoint_every=0"])
         print(f"training {algo} on VMAS discovery for {args.frames} frames ...")

@@ -37,15 +37,15 @@ def test_the_runs_are_experiments_runs_with_the_recipe_and_their_evaluation_case
     assert isinstance(ac, Run) and (ac.point, ac.seed, ac.method, ac.env, ac.n) == ("uav_n20_hgat_ac", 1, "hgat_ac",
                                                                                    "uav_recon", 20)
     recipe_ = ("model.hidden=128", "model.dtype=fp32", "model.frame=absolute", "env.num_envs=32",
-               "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.lr=1e-3",
-               "training.warmup_frames=3200", "algo.eps_decay_frames=16000",
+               "training.frames_per_batch=3200", "training.warmup_frames=3200", "algo.eps_decay_frames=16000",
                "training.total_frames=32000", "training.eval_episodes=0", "training.checkpoint_every=10",
                "training.logger=none", "model.hidden=64")  # env.n_prey=3 applies to predator-prey only
-    assert ac.overrides == ("env=uav_recon", "env.n_uavs=20", "algo=hgat_ac", *recipe_)
-    # HGAT-VB at its target copy before issue 20's recipe, as DQN's and DGN's
-    assert no_h.overrides == ("env=uav_recon", "env.n_uavs=20", "algo=hgat_vb", "model.obs_hgat=false",
+    first = ("training.lr=1e-3", "training.updates_per_batch=32")  # every method's settings before issue 20's recipe
+    assert ac.overrides == ("env=uav_recon", "env.n_uavs=20", "algo=hgat_ac", *first, *recipe_)
+    # HGAT-VB also at its target copy before the recipe, as DQN's and DGN's
+    assert no_h.overrides == ("env=uav_recon", "env.n_uavs=20", "algo=hgat_vb", "model.obs_hgat=false", *first,
                               "algo.target_update_interval=5", *recipe_)
-    assert pp.overrides == ("env=predator_prey", "algo=hgat_ac", *recipe_, "env.n_prey=3")
+    assert pp.overrides == ("env=predator_prey", "algo=hgat_ac", *first, *recipe_, "env.n_prey=3")
     out = Path("DIR")
     assert eval_cases(ac, out) == [
         Case(out / "runs" / "uav_n20_hgat_ac_s1" / "checkpoint.pt", eps,

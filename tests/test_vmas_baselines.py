@@ -138,7 +138,7 @@ def test_the_runs_are_experiments_runs_and_their_cases_are_at_n_and_2n():
     assert run.overrides == (
         "env=uav_recon", "env.n_uavs=20", "algo=iql", "model.hidden=128", "model.dtype=fp32", "model.frame=absolute",
         "env.num_envs=32",
-        "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.lr=1e-3",
+        "training.frames_per_batch=3200", "training.lr=1e-3", "training.updates_per_batch=32",
         "training.warmup_frames=3200", "algo.eps_decay_frames=3200", "training.total_frames=6400", "training.time_limit_minutes=1.5",
         "training.eval_episodes=0", "training.checkpoint_every=10", "training.logger=none", "env.n_pois=30")
     assert runs[0].overrides[:4] == ("env=vmas", "env.scenario=discovery", "env.n_agents=5", "algo=mappo")

@@ -45,6 +45,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import experiments
+from .algorithms.hgat_vb import first_recipe
 from .bookkeeping import versions
 from .experiments import Case, Run, evaluate_cases
 from .experiments.launch import CLI, read_json, run_python
@@ -113,10 +114,9 @@ def recipe(method: str, env: str, n: int, seed: int, frames: int, dtype: str = "
         extra = [o for o in extra if not o.startswith("env.") or o.split("=", 1)[0][4:] in fields]
     limit = time_limit(seconds, extra)
     return [f"env={env}", *([f"env.n_uavs={n}"] if env != "predator_prey" else []), f"algo={algo_of(method)}",
-            *ABLATIONS.get(method, []), *(["algo.target_update_interval=5"] if algo_of(method) == "hgat_vb" else []),
+            *ABLATIONS.get(method, []), *first_recipe(algo_of(method)),
             "model.hidden=128", f"model.dtype={dtype}", "model.frame=absolute", "env.num_envs=32",
-            "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.lr=1e-3",
-            "training.warmup_frames=3200",
+            "training.frames_per_batch=3200", "training.warmup_frames=3200",
             f"algo.eps_decay_frames={eps_decay(frames)}", f"training.total_frames={frames}", *limit,
             f"training.seed={seed}", "training.threads=1", "training.progress=false", "training.eval_episodes=0",
             "training.checkpoint_every=10", "training.logger=none", *extra]

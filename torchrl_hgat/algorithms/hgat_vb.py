@@ -30,6 +30,12 @@ class HGATVBConfig(QLearningConfig):
 FIRST_RECIPE = ("training.lr=1e-3", "training.updates_per_batch=32", "algo.target_update_interval=5")
 
 
+def first_recipe(algo: str) -> tuple[str, ...]:
+    """:data:`FIRST_RECIPE` for a run of ``algo`` among other algorithms' at the same settings: its training items,
+    and its target copy where ``algo`` is ``hgat_vb`` (the others have their own intervals, or no target)."""
+    return tuple(o for o in FIRST_RECIPE if o.startswith("training.") or algo == "hgat_vb")
+
+
 @register
 class HGATVB(QLearning):
     """Per group: :class:`~torchrl_hgat.modules.HGATQNet` (``model=auto|hgat``) -> ``QValueModule`` -> ``EGreedyModule``; :class:`RecurrentDQNLoss`;
