@@ -193,6 +193,14 @@ PLANS: dict[str, Plan] = {
               "training.updates_per_batch=32", "training.total_frames=160000", "algo.eps_decay_frames=100000",
               "training.eval_episodes=0", "training.checkpoint_every=5", "training.logger=none"),
         grid=("model.frame=absolute,egocentric",), episodes=200, algo_sets=_FIRST),
+    "uav_seconds": Plan(
+        "issue 24: HGAT-VB, HGAT-AC, DQN, DGN, MAPPO and IPPO on UAV recon N = 20 at equal training seconds (20 "
+        "minutes each), each at its own defaults (HGAT-VB at its recipe, the HGAT networks egocentric), hidden 128, "
+        "fp32, 3 seeds (--seeds 1 first: every method at seed 0), 200 episodes",
+        sets=("env=uav_recon", "env.n_uavs=20", "model.hidden=128", "model.dtype=fp32", "env.num_envs=32",
+              "training.frames_per_batch=3200", "training.warmup_frames=3200", "training.total_frames=100000000",
+              "training.checkpoint_every=5", "training.eval_episodes=0", "training.logger=none"),
+        grid=("algo=hgat_vb,hgat_ac,dqn,dgn,mappo,ippo",), seeds=3, seconds=1200, episodes=200),
     "uav_n1000": Plan(
         "issue 22: HGAT-VB egocentric trained at N = 1,000 (6,000 PoIs in 1,414 x 1,414, the paper's density; the "
         "sparse path), its recipe's lr and target copy, 40 updates of 3 worlds per 100 frames, epsilon to 0.3 over "
