@@ -70,6 +70,10 @@ def test_help_names_the_algorithms_training_defaults():
     section = text[text.index("[algo] HGATVBConfig"):]
     assert section.splitlines()[1] == "  its training defaults: training.lr=0.003 training.updates_per_batch=128"
     assert "algo.target_update_interval = 200" in section.split("\n[")[0]
+    training = text[text.index("[training] TrainingConfig"):].split("\n[")[0]  # the field default, then HGAT-VB's
+    assert "  training.lr = 0.001 (algo=hgat_vb: 0.003)  — " in training
+    assert "  training.updates_per_batch = 32 (algo=hgat_vb: 128)  — " in training
+    assert "  training.batch_size = 128  — " in training
 
 
 def test_a_training_default_that_is_no_training_field_is_refused_at_registration():

@@ -236,6 +236,10 @@ def describe() -> str:
              + " (auto: the algorithm's own network; which algorithm takes which: docs/training.md)"]
     sections = [("env", cls) for cls in ENVS.values()] + [("algo", cls) for cls in algos.values()]
     sections += [("model", ModelConfig), ("training", TrainingConfig), ("collector", CollectorConfig)]
+    own = {}  # training field -> "algo=NAME: value" of each algorithm that sets its own default
+    for name, cls in algos.items():
+        for key, value in training_defaults(cls).items():
+            own.setdefault(key, []).append(f"algo={name}: {value!r}")
     for section, cls in sections:
         lines.append(f"\n[{section}] {cls.__name__}: {cls.__doc__.strip().splitlines()[0]}")
         if section == "algo" and training_defaults(cls):
@@ -245,5 +249,6 @@ def describe() -> str:
             if f.name == "name" or (section == "model" and f.name == "critic"):  # set with model= / critic_model=
                 continue
             default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-            lines.append(f"  {section}.{f.name} = {default!r}  — {f.metadata.get('help', '')}")
+            others = f" ({', '.join(own[f.name])})" if section == "training" and f.name in own else ""
+            lines.append(f"  {section}.{f.name} = {default!r}{others}  — {f.metadata.get('help', '')}")
     return "\n".join(lines)
