@@ -208,7 +208,7 @@ def test_hgat_critic_gae_with_one_call_per_state_equals_two_calls(name, env_args
     with torch.no_grad():
         batch = env.rollout(10, algorithm.collection_policy(nets, 0.0), break_when_any_done=False)
     resets = int(batch["next", "done"][:, :-1].sum())
-    assert resets >= 6  # every world's episode ends after step 3 and 7 at least (predator-prey: or when no prey is left)
+    assert resets >= 6  # every world's episode ends after steps 3 and 7 (predator-prey: also when no prey is left)
     groups = list(nets)
     for g in groups:
         algorithm.make_loss(g, nets[g])

@@ -107,11 +107,11 @@ GAE_KEYS = ("advantage", "value", "value_target", "reward", "done", "terminated"
 
 
 def state_and_next_values(critic, params, batch, value_key):
-    """The critic's values ``value_key`` of a batch ``[worlds, time]`` ``(V(s_t), V(s_t+1))``, each ``[worlds, time, n_a, 1]``,
-    with one critic call per state: the next state of step ``t`` is the state of step ``t + 1`` wherever every
-    critic input is the same in both (the world was not reset after ``t``), and the critic runs on the other
-    next states only (the batch's last step, and a step before a reset). Equal, up to float noise, to GAE's two
-    calls, on the transitions and on their next states."""
+    """The critic's values ``value_key`` of a batch ``[worlds, time]`` ``(V(s_t), V(s_t+1))``, each
+    ``[worlds, time, n_a, 1]``, with one critic call per state: the next state of step ``t`` is the state of
+    ``t + 1`` wherever every critic input is the same in both (the world was not reset after ``t``), and the critic
+    runs on the other next states only (the batch's last step, and a step before a reset). Equal, up to float
+    noise, to GAE's two calls, on the transitions and on their next states."""
     keys, time, steps = critic.in_keys, batch.ndim - 1, batch.shape[-1]
     states, following = batch.select(*keys), batch.get("next").select(*keys)
     fresh = torch.zeros(batch.shape, dtype=torch.bool, device=batch.device)
@@ -220,7 +220,7 @@ class PPO(Algorithm):
                       value_target=(group, "value_target"), reward=(group, "reward"), done=(group, "done"),
                       terminated=(group, "terminated"))
         # the HGAT drops the entities nobody observes (data-dependent shapes, which torch.vmap cannot batch): its
-        # values come from :func:`states_and_next_values`, and GAE reads them
+        # values come from :func:`state_and_next_values`, and GAE reads them
         loss.make_value_estimator(ValueEstimators.MAGAE, gamma=a.gamma, lmbda=a.lmbda,
                                   deactivate_vmap=self.hgat_critic)
         if self.hgat_critic:
