@@ -14,10 +14,10 @@ from torchrl.data import Categorical  # noqa: E402
 from torchrl.envs import Compose, TransformedEnv  # noqa: E402
 from torchrl.modules import QValueModule  # noqa: E402
 
-from torchrl_hgat.benchmarl import HgatConfig, TorchrlHgatTask, _compat, load_hgat_weights  # noqa: E402
+from torchrl_hgat.benchmarl import HgatConfig, TorchrlHgatTask, VmasEntityTask, _compat, load_hgat_weights  # noqa: E402
 from torchrl_hgat.modules import HGATQNet  # noqa: E402
 
-from benchmarl.algorithms import IqlConfig, MappoConfig  # noqa: E402
+from benchmarl.algorithms import IppoConfig, IqlConfig, MappoConfig, MasacConfig, QmixConfig  # noqa: E402
 from benchmarl.experiment import Experiment, ExperimentConfig  # noqa: E402
 
 SMALL_UAV = {"n_uavs": 3, "n_pois": 6, "episode_length": 10}
@@ -128,6 +128,29 @@ def test_experiment_with_hgat_logs_metrics(tmp_path, algorithm, loss_key):
         assert len(logged[f"collection_info_{m}"]) == 2
         assert len(logged[f"collection_episode_{m}"]) >= 1
     assert 0.0 <= logged["collection_episode_coverage"][-1] <= 1.0
+
+
+@pytest.mark.parametrize("algorithm, loss_key", [(MappoConfig, "train_agent_loss_objective"), (IqlConfig, "train_agent_loss")])
+def test_experiment_with_hgat_on_a_vmas_task(tmp_path, algorithm, loss_key):
+    """VMAS discovery through ``VmasEntityTask`` (3 agents, 3 targets): HGAT reads its entity layout, and the
+    scenario's metric reaches the logger."""
+    pytest.importorskip("vmas")
+    task = VmasEntityTask.DISCOVERY.get_task()
+    task.config.update({"n_agents": 3, "n_targets": 3, "max_steps": 10})
+    exp = experiment(task, algorithm, HgatConfig.for_task(task, hidden=16, heads=2), tmp_path, loggers=["csv"])
+    exp.run()
+    logged = scalars(exp)
+    assert len(logged[loss_key]) == 2 and all(map(torch.isfinite, torch.tensor(logged[loss_key])))
+    assert len(logged["collection_info_covered"]) == 2
+
+
+@pytest.mark.parametrize("algorithm", [IppoConfig, QmixConfig, MasacConfig])
+def test_ippo_qmix_and_masac_train_hgat_on_uav_recon(tmp_path, algorithm):
+    exp = experiment(uav_task(), algorithm, HgatConfig.for_task(uav_task(), hidden=16, heads=2), tmp_path,
+                     loggers=["csv"])
+    exp.run()
+    losses = {k: v for k, v in scalars(exp).items() if k.startswith("train_uav_loss")}
+    assert losses and all(len(v) == 2 and all(map(torch.isfinite, torch.tensor(v))) for v in losses.values()), losses
 
 
 def test_predator_prey_both_groups_train(tmp_path):
