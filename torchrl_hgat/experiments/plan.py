@@ -127,9 +127,13 @@ def sweep_plan(grid: list[str], sets: list[str], seeds: int, one_at_a_time: bool
             raise ConfigError(f"--grid points {point} and another share the folder name {name!r}: use other values")
         try:
             items = [*sets, *point]
-            items = [*(algo_sets or {}).get(parse_overrides(items).algo.name, ()), *items]
-            configs[name] = parse_overrides(items)
-            check_config(configs[name])
+            config = parse_overrides(items)
+            first = (algo_sets or {}).get(config.algo.name, ())
+            if first:
+                items = [*first, *items]
+                config = parse_overrides(items)
+            check_config(config)
+            configs[name] = config
         except ValueError as err:
             raise ConfigError(f"--grid point {' '.join(point) or '(none)'}: {err}") from None
         runs += [Run(f"{name}__seed-{s}", name, tuple(items), s) for s in range(seeds)]

@@ -186,6 +186,15 @@ PLANS: dict[str, Plan] = {
               "training.total_frames=192000", "training.eval_episodes=0", "training.checkpoint_every=5",
               "training.logger=none"),
         grid=("model.frame=absolute,egocentric",), seeds=1, epsilons=(0.0,), rank="score", algo_sets=_FIRST),
+    "pp_vs_flee": Plan(
+        "issue 22: HGAT-VB predators 5 v 5 at their defaults (the recipe, egocentric) trained against the "
+        "flee-nearest prey that predator_prey_scaling.py evaluates them against, fp32, 192,000 frames, 2 seeds; "
+        "then benchmarks/predator_prey_scaling.py on the checkpoints",
+        sets=("env=predator_prey", "training.fixed_groups=prey=flee_nearest_predator", "model.hidden=128",
+              "model.dtype=fp32", "env.num_envs=32", "training.frames_per_batch=3200", "training.warmup_frames=3200",
+              "algo.eps_decay_frames=96000", "training.total_frames=192000", "training.eval_episodes=0",
+              "training.checkpoint_every=5", "training.logger=none"),
+        epsilons=(0.0,), rank="score", episodes=200),
     "uav_frames": Plan(
         "issue 22: HGAT-VB UAV recon N = 20 in the absolute and the egocentric frame, hidden 64, fp32, 160,000 "
         "frames, 2 seeds (benchmarks/results/egocentric/ holds one seed each, from the train CLI)",
