@@ -6,7 +6,8 @@ For n in --sizes (agents per side) the world is ``n`` predators and ``n`` prey i
 the neighbours from the states.
 
 - quality: the score S (eq. 8; higher: the predators catch more, sooner) of each predator policy against
-  flee-nearest prey (``heuristic``), over seeded episodes (fewer at larger n): every ``--checkpoint LABEL=PT``
+  flee-nearest prey (``heuristic``), and the fraction of prey caught by the episode's end (S is 0 when one prey
+  escapes; this says how many did), over seeded episodes (fewer at larger n): every ``--checkpoint LABEL=PT``
   (its predator network, greedy) and the chase-nearest heuristic;
 - cost: per-agent time of one acting step of each checkpoint's predators with flee-nearest prey (both policies'
   forwards and the env step, no grad), on ``max(1, 1000 // (2n))`` worlds, median over steps after warm-up; and
@@ -57,11 +58,13 @@ def episodes_at(n: int, episodes_at_5: int) -> int:
 
 
 def quality(checkpoints: dict[str, str], n: int, episodes: int) -> dict:
-    """``{predator label: {"mean", "std", "n"}}``: each predator policy against flee-nearest prey."""
+    """``{"score": {predator label: {"mean", "std", "n"}}, "caught": (the same), "masks"}``: each predator policy
+    against flee-nearest prey."""
     sides = [f"{label}={path}" for label, path in checkpoints.items()] + ["heuristic"]
     result = tournament(sides, ["heuristic"], episodes, epsilon=0.0, env_overrides=world(n), chunk=min(episodes, 16))
     masks = parse_overrides(["env=predator_prey", *world(n)]).env.make(num_envs=1).masks  # "auto" resolved
-    return {label: row["heuristic"] for label, row in result["scores"].items()} | {"masks": masks}
+    return {metric: {label: row["heuristic"] for label, row in result[key].items()}
+            for metric, key in (("score", "scores"), ("caught", "caught"))} | {"masks": masks}
 
 
 def cost(checkpoint: str, n: int, steps: int = 8) -> dict:
@@ -113,6 +116,11 @@ def markdown(result: dict) -> str:
     for row in result["sizes"]:
         lines.append(f"| {row['n']} | {row['episodes']} | {row['masks']} | "
                      + " | ".join(f"{row['score'][k]['mean']:.3f} ± {row['score'][k]['std']:.3f}" for k in labels) + " |")
+    if all("caught" in row for row in result["sizes"]):
+        lines += ["", "Fraction of the prey caught by the episode's end (mean ± std over episodes):", "",
+                  "| n v n | " + " | ".join(labels) + " |", "|---" * (len(labels) + 1) + "|"]
+        lines += [f"| {row['n']} | " + " | ".join(f"{row['caught'][k]['mean']:.3f} ± {row['caught'][k]['std']:.3f}"
+                                                  for k in labels) + " |" for row in result["sizes"]]
     lines += ["", "Per-agent cost (µs; acting: both sides' policies and the env step; update: the predator loss):", "",
               "| n v n | " + " | ".join(f"{k} acting | {k} update" for k in result["checkpoints"]) + " |",
               "|---" * (2 * len(result["checkpoints"]) + 1) + "|"]
@@ -160,13 +168,12 @@ def main() -> None:
     for n in args.sizes:
         start = time.time()
         episodes = episodes_at(n, args.episodes)
-        score = quality(checkpoints, n, episodes)
-        masks = score.pop("masks")
-        row = {"n": n, "episodes": episodes, "masks": masks, "score": score,
+        row = {"n": n, "episodes": episodes, **quality(checkpoints, n, episodes),
                "cost": {label: cost(path, n) for label, path in checkpoints.items()}}
         rows.append(row)
-        print(f"{n} v {n} ({episodes} episodes, masks {masks}, {time.time() - start:.0f} s): "
-              + ", ".join(f"{k} {v['mean']:.3f}" for k, v in score.items()), flush=True)
+        print(f"{n} v {n} ({episodes} episodes, masks {row['masks']}, {time.time() - start:.0f} s): "
+              + ", ".join(f"{k} {v['mean']:.3f} (caught {row['caught'][k]['mean']:.3f})"
+                          for k, v in row["score"].items()), flush=True)
     result = {"command": "python benchmarks/predator_prey_scaling.py " + " ".join(sys.argv[1:]), "threads": args.threads,
               "checkpoints": checkpoints, "sizes": rows, "machine": machine(), "versions": versions()}
     out = Path(args.out)

@@ -9,7 +9,8 @@ Predators chase faster prey in an ``area_size``² square for ``episode_length`` 
    within range of it, −10 to the prey. It is then out of every mask (row and column).
 3. When the last prey falls at timeslot t, the episode terminates, the score is ``S = (T − t) / T``
    (eq. 8) and each predator gets ``10·S`` more. If some prey survives to T, the episode is truncated and
-   ``S = 0``. ``("metrics","score")`` is 0 until the episode terminates.
+   ``S = 0``. ``("metrics","score")`` is 0 until the episode terminates; ``("metrics","caught")`` is the fraction
+   of the world's prey eliminated so far (at the episode's end: how many of them fell, whether or not all did).
 
 Masks: a predator observes live prey at distance ``< obs_range`` and itself; it hears predators at
 distance ``< comm_range``. A live prey observes predators at distance ``< obs_range`` and itself; it hears
@@ -30,7 +31,7 @@ from . import _common as C
 from .neighbours import RangeNeighbours, radius_edges, resolve_masks
 
 ELIMINATION_REWARD = 10.0
-METRICS = ("score",)
+METRICS = ("score", "caught")
 
 
 class PredatorPreyEnv(EnvBase):
@@ -38,8 +39,9 @@ class PredatorPreyEnv(EnvBase):
 
     Keys (B worlds, P predators, Q prey): ``("predator","state")`` ``[B,P,4]``, ``("prey","state")``
     ``[B,Q,4]`` (x, y, vx, vy), ``("prey","alive")`` ``[B,Q]``, ``(a,"obs_mask",g)`` and
-    ``(a,"comm_mask",a)`` for a, g in {predator, prey}, ``("metrics","score")`` ``[B,1]``; actions
-    ``(a,"action")`` int64 ``[B,n_a]``; rewards ``(a,"reward")`` ``[B,n_a,1]``; root done flags ``[B,1]``.
+    ``(a,"comm_mask",a)`` for a, g in {predator, prey}, ``("metrics","score")`` and ``("metrics","caught")``
+    ``[B,1]``; actions ``(a,"action")`` int64 ``[B,n_a]``; rewards ``(a,"reward")`` ``[B,n_a,1]``; root done flags
+    ``[B,1]``.
 
     ``env.reset(td)`` draws new worlds for those named by ``td["_reset"]`` (all without it) and keeps the
     others; ``env.reset(td, set_state=True)`` starts them from the states ``("predator","state")``,
@@ -188,13 +190,15 @@ class PredatorPreyEnv(EnvBase):
         return kills.view(B, P), eliminated.view(B, Q)
 
     def _observation(self, score: torch.Tensor) -> TensorDict:
-        """States, masks (``masks="dense"``) and the score ``[B]`` of every world, from the current positions."""
+        """States, masks (``masks="dense"``), the score ``[B]`` and the fraction of prey caught of every world, from
+        the current positions."""
         B, P, Q = self.num_envs, self.n_predators, self.n_prey
         alive = self._alive
         out = TensorDict({
             "predator": TensorDict({"state": self._predator.clone()}, batch_size=(B, P)),
             "prey": TensorDict({"state": self._prey.clone(), "alive": alive.clone()}, batch_size=(B, Q)),
-            "metrics": TensorDict({"score": score.unsqueeze(-1)}, batch_size=(B,)),
+            "metrics": TensorDict({"score": score.unsqueeze(-1),
+                                   "caught": 1.0 - alive.float().mean(-1, keepdim=True)}, batch_size=(B,)),
         }, batch_size=(B,), device=self.device)
         if self.masks == "none":
             return out

@@ -42,6 +42,16 @@ def test_prey_in_attack_range_is_eliminated_with_plus_minus_ten():
     assert not nxt["done"].item() and nxt["metrics", "score"].item() == 0
 
 
+def test_caught_is_the_fraction_of_prey_eliminated_so_far():
+    env, td = world([(50, 50, 0, 0), (20, 20, 0, 0)],
+                    [(53, 50, 0, 0), (20, 26, 0, 0), (90, 10, 0, 0), (10, 90, 0, 0)])
+    assert td["metrics", "caught"].item() == 0
+    td = step(env, td, [STAY, STAY], [STAY] * 4)  # two of four fall
+    assert td["metrics", "caught"].item() == 0.5
+    td = step(env, td, [STAY, STAY], [STAY] * 4)  # nobody else in range
+    assert td["metrics", "caught"].item() == 0.5 and td["metrics", "score"].item() == 0
+
+
 def test_every_predator_in_range_is_paid_and_one_can_take_two():
     env, td = world([(50, 50, 0, 0), (57, 50, 0, 0), (20, 20, 0, 0)],
                     [(53, 50, 0, 0), (20, 26, 0, 0), (22, 20, 0, 0), (90, 10, 0, 0)])

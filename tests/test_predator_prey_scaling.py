@@ -34,3 +34,8 @@ def test_markdown_lists_every_size_and_policy():
     lines = pps.markdown(result).splitlines()
     assert "| 5 | 4 | dense | 0.500 ± 0.100 | 0.500 ± 0.100 |" in lines
     assert "| 100 | 12.0 | 34.0 |" in lines
+    assert not any("caught" in line for line in lines)  # a result of before the metric
+    for row in result["sizes"]:
+        row["caught"] = {"vb": {"mean": 0.75, "std": 0.25, "n": 4}, "heuristic": {"mean": 1.0, "std": 0.0, "n": 4}}
+    lines = pps.markdown(result).splitlines()
+    assert "| 100 | 0.750 ± 0.250 | 1.000 ± 0.000 |" in lines

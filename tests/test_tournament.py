@@ -62,6 +62,11 @@ def test_tournament_writes_its_table(checkpoints, tmp_path):
         assert list(row) == ["B", "heuristic"]
         for cell in row.values():
             assert cell["n"] == 4 and 0.0 <= cell["mean"] <= 1.0
+    assert {p: list(r) for p, r in result["caught"].items()} == {p: list(r) for p, r in result["scores"].items()}
+    for p, row in result["caught"].items():
+        for q, cell in row.items():  # a score above 0 means every prey fell in some episode
+            assert cell["n"] == 4 and 0.0 <= cell["mean"] <= 1.0
+            assert result["scores"][p][q]["mean"] == 0 or cell["mean"] >= 0.25
     table = out.with_suffix(".md").read_text().splitlines()
     assert table[0] == "| predator \\ prey | B | heuristic |" and len(table) == 2 + 3
     assert out.with_suffix(".png").read_bytes()[:4] == b"\x89PNG"

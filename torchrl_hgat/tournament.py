@@ -2,7 +2,8 @@
 
 Each side is a checkpoint (``PATH`` or ``LABEL=PATH``; its network of that group is loaded) or a built-in
 policy: ``random`` or ``heuristic`` (chase-nearest predators, flee-nearest prey). Every predator policy plays
-every prey policy for ``episodes`` episodes; the table holds the mean ± std of the score S (eq. 8).
+every prey policy for ``episodes`` episodes; the table holds the mean ± std of the score S (eq. 8), the result
+also the fraction of prey caught by the episode's end.
 """
 from __future__ import annotations
 
@@ -61,24 +62,27 @@ class Side:
 
 
 def play(predator: Side, prey: Side, env_cfg: PredatorPreyConfig, episodes: int, seed: int, chunk: int = 64) -> dict:
-    """Score summary ``{"mean", "std", "n"}`` of ``episodes`` episodes of ``predator`` against ``prey``, ``chunk``
-    worlds at a time."""
+    """``{metric: {"mean", "std", "n"}}`` (``score``, ``caught``) of ``episodes`` episodes of ``predator`` against
+    ``prey``, ``chunk`` worlds at a time."""
     summary = evaluate(lambda n, s: make_env(env_cfg, predator.modules + prey.modules, num_envs=n, seed=seed + s,
                                              extra_transforms=[predator.transforms, prey.transforms]),
                        lambda env: TensorDictSequential(predator.make(), prey.make()), episodes, chunk=chunk, seed=seed)
-    return summary["score"]
+    return summary
 
 
 def tournament(predators: list[str], prey: list[str], episodes: int, epsilon: float = 0.0,
                env_overrides: list[str] = (), seed: int = 2000, chunk: int = 64) -> dict:
-    """``{"scores": {pred_label: {prey_label: {"mean","std","n"}}}, ...}`` for every pair (``chunk`` worlds at a
-    time: fewer for large worlds; the figures do not depend on it only where ``episodes <= chunk``)."""
+    """``{"scores": {pred_label: {prey_label: {"mean","std","n"}}}, "caught": (the same layout), ...}`` for every
+    pair: the score S and the fraction of prey caught (``chunk`` worlds at a time: fewer for large worlds; the
+    figures do not depend on it only where ``episodes <= chunk``)."""
     env_cfg = parse_overrides(["env=predator_prey", *env_overrides]).env
     pred_sides = {label: Side(src, "predator", env_cfg, epsilon) for label, src in map(parse_side, predators)}
     prey_sides = {label: Side(src, "prey", env_cfg, epsilon) for label, src in map(parse_side, prey)}
-    scores = {p: {q: play(ps, qs, env_cfg, episodes, seed, chunk) for q, qs in prey_sides.items()}
+    played = {p: {q: play(ps, qs, env_cfg, episodes, seed, chunk) for q, qs in prey_sides.items()}
               for p, ps in pred_sides.items()}
-    return {"scores": scores, "episodes": episodes, "epsilon": epsilon, "env": vars(env_cfg),
+    scores = {p: {q: metrics["score"] for q, metrics in row.items()} for p, row in played.items()}
+    caught = {p: {q: metrics["caught"] for q, metrics in row.items()} for p, row in played.items()}
+    return {"scores": scores, "caught": caught, "episodes": episodes, "epsilon": epsilon, "env": vars(env_cfg),
             "predators": dict(map(parse_side, predators)), "prey": dict(map(parse_side, prey))}
 
 

@@ -16,9 +16,9 @@ Kept beside it for :class:`~torchrl_hgat.benchmarl.HgatConfig` (not in the obser
   BenchMARL keeps it in every group's batch (it drops the other agent groups' own entries);
 - ``(a, "obs_mask", g)`` and ``(a, "comm_mask", a)``: the env's masks (docs/contract.md §2).
 
-The env's running metrics (``coverage``, ``fairness``, ``energy``; ``score``) are ``("info", m)`` ``[B, 1]``, which
-BenchMARL logs as ``collection/info/m`` (the mean over the batch of the running value); :meth:`log_info` adds
-each finished episode's value as ``collection/episode/m``. The task config is the env config of
+The env's running metrics (``coverage``, ``fairness``, ``energy``; ``score``, ``caught``) are ``("info", m)``
+``[B, 1]``, which BenchMARL logs as ``collection/info/m`` (the mean over the batch of the running value);
+:meth:`log_info` adds each finished episode's value as ``collection/episode/m``. The task config is the env config of
 :mod:`torchrl_hgat.config.env` without ``name`` and ``num_envs`` (BenchMARL sets the number of worlds).
 """
 from __future__ import annotations
