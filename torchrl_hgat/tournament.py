@@ -64,10 +64,9 @@ class Side:
 def play(predator: Side, prey: Side, env_cfg: PredatorPreyConfig, episodes: int, seed: int, chunk: int = 64) -> dict:
     """``{metric: {"mean", "std", "n"}}`` (``score``, ``caught``) of ``episodes`` episodes of ``predator`` against
     ``prey``, ``chunk`` worlds at a time."""
-    summary = evaluate(lambda n, s: make_env(env_cfg, predator.modules + prey.modules, num_envs=n, seed=seed + s,
-                                             extra_transforms=[predator.transforms, prey.transforms]),
-                       lambda env: TensorDictSequential(predator.make(), prey.make()), episodes, chunk=chunk, seed=seed)
-    return summary
+    return evaluate(lambda n, s: make_env(env_cfg, predator.modules + prey.modules, num_envs=n, seed=seed + s,
+                                          extra_transforms=[predator.transforms, prey.transforms]),
+                    lambda env: TensorDictSequential(predator.make(), prey.make()), episodes, chunk=chunk, seed=seed)
 
 
 def tournament(predators: list[str], prey: list[str], episodes: int, epsilon: float = 0.0,
@@ -80,9 +79,9 @@ def tournament(predators: list[str], prey: list[str], episodes: int, epsilon: fl
     prey_sides = {label: Side(src, "prey", env_cfg, epsilon) for label, src in map(parse_side, prey)}
     played = {p: {q: play(ps, qs, env_cfg, episodes, seed, chunk) for q, qs in prey_sides.items()}
               for p, ps in pred_sides.items()}
-    scores = {p: {q: metrics["score"] for q, metrics in row.items()} for p, row in played.items()}
-    caught = {p: {q: metrics["caught"] for q, metrics in row.items()} for p, row in played.items()}
-    return {"scores": scores, "caught": caught, "episodes": episodes, "epsilon": epsilon, "env": vars(env_cfg),
+    tables = {key: {p: {q: metrics[metric] for q, metrics in row.items()} for p, row in played.items()}
+              for key, metric in (("scores", "score"), ("caught", "caught"))}
+    return {**tables, "episodes": episodes, "epsilon": epsilon, "env": vars(env_cfg),
             "predators": dict(map(parse_side, predators)), "prey": dict(map(parse_side, prey))}
 
 
