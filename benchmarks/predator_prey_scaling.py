@@ -9,7 +9,8 @@ the neighbours from the states.
   flee-nearest prey (``heuristic``), and the fraction of prey caught by the episode's end (S is 0 when one prey
   escapes; this says how many did), over seeded episodes (fewer at larger n): every ``--checkpoint LABEL=PT``
   (its predator network, greedy) and the chase-nearest heuristic;
-- cost: per-agent time of one acting step of each checkpoint's predators with flee-nearest prey (both policies'
+- cost (CPU seconds of this process, ``time.process_time``, so time spent waiting for a core on a loaded machine
+  does not count): per-agent time of one acting step of each checkpoint's predators with flee-nearest prey (both policies'
   forwards and the env step, no grad), on ``max(1, 1000 // (2n))`` worlds, median over steps after warm-up; and
   the per-agent-sample time of one update of its predator loss (online and target forwards, backward, Adam) on
   a minibatch of ``max(1, 1280 // n)`` transitions, from the checkpoint's algorithm.
@@ -67,7 +68,7 @@ def quality(checkpoints: dict[str, str], n: int, episodes: int) -> dict:
             for metric, key in (("score", "scores"), ("caught", "caught"))} | {"masks": masks}
 
 
-def cost(checkpoint: str, n: int, steps: int = 8) -> dict:
+def cost(checkpoint: str, n: int, steps: int = 16, updates: int = 10) -> dict:
     """Per-agent acting and update times of ``checkpoint``'s predators against flee-nearest prey at n v n."""
     seed_everything(0)
     state = load_checkpoint(checkpoint)
@@ -81,24 +82,24 @@ def cost(checkpoint: str, n: int, steps: int = 8) -> dict:
     td, times = env.reset(), []
     with torch.no_grad():
         for step in range(steps + 2):
-            start = time.perf_counter()
+            start = time.process_time()
             td = env.step_mdp(env.step(policy(td)))
             if step >= 2:
-                times.append(time.perf_counter() - start)
+                times.append(time.process_time() - start)
         data = env.rollout(4, policy, break_when_any_done=False).reshape(-1)
     batch = max(1, 1280 // n)
     loss = algorithm.make_loss("predator", nets["predator"])
     optimizer = algorithm.make_optimizer(algorithm.train_parameters(loss))
     gen, update_times = torch.Generator().manual_seed(0), []
-    for i in range(6):
+    for i in range(updates + 2):
         sample = algorithm.process_batch(data[torch.randint(0, data.shape[0], (batch,), generator=gen)], ["predator"])
-        start = time.perf_counter()
+        start = time.process_time()
         total = sum(v for k, v in loss(sample).items() if k.startswith("loss_"))
         optimizer.zero_grad()
         total.backward()
         optimizer.step()
         if i >= 2:
-            update_times.append(time.perf_counter() - start)
+            update_times.append(time.process_time() - start)
     return {"worlds": worlds, "minibatch": batch, "decision_us_per_agent": statistics.median(times) / (worlds * 2 * n) * 1e6,
             "update_us_per_agent_sample": statistics.median(update_times) / (batch * n) * 1e6}
 
@@ -121,7 +122,7 @@ def markdown(result: dict) -> str:
                   "| n v n | " + " | ".join(labels) + " |", "|---" * (len(labels) + 1) + "|"]
         lines += [f"| {row['n']} | " + " | ".join(f"{row['caught'][k]['mean']:.3f} ± {row['caught'][k]['std']:.3f}"
                                                   for k in labels) + " |" for row in result["sizes"]]
-    lines += ["", "Per-agent cost (µs; acting: both sides' policies and the env step; update: the predator loss):", "",
+    lines += ["", "Per-agent cost (CPU µs; acting: both sides' policies and the env step; update: the predator loss):", "",
               "| n v n | " + " | ".join(f"{k} acting | {k} update" for k in result["checkpoints"]) + " |",
               "|---" * (2 * len(result["checkpoints"]) + 1) + "|"]
     for row in result["sizes"]:

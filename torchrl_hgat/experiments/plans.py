@@ -195,6 +195,16 @@ PLANS: dict[str, Plan] = {
               "algo.eps_decay_frames=96000", "training.total_frames=192000", "training.eval_episodes=0",
               "training.checkpoint_every=5", "training.logger=none"),
         epsilons=(0.0,), rank="score", episodes=200),
+    "pp_vs_flee_n20": Plan(
+        "issue 22: pp_vs_flee at 20 v 20 in 200 x 200 (the paper's density), where a predator often sees no prey, "
+        "so that searching pays: 96,000 frames (1.92M predator-steps, 2x pp_vs_flee's), epsilon to its end over "
+        "48,000, 2 seeds; then benchmarks/predator_prey_scaling.py on the checkpoints",
+        sets=("env=predator_prey", "env.n_predators=20", "env.n_prey=20", "env.area_size=200.0",
+              "training.fixed_groups=prey=flee_nearest_predator", "model.hidden=128", "model.dtype=fp32",
+              "env.num_envs=32", "training.frames_per_batch=3200", "training.warmup_frames=3200",
+              "algo.eps_decay_frames=48000", "training.total_frames=96000", "training.eval_episodes=0",
+              "training.checkpoint_every=5", "training.logger=none"),
+        epsilons=(0.0,), rank="score", episodes=200),
     "uav_frames": Plan(
         "issue 22: HGAT-VB UAV recon N = 20 in the absolute and the egocentric frame, hidden 64, fp32, 160,000 "
         "frames, 2 seeds (benchmarks/results/egocentric/ holds one seed each, from the train CLI)",
