@@ -28,7 +28,9 @@ TIMERS = ("collect_policy", "collect_env", "collect_other", "store", "update_sna
           "update_backward", "update_optim")
 
 # Imports the package of the tree at argv[1] (its `envs/` folder is the package `torchrl_hgat.envs`, as
-# pyproject maps it) and trains with the overrides in argv[2:].
+# pyproject maps it) and trains with the overrides in argv[2:], less those whose key that tree does not know (an
+# option added since, e.g. model.frame=absolute, which an older tree has as its only behaviour); their keys go to
+# dropped.json in the working directory.
 RUNNER = r"""
 import importlib.util, sys
 root = sys.argv[1]
@@ -40,9 +42,20 @@ def load(name, folder):
     return module
 load("torchrl_hgat", root + "/torchrl_hgat")
 load("torchrl_hgat.envs", root + "/envs")
-from torchrl_hgat.config import parse_overrides
+import json
+from torchrl_hgat.config import ConfigError, parse_overrides
 from torchrl_hgat.train import train
-train(parse_overrides(sys.argv[2:]))
+kept, dropped = [], []
+for item in sys.argv[2:]:
+    try:
+        parse_overrides([*kept, item])
+        kept.append(item)
+    except ConfigError as err:
+        if "unknown config key" not in str(err):
+            raise
+        dropped.append(item.split("=", 1)[0])
+json.dump(dropped, open("dropped.json", "w"))
+train(parse_overrides(kept))
 """
 
 
@@ -75,11 +88,12 @@ def run_case(tree: Path, algo: str, dtype: str, frames: int) -> dict:
         if proc.returncode:
             return {"error": proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else "failed"}
         rows = [json.loads(line) for line in (Path(out) / "runs" / "bench" / "history.jsonl").read_text().splitlines()]
+        dropped = json.loads((Path(out) / "dropped.json").read_text())
     updating = [(a, b) for a, b in zip(rows, rows[1:]) if b["updates"] > a["updates"]]
     seconds = sum(b["seconds"] - a["seconds"] for a, b in updating)
     result = {"frames_per_second": sum(b["frames"] - a["frames"] for a, b in updating) / seconds,
               "updates_per_second": sum(b["updates"] - a["updates"] for a, b in updating) / seconds,
-              "batches": len(updating)}
+              "batches": len(updating), "dropped_overrides": dropped}
     if "time/batch" in rows[-1]:
         per_batch = {k: sum(b.get(f"time/{k}", 0.0) for _, b in updating) / len(updating) for k in (*TIMERS, "batch")}
         result["seconds_per_batch"] = per_batch
