@@ -68,17 +68,23 @@ def quality(checkpoints: dict[str, str], n: int, episodes: int) -> dict:
             for metric, key in (("score", "scores"), ("caught", "caught"))} | {"masks": masks}
 
 
-def cost(checkpoint: str, n: int, steps: int = 16, updates: int = 10) -> dict:
-    """Per-agent acting and update times of ``checkpoint``'s predators against flee-nearest prey at n v n."""
-    seed_everything(0)
+def against_flee(checkpoint: str, overrides: list[str], seed: int = 0):
+    """``(cfg, algorithm, nets, env, policy)``: ``checkpoint``'s config with ``overrides`` and flee-nearest prey, its
+    predator network, the env seeded ``seed``, and the greedy predators followed by the flee-nearest prey."""
     state = load_checkpoint(checkpoint)
-    worlds = max(1, 1000 // (2 * n))
-    cfg = parse_overrides([*world(n), f"env.num_envs={worlds}", "training.fixed_groups=prey=flee_nearest_predator"],
+    cfg = parse_overrides([*overrides, "training.fixed_groups=prey=flee_nearest_predator"],
                           base=checkpoint_config(state))
     algorithm = get_algorithm(cfg)
     nets = load_networks(state, cfg.env.make(num_envs=1), groups=["predator"])
-    env = algorithm.make_env(nets, seed=0)
     policy = TensorDictSequential(algorithm.policy(nets, 0.0), predator_prey_heuristic("prey", cfg.env))
+    return cfg, algorithm, nets, algorithm.make_env(nets, seed=seed), policy
+
+
+def cost(checkpoint: str, n: int, steps: int = 16, updates: int = 10) -> dict:
+    """Per-agent acting and update times of ``checkpoint``'s predators against flee-nearest prey at n v n."""
+    seed_everything(0)
+    worlds = max(1, 1000 // (2 * n))
+    _, algorithm, nets, env, policy = against_flee(checkpoint, [*world(n), f"env.num_envs={worlds}"])
     td, times = env.reset(), []
     with torch.no_grad():
         for step in range(steps + 2):
@@ -150,6 +156,16 @@ def plot(result: dict, path: Path) -> None:
     fig.savefig(path, dpi=120)
 
 
+def parse_checkpoints(parser: argparse.ArgumentParser, items: list[str]) -> dict[str, str]:
+    """``--checkpoint`` items ``LABEL=PATH`` (or ``PATH``, labelled by its stem) -> ``{label: path}``; a parser error
+    for a path that is not a file."""
+    checkpoints = dict(c.split("=", 1) if "=" in c else (Path(c).stem, c) for c in items)
+    for label, path in checkpoints.items():
+        if not Path(path).is_file():
+            parser.error(f"--checkpoint {label}={path}: no such file")
+    return checkpoints
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--checkpoint", nargs="+", required=True, help="LABEL=PATH of predator-prey checkpoints")
@@ -158,10 +174,7 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", default="benchmarks/results/predator_prey_scaling/predator_prey_scaling")
     args = p.parse_args()
-    checkpoints = dict(c.split("=", 1) if "=" in c else (Path(c).stem, c) for c in args.checkpoint)
-    for label, path in checkpoints.items():
-        if not Path(path).is_file():
-            p.error(f"--checkpoint {label}={path}: no such file")
+    checkpoints = parse_checkpoints(p, args.checkpoint)
     if any(n < 1 for n in args.sizes):
         p.error(f"--sizes must be >= 1, got {args.sizes}")
     torch.set_num_threads(args.threads)

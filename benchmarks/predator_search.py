@@ -31,12 +31,10 @@ for folder in (ROOT, ROOT / "benchmarks"):  # run as a script from anywhere; pre
     if str(folder) not in sys.path:
         sys.path.insert(0, str(folder))
 
-from torchrl_hgat.algorithms import get_algorithm  # noqa: E402
 from torchrl_hgat.bookkeeping import cpu_model, seed_everything, versions  # noqa: E402
-from torchrl_hgat.checkpoint import checkpoint_config, load_checkpoint, load_networks  # noqa: E402
 from torchrl_hgat.config import parse_overrides  # noqa: E402
 from torchrl_hgat.heuristics import predator_prey_heuristic  # noqa: E402
-from predator_prey_scaling import world  # noqa: E402
+from predator_prey_scaling import against_flee, parse_checkpoints, world  # noqa: E402
 
 ACTIONS = ("+x", "-x", "+y", "-y", "none")
 WALL_BAND = 0.05  # near a wall: within this share of the side
@@ -60,20 +58,17 @@ def blind_stats(rollout: TensorDictBase, area_size: float) -> dict:
 def rollouts(checkpoints: dict[str, str], n: int, worlds: int, steps: int, seed: int) -> dict:
     """``{label: blind_stats}`` for each checkpoint's predators and ``chase_nearest``, all against flee-nearest prey
     in the same seeded worlds."""
+    overrides = [*world(n), f"env.num_envs={worlds}", "env.masks=dense"]
     out = {}
     for label, path in [*checkpoints.items(), ("chase_nearest", None)]:
         seed_everything(seed)
-        base = checkpoint_config(load_checkpoint(path)) if path else None
-        overrides = [*world(n), f"env.num_envs={worlds}", "env.masks=dense",
-                     "training.fixed_groups=prey=flee_nearest_predator"]
-        cfg = parse_overrides(overrides, base=base) if base else parse_overrides(["env=predator_prey", *overrides])
-        algorithm = get_algorithm(cfg)
         if path:
-            nets = load_networks(load_checkpoint(path), cfg.env.make(num_envs=1), groups=["predator"])
-            env, predators = algorithm.make_env(nets, seed=seed), algorithm.policy(nets, 0.0)
+            cfg, _, _, env, policy = against_flee(path, overrides, seed=seed)
         else:
-            env, predators = cfg.env.make(num_envs=worlds, seed=seed), predator_prey_heuristic("predator", cfg.env)
-        policy = TensorDictSequential(predators, predator_prey_heuristic("prey", cfg.env))
+            cfg = parse_overrides(["env=predator_prey", *overrides])
+            env = cfg.env.make(num_envs=worlds, seed=seed)
+            policy = TensorDictSequential(predator_prey_heuristic("predator", cfg.env),
+                                          predator_prey_heuristic("prey", cfg.env))
         with torch.no_grad():
             data = env.rollout(steps, policy, break_when_any_done=False)
         out[label] = blind_stats(data, cfg.env.area_size)
@@ -101,10 +96,7 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--out", default="benchmarks/results/predator_prey_scaling/predator_search")
     args = p.parse_args()
-    checkpoints = dict(c.split("=", 1) if "=" in c else (Path(c).stem, c) for c in args.checkpoint)
-    for label, path in checkpoints.items():
-        if not Path(path).is_file():
-            p.error(f"--checkpoint {label}={path}: no such file")
+    checkpoints = parse_checkpoints(p, args.checkpoint)
     for name in ("n", "worlds", "steps"):
         if getattr(args, name) < 1:
             p.error(f"--{name} must be >= 1, got {getattr(args, name)}")
