@@ -16,6 +16,12 @@ Masks: a predator observes live prey at distance ``< obs_range`` and itself; it 
 distance ``< comm_range``. A live prey observes predators at distance ``< obs_range`` and itself; it hears
 live prey at distance ``< comm_range``.
 
+``search_shaping = c > 0`` (default 0: the paper's rewards) adds potential-based shaping (Ng et al., 1999) to each
+predator's reward, ``c·(γ·Φ(s') − Φ(s))`` with ``γ = shaping_gamma`` and ``Φ = −(distance to the nearest live
+prey) / obs_range`` (0 once no prey is alive), read from the full state: a predator that sees no prey is paid for
+closing on one, which the game's rewards never do. With ``γ`` the learner's discount, the optimal policies are
+those of the unshaped game.
+
 ``masks="none"`` (for thousands of agents) emits no masks and finds the attacks with a cell list
 (:mod:`~torchrl_hgat.envs.neighbours`), so no ``[B, P, Q]`` tensor is built: the rules are the same, and the networks
 rebuild the masks' neighbour lists from the states and ``("prey","alive")`` with :meth:`PredatorPreyEnv.neighbour_rule`.
@@ -56,7 +62,8 @@ class PredatorPreyEnv(EnvBase):
     def __init__(self, num_envs: int = 1, n_predators: int = 5, n_prey: int = 5, area_size: float = 100.0,
                  attack_range: float = 8.0, obs_range: float = 30.0, comm_range: float = 100.0,
                  predator_max_speed: float = 10.0, prey_max_speed: float = 12.0, episode_length: int = 100,
-                 masks: str = "auto", seed: int | None = None, device="cpu"):
+                 masks: str = "auto", search_shaping: float = 0.0, shaping_gamma: float = 0.95,
+                 seed: int | None = None, device="cpu"):
         self.num_envs = C.check_int("num_envs", num_envs, 1)
         self.n_predators = C.check_int("n_predators", n_predators, 1)
         self.n_prey = C.check_int("n_prey", n_prey, 1)
@@ -65,6 +72,10 @@ class PredatorPreyEnv(EnvBase):
                      "prey_max_speed"):
             setattr(self, name, C.check_positive(name, locals()[name]))
         self.masks = resolve_masks(masks, (self.n_predators + self.n_prey) ** 2)
+        self.search_shaping = C.check_non_negative("search_shaping", search_shaping)
+        if not 0.0 <= shaping_gamma <= 1.0:
+            raise ValueError(f"shaping_gamma must lie in [0, 1], got {shaping_gamma}")
+        self.shaping_gamma = float(shaping_gamma)
         super().__init__(batch_size=torch.Size([self.num_envs]), device=C.check_device(device))
         self._directions = torch.tensor(C.ACTION_DIRECTIONS, device=self.device)
         self._make_specs()
@@ -74,6 +85,7 @@ class PredatorPreyEnv(EnvBase):
         self._prey = torch.zeros(B, Q, 4, device=self.device)
         self._alive = torch.ones(B, Q, dtype=torch.bool, device=self.device)
         self._t = torch.zeros(B, dtype=torch.long, device=self.device)
+        self._potential = torch.zeros(B, P, device=self.device)
 
     @property
     def group_map(self) -> dict[str, list[str]]:
@@ -142,6 +154,8 @@ class PredatorPreyEnv(EnvBase):
         self._alive[idx] = alive[idx] if alive is not None else True
         self._prey[idx, :, 2:] *= self._alive[idx].unsqueeze(-1)
         self._t[idx] = 0
+        if self.search_shaping:
+            self._potential = self._search_potential()
         out = self._observation(torch.zeros(B, device=self.device))
         flag = torch.zeros(B, 1, dtype=torch.bool, device=self.device)
         out.update({"done": flag, "terminated": flag.clone(), "truncated": flag.clone()})
@@ -164,6 +178,10 @@ class PredatorPreyEnv(EnvBase):
         score = torch.where(terminated, (self.episode_length - self._t).clamp_min(0).float() / self.episode_length,
                             torch.zeros_like(self._t, dtype=torch.float32))
         pred_reward = ELIMINATION_REWARD * (kills + score.unsqueeze(-1))
+        if self.search_shaping:
+            potential = self._search_potential()
+            pred_reward = pred_reward + self.search_shaping * (self.shaping_gamma * potential - self._potential)
+            self._potential = potential
         prey_reward = -ELIMINATION_REWARD * eliminated.float()
         truncated = (self._t >= self.episode_length) & ~terminated
 
@@ -172,6 +190,13 @@ class PredatorPreyEnv(EnvBase):
                     "done": (terminated | truncated).unsqueeze(-1), "terminated": terminated.unsqueeze(-1),
                     "truncated": truncated.unsqueeze(-1)})
         return out
+
+    def _search_potential(self) -> torch.Tensor:
+        """Φ ``[B, P]``: minus each predator's distance to the nearest live prey, in units of ``obs_range``; 0 in a
+        world with no live prey."""
+        d = C.squared_distance(self._predator[..., :2], self._prey[..., :2])       # [B, P, Q]
+        d = d.masked_fill(~self._alive.unsqueeze(1), float("inf")).amin(-1)
+        return torch.where(d.isinf(), torch.zeros_like(d), -d.sqrt() / self.obs_range)
 
     def _attacks(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Rule 2: ``kills`` float ``[B, P]``, the live prey within attack range of each predator, and

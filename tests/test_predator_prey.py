@@ -180,7 +180,58 @@ def test_specs_and_group_map():
     assert set(env.group_map) == {"predator", "prey"} and len(env.group_map["prey"]) == 8
 
 
+def test_search_shaping_pays_gamma_phi_next_minus_phi_to_the_nearest_live_prey():
+    # phi = -(distance to the nearest live prey) / obs_range; reward += c * (gamma * phi' - phi)
+    env, td = world([(20, 50, 0, 0), (90, 90, 0, 0)], [(80, 50, 0, 0), (90, 60, 0, 0)], search_shaping=2.0,
+                    shaping_gamma=0.5)
+    nxt = step(env, td, [EAST, STAY], [STAY, STAY])  # predator 0: 60 -> 55 to prey 0; predator 1: 30 -> 30 to prey 1
+    assert reward(nxt, "predator") == pytest.approx([2 * (0.5 * -55 / 30 + 60 / 30), 2 * (0.5 * -1 + 1)])
+    nxt = step(env, nxt, [STAY, SOUTH], [STAY, STAY])  # predator 0 coasts to (30, 50), predator 1 reaches (90, 85)
+    assert reward(nxt, "predator") == pytest.approx([2 * (0.5 * -50 / 30 + 55 / 30), 2 * (0.5 * -25 / 30 + 1)])
+    # the nearest prey falls: phi' is the distance to the next one
+    env2, td2 = world([(50, 50, 0, 0)], [(55, 50, 0, 0), (50, 80, 0, 0)], search_shaping=1.0, shaping_gamma=1.0)
+    nxt2 = step(env2, td2, [STAY], [STAY, STAY])
+    assert reward(nxt2, "predator") == pytest.approx([10 + (-30 / 30 + 5 / 30)])
+
+
+def test_search_shaping_is_zero_potential_once_the_last_prey_falls():
+    env, td = world([(50, 50, 0, 0), (90, 50, 0, 0)], [(55, 50, 0, 0)], episode_length=10, search_shaping=1.0,
+                    shaping_gamma=0.9)
+    nxt = step(env, td, [STAY, STAY], [STAY])  # falls at t = 1: S = 0.9, phi' = 0
+    assert nxt["terminated"].item()
+    assert reward(nxt, "predator") == pytest.approx([10 + 9 + 5 / 30, 9 + 35 / 30])
+
+
+def test_search_shaping_restarts_from_the_reset_state_and_is_off_by_default():
+    env, td = world([(20, 50, 0, 0)], [(80, 50, 0, 0)], search_shaping=1.0, shaping_gamma=1.0)
+    state = TensorDict({"predator": TensorDict({"state": torch.tensor([[[70.0, 50, 0, 0]]])}, batch_size=[1, 1]),
+                        "prey": TensorDict({"state": torch.tensor([[[10.0, 50, 0, 0]]])}, batch_size=[1, 1])},
+                       batch_size=[1])
+    td = env.reset(state, set_state=True)  # phi = -60 / 30 from this state, not from the first
+    nxt = step(env, td, [WEST], [STAY])
+    assert reward(nxt, "predator") == pytest.approx([-55 / 30 + 60 / 30])
+    plain, td = world([(20, 50, 0, 0)], [(80, 50, 0, 0)])
+    assert plain.search_shaping == 0 and reward(step(plain, td, [EAST], [STAY]), "predator") == [0.0]
+
+
+def test_search_shaping_is_the_same_without_masks():
+    kwargs = dict(num_envs=4, n_predators=6, n_prey=5, area_size=60.0, search_shaping=1.5, shaping_gamma=0.95)
+    dense, sparse = PredatorPreyEnv(masks="dense", seed=3, **kwargs), PredatorPreyEnv(masks="none", seed=3, **kwargs)
+    td_d, td_s = dense.reset(), sparse.reset()
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(12):
+        actions = {g: torch.randint(0, 5, (4, n), generator=gen) for g, n in (("predator", 6), ("prey", 5))}
+        for td in (td_d, td_s):
+            for g, a in actions.items():
+                td[(g, "action")] = a
+        td_d, td_s = dense.step(td_d)["next"], sparse.step(td_s)["next"]
+        torch.testing.assert_close(td_s[("predator", "reward")], td_d[("predator", "reward")], rtol=0, atol=0)
+        if td_d["done"].any():
+            break
+
+
 @pytest.mark.parametrize("kwargs, name", [
+    (dict(search_shaping=-1.0), "search_shaping"), (dict(shaping_gamma=1.5), "shaping_gamma"),
     (dict(num_envs=0), "num_envs"), (dict(n_predators=0), "n_predators"), (dict(n_prey=0), "n_prey"),
     (dict(attack_range=0), "attack_range"), (dict(obs_range=-2), "obs_range"), (dict(comm_range=0), "comm_range"),
     (dict(area_size=-1), "area_size"), (dict(predator_max_speed=0), "predator_max_speed"),

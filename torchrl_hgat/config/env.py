@@ -64,6 +64,10 @@ class PredatorPreyConfig:
     masks: str = option("auto", "dense: emit the obs/comm masks; none: emit none (the networks rebuild neighbour "
                                 "lists from the states and prey alive flags; thousands of agents); auto: dense while "
                                 "(P+Q)^2 <= 2^18", choices=("auto", "dense", "none"))
+    search_shaping: float = option(0.0, "c of the predators' potential-based shaping c*(gamma*phi' - phi), phi = "
+                                        "-(distance to the nearest live prey)/obs_range; 0: the paper's rewards", min=0)
+    shaping_gamma: float = option(0.95, "gamma of that shaping (set it to algo.gamma: then the optimal policies are "
+                                        "the unshaped game's)", min=0, max=1)
 
     def make(self, num_envs: int | None = None, seed: int | None = None, device="cpu"):
         """The :class:`~torchrl_hgat.envs.PredatorPreyEnv` this config describes."""

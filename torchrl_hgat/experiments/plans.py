@@ -205,6 +205,15 @@ PLANS: dict[str, Plan] = {
               "algo.eps_decay_frames=48000", "training.total_frames=96000", "training.eval_episodes=0",
               "training.checkpoint_every=5", "training.logger=none"),
         epsilons=(0.0,), rank="score", episodes=200),
+    "pp_vs_flee_search": Plan(
+        "issue 22: pp_vs_flee (5 v 5, 192,000 frames) with the predators' search shaping c*(0.95*phi' - phi), phi = "
+        "-(distance to the nearest live prey)/obs_range, at c = 1 and 3, 2 seeds: a predator that sees no prey is "
+        "paid for closing on one; then benchmarks/predator_search.py and predator_prey_scaling.py",
+        sets=("env=predator_prey", "training.fixed_groups=prey=flee_nearest_predator", "model.hidden=128",
+              "model.dtype=fp32", "env.num_envs=32", "training.frames_per_batch=3200", "training.warmup_frames=3200",
+              "algo.eps_decay_frames=96000", "training.total_frames=192000", "training.eval_episodes=0",
+              "training.checkpoint_every=5", "training.logger=none", "env.shaping_gamma=0.95"),
+        grid=("env.search_shaping=1.0,3.0",), epsilons=(0.0,), rank="score", episodes=200),
     "uav_frames": Plan(
         "issue 22: HGAT-VB UAV recon N = 20 in the absolute and the egocentric frame, hidden 64, fp32, 160,000 "
         "frames, 2 seeds (benchmarks/results/egocentric/ holds one seed each, from the train CLI)",
