@@ -15,6 +15,7 @@ from torchrl.envs import Compose, TransformedEnv  # noqa: E402
 from torchrl.modules import QValueModule  # noqa: E402
 
 from torchrl_hgat.benchmarl import HgatConfig, TorchrlHgatTask, VmasEntityTask, _compat, load_hgat_weights  # noqa: E402
+from torchrl_hgat.benchmarl.model import Hgat  # noqa: E402
 from torchrl_hgat.modules import HGATQNet  # noqa: E402
 
 from benchmarl.algorithms import IppoConfig, IqlConfig, MappoConfig, MasacConfig, QmixConfig  # noqa: E402
@@ -202,3 +203,29 @@ def test_gru_unroll_over_a_sequence_matches_the_steps(tmp_path):
         unrolled = exp.policy(rollout.exclude(("uav", "action_value")))["uav", "action_value"]
     assert rollout["uav", "_hidden_hgat_0"][:, 1:].abs().sum() > 0  # the steps carried a state
     assert torch.allclose(unrolled, stepped, atol=1e-5)
+
+
+@pytest.mark.parametrize("algorithm", [IqlConfig, MappoConfig])
+def test_dropping_unobserved_entities_outside_vmap_changes_no_output(tmp_path, algorithm):
+    """Outside torch.vmap Hgat drops the PoIs nobody observes; under it (torchrl's GAE) it keeps them all: both give
+    the same outputs and the same gradients."""
+    task = uav_task(n_pois=12)
+    exp = experiment(task, algorithm, HgatConfig.for_task(task, hidden=16, heads=2, gru=False), tmp_path, iters=1)
+    td = exp.test_env.rollout(4, break_when_any_done=False).flatten(0, 1)  # [8 states]
+    assert not td["uav", "obs_mask", "poi"].any(-2).all()  # some PoI is observed by no UAV of its world
+    models = [m for m in exp.policy.modules() if isinstance(m, Hgat)]
+    if algorithm is MappoConfig:
+        models += [m for m in exp.losses["uav"].critic_network.modules() if isinstance(m, Hgat)]
+    for model in models:
+        out_key = model.out_key
+        direct = model(td.clone())[out_key]
+        vmapped = torch.vmap(model, (0,))(torch.stack([td, td]).clone())[out_key]
+        assert torch.allclose(vmapped[0], direct, atol=1e-5) and torch.allclose(vmapped[1], direct, atol=1e-5)
+        grads = []
+        for run in (lambda t: model(t)[out_key], lambda t: torch.vmap(model, (0,))(t.unsqueeze(0))[out_key][0]):
+            model.zero_grad()
+            run(td.clone()).square().sum().backward()
+            grads.append([p.grad.clone() for p in model.parameters() if p.grad is not None])
+        assert len(grads[0]) == len(grads[1]) > 0
+        for a, b in zip(*grads):
+            assert torch.allclose(a, b, atol=1e-5)

@@ -102,9 +102,11 @@ class Hgat(Model):
         states = {g: tensordict.get(("entities", g)) for g in self.core.entity_groups}
         obs_masks = {g: tensordict.get((a, "obs_mask", g)) for g in self.core.obs_groups}
         comm_mask = tensordict.get((a, "comm_mask", a)) if self.core.comm is not None else None
-        # return_attention=True: every entity is kept (no data-dependent drop of the unobserved ones), which
-        # torch.vmap needs (torchrl's GAE vmaps the critic over the root and "next" entries)
-        x, _, _ = self.core(states, obs_masks, comm_mask, return_attention=True)
+        # the core drops the entities nobody observes (they change no output), but not under torch.vmap, which cannot
+        # take a data-dependent number of them (torchrl's GAE vmaps the critic over the root and "next" entries):
+        # return_attention=True keeps every entity
+        vmapped = torch._C._functorch.is_batchedtensor(next(iter(states.values())))
+        x = self.core(states, obs_masks, comm_mask, return_attention=vmapped)[0]
         z = self._recurrent(tensordict, x)
         if not self.centralised:
             out = self.recurrent.head(z)
