@@ -67,8 +67,13 @@ def test_tournament_writes_its_table(checkpoints, tmp_path):
         for q, cell in row.items():  # a score above 0 means every prey fell in some episode
             assert cell["n"] == 4 and 0.0 <= cell["mean"] <= 1.0
             assert result["scores"][p][q]["mean"] == 0 or cell["mean"] >= 0.25
-    table = out.with_suffix(".md").read_text().splitlines()
-    assert table[0] == "| predator \\ prey | B | heuristic |" and len(table) == 2 + 3
+    text = out.with_suffix(".md").read_text().splitlines()
+    scores, caught = text[2:2 + 5], text[2 + 5 + 3:]
+    assert text[0].startswith("Score S") and text[2 + 5 + 1].startswith("Fraction of the prey caught")
+    for table, cells in ((scores, result["scores"]), (caught, result["caught"])):
+        assert table[0] == "| predator \\ prey | B | heuristic |" and len(table) == 2 + 3
+        assert table[2] == f"| A | {cells['A']['B']['mean']:.3f} ± {cells['A']['B']['std']:.3f} | " \
+                           f"{cells['A']['heuristic']['mean']:.3f} ± {cells['A']['heuristic']['std']:.3f} |"
     assert out.with_suffix(".png").read_bytes()[:4] == b"\x89PNG"
 
 

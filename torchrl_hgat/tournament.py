@@ -86,13 +86,17 @@ def tournament(predators: list[str], prey: list[str], episodes: int, epsilon: fl
 
 
 def markdown(result: dict) -> str:
-    """The score table in the layout of paper Table 3: predators in rows, prey in columns."""
-    scores = result["scores"]
-    prey = list(next(iter(scores.values())))
-    lines = ["| predator \\ prey | " + " | ".join(prey) + " |", "|---" * (len(prey) + 1) + "|"]
-    for p, row in scores.items():
-        lines.append(f"| {p} | " + " | ".join(f"{row[q]['mean']:.3f} ± {row[q]['std']:.3f}" for q in prey) + " |")
-    return "\n".join(lines) + "\n"
+    """The score table in the layout of paper Table 3 (predators in rows, prey in columns), then the same table of
+    the fraction of prey caught by the episode's end."""
+    def table(cells: dict) -> list[str]:
+        prey = list(next(iter(cells.values())))
+        lines = ["| predator \\ prey | " + " | ".join(prey) + " |", "|---" * (len(prey) + 1) + "|"]
+        for p, row in cells.items():
+            lines.append(f"| {p} | " + " | ".join(f"{row[q]['mean']:.3f} ± {row[q]['std']:.3f}" for q in prey) + " |")
+        return lines
+
+    return "\n".join(["Score S (mean ± std over episodes):", "", *table(result["scores"]), "",
+                      "Fraction of the prey caught by the episode's end:", "", *table(result["caught"])]) + "\n"
 
 
 def write(result: dict, out) -> dict[str, Path]:
