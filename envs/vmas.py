@@ -37,7 +37,9 @@ on that axis.
 
 States are VMAS's world frame as it is (``entity.state.pos``, ``.vel``), read from ``env._env.world`` after
 every step: ``(x, y, vx, vy)`` for agents and movable entities (``package``, ``line``), ``(x, y)`` for fixed
-ones (rotations are not included). Ranges are strict (distance ``<`` range, centre to centre; a line's centre
+ones (rotations are not included). Where every agent of a group has a goal of its own (VMAS's ``agent.goal``:
+navigation), the group's state adds the agent's goal relative to it, ``(x, y, vx, vy, gx − x, gy − y)``, because
+the ``goal`` group alone does not say whose goal each one is (VMAS's observation holds the same relative position). Ranges are strict (distance ``<`` range, centre to centre; a line's centre
 is its midpoint); every agent observes and hears itself; an agent observes the entities of every group (agent
 groups included) within ``obs_range`` and hears the agents of its own group within ``comm_range``.
 The episode is truncated after ``max_steps`` steps (VMAS runs without its own horizon, so that its ``done``
@@ -105,7 +107,8 @@ class VmasEntityEnv(VmasEnv):
     """A VMAS scenario over ``num_envs`` worlds emitting the entity layout of docs/contract.md §2.
 
     Keys (B worlds; agent groups a, entity groups g = agent groups + landmark groups): ``(a, "state")``
-    ``[B, n_a, 4]`` (x, y, vx, vy), ``(g, "state")`` ``[B, n_g, 4]`` for movable landmark groups and
+    ``[B, n_a, 4]`` (x, y, vx, vy; ``[B, n_a, 6]`` with the own goal's relative position where agents have goals),
+    ``(g, "state")`` ``[B, n_g, 4]`` for movable landmark groups and
     ``[B, n_g, 2]`` (x, y) for fixed ones,
     ``(a, "obs_mask", g)`` ``[B, n_a, n_g]``, ``(a, "comm_mask", a)`` ``[B, n_a, n_a]``,
     ``("metrics", m)`` ``[B, 1]`` (:data:`METRICS`; none for other scenarios), VMAS's ``(a, "observation")``
@@ -162,6 +165,10 @@ class VmasEntityEnv(VmasEnv):
         if clash:
             raise ValueError(f"{self.scenario_name}: landmark groups {clash} have the names of agent groups")
         self._moving = [g for g, ents in self._landmarks.items() if any(e.movable for e in ents)]
+        # agent groups whose every agent has a goal of its own (navigation): their states carry it
+        landmark_ids = {id(landmark) for landmark in world.landmarks}
+        self._goals = {a: [agent.goal for agent in agents] for a, agents in self._agents.items()
+                       if all(id(getattr(agent, "goal", None)) in landmark_ids for agent in agents)}
         self._action_table = {a: self._actions_of(world, a, agents) for a, agents in self._agents.items()}
         sizes = {g: len(v) for g, v in (*self._agents.items(), *self._landmarks.items())}
         self.masks = resolve_masks(self._masks_arg, sum(sizes[a] for a in self._agents) * sum(sizes.values()))
@@ -174,7 +181,8 @@ class VmasEntityEnv(VmasEnv):
         obs = self.full_observation_spec_unbatched.clone()
         act = self.full_action_spec_unbatched.clone()
         for a, n in ((a, sizes[a]) for a in self._agents):
-            obs[a, "state"] = Unbounded(shape=(n, 4), dtype=torch.float32, device=self.device)
+            obs[a, "state"] = Unbounded(shape=(n, 6 if a in self._goals else 4), dtype=torch.float32,
+                                        device=self.device)
             if self.masks == "dense":
                 obs[a, "obs_mask"] = Composite({g: Binary(shape=(n, m), dtype=torch.bool, device=self.device)
                                                 for g, m in sizes.items()}, shape=(n,), device=self.device)
@@ -225,7 +233,8 @@ class VmasEntityEnv(VmasEnv):
 
     def state_scale(self) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
         """``{group: (loc, scale)}`` mapping states to about [-1, 1]: the world's semidims and the agents'
-        ``max_speed`` of the agents and movable entities (1 where VMAS sets none)."""
+        ``max_speed`` of the agents and movable entities (1 where VMAS sets none); an own goal's relative position
+        by the world's sides."""
         world = self._env.world
         sx, sy = float(world.x_semidim or 1.0), float(world.y_semidim or 1.0)
         out = {}
@@ -233,6 +242,8 @@ class VmasEntityEnv(VmasEnv):
             if g in self._agents or g in self._moving:
                 v = max(float(e.max_speed or 1.0) for e in ents)
                 out[g] = (torch.zeros(4), torch.tensor([sx, sy, v, v]))
+                if g in self._goals:
+                    out[g] = (torch.zeros(6), torch.tensor([sx, sy, v, v, 2 * sx, 2 * sy]))
             else:
                 out[g] = (torch.zeros(2), torch.tensor([sx, sy]))
         return out
@@ -285,7 +296,8 @@ class VmasEntityEnv(VmasEnv):
             visible[g] = ~self._env.scenario.all_time_covered_targets
         for a, agents in self._agents.items():
             n = len(agents)
-            out.set((a, "state"), torch.cat([pos[a], self._velocities(agents)], dim=-1))
+            own_goal = [self._positions(self._goals[a]) - pos[a]] if a in self._goals else []
+            out.set((a, "state"), torch.cat([pos[a], self._velocities(agents), *own_goal], dim=-1))
             if self.masks == "none":
                 continue
             out.set((a, "obs_mask"), TensorDict(

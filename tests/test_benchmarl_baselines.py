@@ -164,8 +164,9 @@ def test_bad_arguments_name_the_argument_and_the_allowed_values(argv, expected, 
     assert exit_.value.code == 2 and all(part in err for part in expected), err
 
 
-@pytest.mark.parametrize("name, n, d, metric", [("DISCOVERY", 5, 19, "covered"), ("NAVIGATION", 3, 18, None)])
-def test_vmas_entity_task_gives_vmas_observation_and_the_entity_layout(name, n, d, metric):
+@pytest.mark.parametrize("name, n, d, metric, state", [("DISCOVERY", 5, 19, "covered", 4),
+                                                       ("NAVIGATION", 3, 18, None, 6)])  # + the own goal
+def test_vmas_entity_task_gives_vmas_observation_and_the_entity_layout(name, n, d, metric, state):
     """``VmasEntityTask``: BenchMARL's VMAS yaml, VMAS's own observation in the spec (what BenchMARL's ``VmasTask``
     gives its MLP and GNN), the entity layout beside it for HGAT, the metric as info."""
     import torch
@@ -182,7 +183,7 @@ def test_vmas_entity_task_gives_vmas_observation_and_the_entity_layout(name, n, 
     td = env.reset()
     vmas = torch.stack([base._env.scenario.observation(a) for a in base._env.world.agents], dim=1)
     assert td["agent", "observation"].shape == (2, n, d) and torch.equal(td["agent", "observation"], vmas)
-    assert td["entities", "agent"].shape == (2, n, 4) and td["agent", "obs_mask", "agent"].shape == (2, n, n)
+    assert td["entities", "agent"].shape == (2, n, state) and td["agent", "obs_mask", "agent"].shape == (2, n, n)
     assert (task.info_spec(env) is None) == (metric is None)
     if metric is not None:
         assert td["info", metric].shape == (2, 1)

@@ -266,6 +266,21 @@ LAYOUTS = {
 }
 
 
+def test_navigation_agents_state_holds_their_own_goal():
+    """Goals placed by hand: agent i's last two state entries are its own goal minus its position, not another's."""
+    env = VmasEntityEnv("navigation", num_envs=2, seed=0, n_agents=3)
+    env.reset()
+    world = env._env.world
+    for i, agent in enumerate(world.agents):
+        agent.set_pos(torch.tensor([0.1 * i, 0.0]), batch_index=None)
+        agent.goal.set_pos(torch.tensor([0.1 * i + 0.5, -0.2 * (i + 1)]), batch_index=None)
+    td = env._add_layout(TensorDict({}, batch_size=env.batch_size))
+    expected = torch.tensor([[0.5, -0.2], [0.5, -0.4], [0.5, -0.6]]).expand(2, 3, 2)
+    torch.testing.assert_close(td["agent", "state"][..., 4:], expected)
+    torch.testing.assert_close(td["agent", "state"][..., :2], torch.tensor([[0.0, 0.0], [0.1, 0.0], [0.2, 0.0]]).expand(2, 3, 2))
+    assert env.state_scale()["agent"][1].shape == (6,)
+
+
 def push_a_package(world):
     """transport: agent_0 just left of package 0 in every world, so that its +x (action 0) moves the package."""
     package = next(e for e in world.landmarks if e.name == "package 0")
@@ -290,7 +305,8 @@ def test_entity_groups_are_the_vmas_worlds_entities(scenario):
     assert [e.name for e in world.agents] == env.group_map["agent"]
     assert env.entity_groups == ["agent", *names]
     spec = env.full_observation_spec
-    assert spec["agent", "state"].shape == (3, n_agents, 4)
+    own_goal = scenario == "navigation"  # every agent has a goal of its own: the state holds it
+    assert spec["agent", "state"].shape == (3, n_agents, 6 if own_goal else 4)
     for g, ns in names.items():
         assert spec[g, "state"].shape == (3, len(ns), 4 if g in moving else 2)
         assert spec["agent", "obs_mask", g].shape == (3, n_agents, len(ns))
@@ -304,7 +320,8 @@ def test_entity_groups_are_the_vmas_worlds_entities(scenario):
     assert list(td["next", "agent"].get("info", TensorDict()).keys()) == info  # VMAS's info, as it reports it
     scale = env.state_scale()
     assert list(scale) == env.entity_groups
-    assert all(scale[g][1].shape == (4 if g in moving or g == "agent" else 2,) for g in scale)
+    assert all(scale[g][1].shape == (6 if own_goal and g == "agent" else 4 if g in moving or g == "agent" else 2,)
+               for g in scale)
 
 
 @pytest.mark.parametrize("scenario", list(LAYOUTS))
@@ -322,7 +339,8 @@ def test_any_scenarios_states_and_masks_follow_vmas_positions(scenario):
         for g, ents in landmarks_by_group(env, names).items():
             pos[g] = torch.stack([e.state.pos for e in ents], 1)
             vel[g] = torch.stack([e.state.vel for e in ents], 1)
-        assert torch.equal(td["agent", "state"], torch.cat([pos["agent"], vel["agent"]], -1))
+        own_goal = [torch.stack([e.goal.state.pos for e in agents], 1) - pos["agent"]] if scenario == "navigation" else []
+        assert torch.equal(td["agent", "state"], torch.cat([pos["agent"], vel["agent"], *own_goal], -1))
         for g in names:
             assert torch.equal(td[g, "state"], torch.cat([pos[g], vel[g]], -1) if g in moving else pos[g])
             moved.extend([vel[g].abs().sum()] if g in moving else [])
