@@ -75,6 +75,11 @@ _FIRST = {"hgat_vb": FIRST_RECIPE}
 _BUDGET = ("model.hidden=128", "model.frame=absolute", "env.num_envs=32", "training.frames_per_batch=3200",
            "training.updates_per_batch=32", "training.total_frames=100000000", "training.warmup_frames=3200",
            "algo.eps_decay_frames=200000", "training.checkpoint_every=10")
+# --plan pp_vs_flee's: HGAT-VB predators at 5 v 5 against flee-nearest prey, 192,000 frames (pp_vs_flee_search adds to it)
+_PP_VS_FLEE = ("env=predator_prey", "training.fixed_groups=prey=flee_nearest_predator", "model.hidden=128",
+               "model.dtype=fp32", "env.num_envs=32", "training.frames_per_batch=3200", "training.warmup_frames=3200",
+               "algo.eps_decay_frames=96000", "training.total_frames=192000", "training.eval_episodes=0",
+               "training.checkpoint_every=5", "training.logger=none")
 # benchmarks/ac_runs.sh's: the same at equal frames, fp32, no end-of-run evaluation
 _AC = ("model.hidden=128", "model.dtype=fp32", "model.frame=absolute", "env.num_envs=32",
        "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.warmup_frames=3200",
@@ -190,10 +195,7 @@ PLANS: dict[str, Plan] = {
         "issue 22: HGAT-VB predators 5 v 5 at their defaults (the recipe, egocentric) trained against the "
         "flee-nearest prey that predator_prey_scaling.py evaluates them against, fp32, 192,000 frames, 2 seeds; "
         "then benchmarks/predator_prey_scaling.py on the checkpoints",
-        sets=("env=predator_prey", "training.fixed_groups=prey=flee_nearest_predator", "model.hidden=128",
-              "model.dtype=fp32", "env.num_envs=32", "training.frames_per_batch=3200", "training.warmup_frames=3200",
-              "algo.eps_decay_frames=96000", "training.total_frames=192000", "training.eval_episodes=0",
-              "training.checkpoint_every=5", "training.logger=none"),
+        sets=_PP_VS_FLEE,
         epsilons=(0.0,), rank="score", episodes=200),
     "pp_vs_flee_n20": Plan(
         "issue 22: pp_vs_flee at 20 v 20 in 200 x 200 (the paper's density), where a predator often sees no prey, "
@@ -209,10 +211,7 @@ PLANS: dict[str, Plan] = {
         "issue 22: pp_vs_flee (5 v 5, 192,000 frames) with the predators' search shaping c*(0.95*phi' - phi), phi = "
         "-(distance to the nearest live prey)/obs_range, at c = 1 and 3, 2 seeds: a predator that sees no prey is "
         "paid for closing on one; then benchmarks/predator_search.py and predator_prey_scaling.py",
-        sets=("env=predator_prey", "training.fixed_groups=prey=flee_nearest_predator", "model.hidden=128",
-              "model.dtype=fp32", "env.num_envs=32", "training.frames_per_batch=3200", "training.warmup_frames=3200",
-              "algo.eps_decay_frames=96000", "training.total_frames=192000", "training.eval_episodes=0",
-              "training.checkpoint_every=5", "training.logger=none", "env.shaping_gamma=0.95"),
+        sets=(*_PP_VS_FLEE, "env.shaping_gamma=0.95"),
         grid=("env.search_shaping=1.0,3.0",), epsilons=(0.0,), rank="score", episodes=200),
     "uav_frames": Plan(
         "issue 22: HGAT-VB UAV recon N = 20 in the absolute and the egocentric frame, hidden 64, fp32, 160,000 "
