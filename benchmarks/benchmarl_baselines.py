@@ -556,8 +556,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
     p.add_argument("--algorithms", nargs="+", default=list(ALGORITHMS), choices=list(ALGORITHMS))
     p.add_argument("--models", nargs="+", default=list(MODELS), choices=list(MODELS))
-    p.add_argument("--set", nargs="*", default=[], metavar="SECTION.FIELD=VALUE",
-                   help=f"overrides of every run; SECTION: {', '.join(SECTIONS)}")
+    p.add_argument("--set", nargs="+", action="extend", default=[], metavar="SECTION.FIELD=VALUE",
+                   help=f"overrides of every run (repeatable: every --set adds); SECTION: {', '.join(SECTIONS)}")
     return p
 
 

@@ -164,6 +164,14 @@ def test_bad_arguments_name_the_argument_and_the_allowed_values(argv, expected, 
     assert exit_.value.code == 2 and all(part in err for part in expected), err
 
 
+def test_every_set_adds_its_overrides():
+    """``--set a --set b`` keeps both (as ``--set a b``), not the last one only."""
+    apart = bb.parse_args(["--frames", "40", "--set", "hgat.comm=false", "--set", "hgat.obs_hgat=false"])
+    together = bb.parse_args(["--frames", "40", "--set", "hgat.comm=false", "hgat.obs_hgat=false"])
+    assert apart.set == together.set == ["hgat.comm=false", "hgat.obs_hgat=false"]
+    assert bb.parse_sets(apart.set, apart.tasks, apart.algorithms)["hgat"] == {"comm": False, "obs_hgat": False}
+
+
 @pytest.mark.parametrize("name, n, d, metric, state", [("DISCOVERY", 5, 19, "covered", 4),
                                                        ("NAVIGATION", 3, 18, None, 6)])  # + the own goal
 def test_vmas_entity_task_gives_vmas_observation_and_the_entity_layout(name, n, d, metric, state):
