@@ -34,9 +34,10 @@ default); the critic (MAPPO) is the same model, centralised as BenchMARL builds 
 
 Algorithms: BenchMARL's ``MappoConfig`` and ``IqlConfig`` yaml as they are; ``ExperimentConfig`` yaml but the
 overrides of :func:`experiment_config`: ``max_n_frames = F`` (whole batches of ``min(6000, F)`` frames, the
-yaml's batch), the updates per batch ``UPDATES`` (MAPPO: one epoch, 15 minibatches of 400, instead of 45;
-IQL: 60 steps of 128 instead of 1000; about the VMAS benchmark's 1.28 sample-gradients per frame; the yaml's
-would take 3x and 17x the CPU time), ``off_policy_memory_size = min(50,000, frames)`` (the yaml's 1M frames of
+yaml's batch), the updates per batch ``UPDATES`` (MAPPO: ``on_policy_n_minibatch_iters`` = 15 passes over the
+batch in minibatches of 400, 225 steps or 15 sample-gradients per frame, instead of the yaml's 45 passes; IQL:
+60 steps of 128 instead of 1000, 1.28 sample-gradients per frame as in the VMAS benchmark; the yaml's would take
+3x and 17x the CPU time), ``off_policy_memory_size = min(50,000, frames)`` (the yaml's 1M frames of
 UAV recon are 64 GB), no loggers, no BenchMARL evaluation (ours below), checkpoints as above. ``--set`` overrides
 any field: ``experiment.*``, ``algorithm.*`` (of those algorithms that have it), ``task.*`` (of those tasks that
 have it), ``mlp.*`` (every BenchMARL MLP), ``gnn.*``, ``hgat.*``; values are YAML (``--set hgat.gru=true``).
