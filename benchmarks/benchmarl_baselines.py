@@ -110,6 +110,7 @@ TASKS = {
 }
 ALGORITHMS = ("mappo", "iql")
 MODELS = ("mlp", "gnn", "hgat")
+TASK_LAYOUT = ("entity_dims", "observes", "state_scale", "sensing_range")  # HgatConfig fields that for_task fills
 LABELS = {"mappo": "MAPPO", "iql": "IQL", "mlp": "MLP", "gnn": "GNN", "hgat": "HGAT"}
 SECTIONS = ("experiment", "algorithm", "task", "mlp", "gnn", "hgat")
 ALGORITHM_CONFIGS = {"mappo": MappoConfig, "iql": IqlConfig}
@@ -129,7 +130,7 @@ def parse_sets(items, tasks, algorithms) -> dict[str, dict]:
                "algorithm": {f.name for a in algorithms for f in fields(ALGORITHM_CONFIGS[a])},
                "task": {k for t in tasks for k in task_config(t)},
                "mlp": {f.name for f in fields(MlpConfig)}, "gnn": {f.name for f in fields(GnnConfig)},
-               "hgat": {f.name for f in fields(HgatConfig)} - {"entity_dims", "observes"}}
+               "hgat": {f.name for f in fields(HgatConfig)} - set(TASK_LAYOUT)}
     out = {s: {} for s in SECTIONS}
     for item in items:
         key, sep, text = item.partition("=")

@@ -229,3 +229,36 @@ def test_dropping_unobserved_entities_outside_vmap_changes_no_output(tmp_path, a
         assert len(grads[0]) == len(grads[1]) > 0
         for a, b in zip(*grads):
             assert torch.allclose(a, b, atol=1e-5)
+
+
+@pytest.mark.parametrize("frame", ["egocentric", "absolute"])
+def test_egocentric_hgat_is_unchanged_by_translating_the_world(tmp_path, frame):
+    """``HgatConfig(frame="egocentric")`` reads positions only relative to the agent (and its border distances,
+    clamped at the sensing range): moving every entity of a world by the same offset, far from the walls, leaves its
+    outputs unchanged; the absolute frame's change."""
+    task = uav_task()
+    config = HgatConfig.for_task(task, hidden=16, heads=2, gru=False, frame=frame, obs_skip=True)
+    exp = experiment(task, IqlConfig, config, tmp_path, iters=1)
+    model = next(m for m in exp.policy.modules() if isinstance(m, Hgat))
+    td = exp.test_env.rollout(3, break_when_any_done=False).flatten(0, 1)  # [6 states]
+    scale = dict(config.state_scale)
+    (x0, y0), (sx, sy) = scale["uav"][0][:2], scale["uav"][1][:2]
+    margin = config.sensing_range + 10.0  # beyond the clamp of the border features, and beyond the shift
+
+    def at(offset):
+        out = td.clone()
+        for g in ("uav", "poi"):
+            loc, s = (torch.tensor(v) for v in scale[g])
+            raw = out["entities", g] * s + loc
+            pos = torch.rand(*raw.shape[:-1], 2, generator=torch.Generator().manual_seed(1))
+            raw[..., 0] = x0 - sx + margin + pos[..., 0] * (2 * sx - 2 * margin) + offset[0]
+            raw[..., 1] = y0 - sy + margin + pos[..., 1] * (2 * sy - 2 * margin) + offset[1]
+            out["entities", g] = (raw - loc) / s
+        return model(out)[model.out_key]
+
+    assert 2 * margin < min(2 * sx, 2 * sy)
+    base, moved = at((0.0, 0.0)), at((7.0, -5.0))
+    if frame == "egocentric":
+        torch.testing.assert_close(moved, base, atol=1e-5, rtol=0)
+    else:
+        assert (moved - base).abs().max() > 1e-3

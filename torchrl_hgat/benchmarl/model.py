@@ -8,8 +8,8 @@ the observation, not ``(a, "observation")``:
 - ``(a, "obs_mask", g)`` bool ``[*, n_a, n_g]``, ``(a, "comm_mask", a)`` bool ``[*, n_a, n_a]``,
 - with ``gru=True``: ``(a, "_hidden_hgat_<model_index>")`` ``[*, n_a, hidden]`` and ``"is_init"`` ``[*, 1]``,
 
-runs :class:`~torchrl_hgat.modules.networks.HGATCore` (encoders, observation HGAT, communication HGAT) to the
-features ``x_i``, then the recurrent unit to ``z_i`` ``[*, n_a, hidden]``, and writes BenchMARL's one output key:
+runs :class:`~torchrl_hgat.modules.networks.HGATCore` (encoders, observation HGAT, communication HGAT; with
+``frame="egocentric"`` on the states unscaled to the env's units, read relative to each agent) to the features ``x_i``, then the recurrent unit to ``z_i`` ``[*, n_a, hidden]``, and writes BenchMARL's one output key:
 
 - decentralised (policies, Q-networks: ``logits``, ``action_value``): ``(a, key)`` ``[*, n_a, n_out]`` = head(z_i),
   the layout of :class:`~torchrl_hgat.modules.HGATQNet` / ``HGATActor``, so their checkpoints load whole;
@@ -34,6 +34,7 @@ from torch import nn
 from torchrl.data import Composite, Unbounded
 
 from ..checkpoint import load_checkpoint
+from ..modules.frame import FRAMES, EgocentricFrame, sensing_range
 from ..modules.networks import HGATCore
 
 _BASE_ARGS = ("input_spec", "output_spec", "agent_group", "input_has_agent_dim", "n_agents", "centralised",
@@ -53,7 +54,8 @@ class Hgat(Model):
     """The BenchMARL model of :class:`HgatConfig` (see the module docstring for keys and shapes)."""
 
     def __init__(self, hidden: int, heads: int, n_hops: int, obs_hgat: bool, comm: bool, gru: bool, attn_impl: str,
-                 entity_dims: Dict[str, int], observes: Dict[str, List[str]], **kwargs) -> None:
+                 obs_skip: bool, frame: str, entity_dims: Dict[str, int], observes: Dict[str, List[str]],
+                 state_scale: Optional[Dict[str, list]], sensing_range: Optional[float], **kwargs) -> None:
         super().__init__(**{k: kwargs.pop(k) for k in _BASE_ARGS})
         a = self.agent_group
         if not self.share_params:
@@ -65,8 +67,23 @@ class Hgat(Model):
         if not entity_dims or a not in (observes or {}):
             raise ValueError(f"HgatConfig lacks the entity layout of group {a!r}: build it with "
                              f"HgatConfig.for_task(task, ...)")
+        if frame not in FRAMES:
+            raise ValueError(f"HgatConfig.frame must be one of {FRAMES}, got {frame!r}")
         n_out = self.output_leaf_spec.shape[-1]
-        core = HGATCore(a, entity_dims, observes[a], n_out, hidden, heads, n_hops, obs_hgat, comm, gru, attn_impl)
+        groups = [a] + [g for g in observes[a] if g != a]
+        ego = None
+        if frame == "egocentric":
+            if state_scale is None:
+                raise ValueError("HgatConfig(frame='egocentric') lacks the task's state_scale: build it with "
+                                 "HgatConfig.for_task(task, ...)")
+            ego = EgocentricFrame(a, {g: entity_dims[g] for g in groups}, state_scale, sensing_range)
+        core = HGATCore(a, entity_dims, observes[a], n_out, hidden, heads, n_hops, obs_hgat, comm, gru, attn_impl,
+                        ego, obs_skip)
+        # the egocentric frame reads the raw states: ("entities", g) undone to (s * scale + loc)
+        for g in (core.entity_groups if ego is not None else []):
+            loc, scale = (torch.as_tensor(x, dtype=torch.float32) for x in state_scale[g])
+            self.register_buffer(f"state_loc_{g}", loc.to(self.device), persistent=False)
+            self.register_buffer(f"state_scale_{g}", scale.to(self.device), persistent=False)
         self.recurrent, core.recurrent = core.recurrent, _Features()
         self.core = core.to(self.device)
         if self.centralised:  # pooled critic head
@@ -100,6 +117,9 @@ class Hgat(Model):
     def _forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         a = self.agent_group
         states = {g: tensordict.get(("entities", g)) for g in self.core.entity_groups}
+        if self.core.frame is not None:
+            states = {g: s * getattr(self, f"state_scale_{g}") + getattr(self, f"state_loc_{g}")
+                      for g, s in states.items()}
         obs_masks = {g: tensordict.get((a, "obs_mask", g)) for g in self.core.obs_groups}
         comm_mask = tensordict.get((a, "comm_mask", a)) if self.core.comm is not None else None
         # the core drops the entities nobody observes (they change no output), but not under torch.vmap, which cannot
@@ -121,9 +141,11 @@ class Hgat(Model):
 
 @dataclass
 class HgatConfig(ModelConfig):
-    """Config of :class:`Hgat`: ``hidden``, ``heads``, ``n_hops`` and the ablations ``obs_hgat``, ``comm``, ``gru``
-    as ``model.*`` of docs/network.md; ``entity_dims {g: d_g}`` and ``observes {a: [g, ...]}``, the task's entity
-    layout, filled by :meth:`for_task`."""
+    """Config of :class:`Hgat`: ``hidden``, ``heads``, ``n_hops``, the ablations ``obs_hgat``, ``comm``, ``gru`` and
+    ``frame`` (absolute | egocentric) as ``model.*`` of docs/network.md; ``obs_skip``: the observation layer's
+    ``f_G`` also reads the agent's own embedding (off: the paper's Eq. 9); ``entity_dims {g: d_g}``, ``observes
+    {a: [g, ...]}``, ``state_scale {g: (loc, scale)}`` and ``sensing_range``, the task's entity layout, filled by
+    :meth:`for_task`."""
 
     hidden: int = 256
     heads: int = 4
@@ -132,8 +154,12 @@ class HgatConfig(ModelConfig):
     comm: bool = True
     gru: bool = True
     attn_impl: str = "auto"
+    obs_skip: bool = False
+    frame: str = "absolute"
     entity_dims: Optional[Dict[str, int]] = None
     observes: Optional[Dict[str, List[str]]] = None
+    state_scale: Optional[Dict[str, list]] = None
+    sensing_range: Optional[float] = None
 
     @classmethod
     def for_task(cls, task, **config) -> "HgatConfig":
@@ -142,7 +168,9 @@ class HgatConfig(ModelConfig):
         spec = env.full_observation_spec
         observes = {a: list(spec[(a, "obs_mask")].keys()) for a in env.group_map}
         groups = sorted({g for a in env.group_map for g in [a, *observes[a]]})
-        return cls(**config, entity_dims={g: spec[(g, "state")].shape[-1] for g in groups}, observes=observes)
+        scale = {g: [t.tolist() for t in loc_scale] for g, loc_scale in env.state_scale().items() if g in groups}
+        return cls(**config, entity_dims={g: spec[(g, "state")].shape[-1] for g in groups}, observes=observes,
+                   state_scale=scale, sensing_range=sensing_range(env))
 
     @staticmethod
     def associated_class():
