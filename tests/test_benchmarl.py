@@ -178,12 +178,14 @@ def test_policy_trained_at_5_evaluates_at_10(tmp_path):
     assert rollout["next", "info", "coverage"].isfinite().all()
 
 
-def test_checkpoint_weights_load_and_act_alike(tmp_path):
-    """An hgat_vb Q-network's weights load into the IQL policy's Hgat, which then gives the same Q-values."""
+@pytest.mark.parametrize("frame", ["egocentric", "absolute"])
+def test_checkpoint_weights_load_and_act_alike(tmp_path, frame):
+    """An hgat_vb Q-network's weights load into the IQL policy's Hgat of the same frame, which then gives the same
+    Q-values (the egocentric one on the task's scaled states undone to the env's units)."""
     task = uav_task()
-    exp = experiment(task, IqlConfig, HgatConfig.for_task(task, hidden=16, heads=2), tmp_path, iters=1)
+    exp = experiment(task, IqlConfig, HgatConfig.for_task(task, hidden=16, heads=2, frame=frame), tmp_path, iters=1)
     base = task.get_env_fun(2, False, 0, "cpu")()
-    qnet = HGATQNet.from_env(base, group="uav", normalize_states=True, hidden=16, heads=2)
+    qnet = HGATQNet.from_env(base, group="uav", normalize_states=True, hidden=16, heads=2, frame=frame)
     report = load_hgat_weights(exp.policy, {"networks": {"uav": qnet.state_dict()}})
     assert report["skipped"] == [] and len(report["loaded"]) == len(qnet.state_dict())
     td = exp.test_env.reset()

@@ -142,7 +142,8 @@ class Hgat(Model):
 @dataclass
 class HgatConfig(ModelConfig):
     """Config of :class:`Hgat`: ``hidden``, ``heads``, ``n_hops``, the ablations ``obs_hgat``, ``comm``, ``gru`` and
-    ``frame`` (absolute | egocentric) as ``model.*`` of docs/network.md; ``obs_skip``: the observation layer's
+    ``frame`` (egocentric, the default of ``model.frame`` for HGAT networks, | absolute) as ``model.*`` of
+    docs/network.md; ``obs_skip``: the observation layer's
     ``f_G`` also reads the agent's own embedding (off: the paper's Eq. 9); ``entity_dims {g: d_g}``, ``observes
     {a: [g, ...]}``, ``state_scale {g: (loc, scale)}`` and ``sensing_range``, the task's entity layout, filled by
     :meth:`for_task`."""
@@ -155,7 +156,7 @@ class HgatConfig(ModelConfig):
     gru: bool = True
     attn_impl: str = "auto"
     obs_skip: bool = False
-    frame: str = "absolute"
+    frame: str = "egocentric"
     entity_dims: Optional[Dict[str, int]] = None
     observes: Optional[Dict[str, List[str]]] = None
     state_scale: Optional[Dict[str, list]] = None
