@@ -239,7 +239,7 @@ def test_egocentric_hgat_is_unchanged_by_translating_the_world(tmp_path, frame):
     clamped at the sensing range): moving every entity of a world by the same offset, far from the walls, leaves its
     outputs unchanged; the absolute frame's change."""
     task = uav_task()
-    config = HgatConfig.for_task(task, hidden=16, heads=2, gru=False, frame=frame, obs_skip=True)
+    config = HgatConfig.for_task(task, hidden=16, heads=2, gru=False, frame=frame)
     exp = experiment(task, IqlConfig, config, tmp_path, iters=1)
     model = next(m for m in exp.policy.modules() if isinstance(m, Hgat))
     td = exp.test_env.rollout(3, break_when_any_done=False).flatten(0, 1)  # [6 states]

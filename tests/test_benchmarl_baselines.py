@@ -154,7 +154,7 @@ def test_a_policy_sized_for_n_records_cannot_run(tmp_path):
     (["--set", "model.hidden=3"], ["--set takes SECTION.FIELD=VALUE with SECTION one of experiment, algorithm, task, "
                                    "mlp, gnn, hgat; got 'model.hidden=3'"]),
     (["--set", "hgat.hiden=3"], ["--set hgat.hiden: no such field for the selected runs; hgat fields: attn_impl, "
-                                 "comm, frame, gru, heads, hidden, n_hops, obs_hgat, obs_skip"]),
+                                 "comm, frame, gru, heads, hidden, n_hops, obs_hgat"]),
     (["--tasks", "navigation", "--set", "task.n_uavs=3"], ["--set task.n_uavs: no such field", "n_agents"]),
 ])
 def test_bad_arguments_name_the_argument_and_the_allowed_values(argv, expected, capsys):

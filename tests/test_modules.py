@@ -90,7 +90,7 @@ def ref_layer(layer: HGATLayer, query, senders, masks):
                     alpha = torch.softmax(scores, 0)
                     agg[sl] = sum(alpha[t] * (w_v[sl] @ senders[g][b, j]) for t, j in enumerate(observed))
                 parts.append(agg)
-            out[b, i] = layer.f_g(torch.cat(([query[b, i]] if layer.skip else []) + parts))
+            out[b, i] = layer.f_g(torch.cat(parts))
     return out
 
 
@@ -118,11 +118,10 @@ def random_masks(B, n_a, n_l, seed):
     return m
 
 
-@pytest.mark.parametrize("skip", [False, True])
 @pytest.mark.parametrize("impl", ["manual", "sdpa", "auto"])
-def test_layer_equals_loop_reference(impl, skip):
+def test_layer_equals_loop_reference(impl):
     torch.manual_seed(1)
-    layer = HGATLayer(6, {"uav": 5, "poi": 3}, hidden=H, heads=4, attn_impl=impl, skip=skip).double()
+    layer = HGATLayer(6, {"uav": 5, "poi": 3}, hidden=H, heads=4, attn_impl=impl).double()
     query = torch.randn(3, 4, 6, dtype=torch.float64)
     senders = {"uav": torch.randn(3, 4, 5, dtype=torch.float64), "poi": torch.randn(3, 9, 3, dtype=torch.float64)}
     masks = {"uav": random_masks(3, 4, 4, 0), "poi": random_masks(3, 4, 9, 1)}

@@ -54,7 +54,7 @@ class Hgat(Model):
     """The BenchMARL model of :class:`HgatConfig` (see the module docstring for keys and shapes)."""
 
     def __init__(self, hidden: int, heads: int, n_hops: int, obs_hgat: bool, comm: bool, gru: bool, attn_impl: str,
-                 obs_skip: bool, frame: str, entity_dims: Dict[str, int], observes: Dict[str, List[str]],
+                 frame: str, entity_dims: Dict[str, int], observes: Dict[str, List[str]],
                  state_scale: Optional[Dict[str, list]], sensing_range: Optional[float], **kwargs) -> None:
         super().__init__(**{k: kwargs.pop(k) for k in _BASE_ARGS})
         a = self.agent_group
@@ -78,7 +78,7 @@ class Hgat(Model):
                                  "HgatConfig.for_task(task, ...)")
             ego = EgocentricFrame(a, {g: entity_dims[g] for g in groups}, state_scale, sensing_range)
         core = HGATCore(a, entity_dims, observes[a], n_out, hidden, heads, n_hops, obs_hgat, comm, gru, attn_impl,
-                        ego, obs_skip)
+                        ego)
         # the egocentric frame reads the raw states: ("entities", g) undone to (s * scale + loc)
         for g in (core.entity_groups if ego is not None else []):
             loc, scale = (torch.as_tensor(x, dtype=torch.float32) for x in state_scale[g])
@@ -143,8 +143,7 @@ class Hgat(Model):
 class HgatConfig(ModelConfig):
     """Config of :class:`Hgat`: ``hidden``, ``heads``, ``n_hops``, the ablations ``obs_hgat``, ``comm``, ``gru`` and
     ``frame`` (egocentric, the default of ``model.frame`` for HGAT networks, | absolute) as ``model.*`` of
-    docs/network.md; ``obs_skip``: the observation layer's
-    ``f_G`` also reads the agent's own embedding (off: the paper's Eq. 9); ``entity_dims {g: d_g}``, ``observes
+    docs/network.md; ``entity_dims {g: d_g}``, ``observes
     {a: [g, ...]}``, ``state_scale {g: (loc, scale)}`` and ``sensing_range``, the task's entity layout, filled by
     :meth:`for_task`."""
 
@@ -155,7 +154,6 @@ class HgatConfig(ModelConfig):
     comm: bool = True
     gru: bool = True
     attn_impl: str = "auto"
-    obs_skip: bool = False
     frame: str = "egocentric"
     entity_dims: Optional[Dict[str, int]] = None
     observes: Optional[Dict[str, List[str]]] = None

@@ -152,8 +152,6 @@ class HGATLayer(nn.Module):
         rel_dims: ``{group: c}`` for the sending groups whose keys and values also depend on the pair's relative
             features ``r_ij`` (egocentric frame): ``k_ij = W_k e_j + U_k r_ij``, ``v_ij = W_v e_j + U_v r_ij``
             (:func:`relative_attention`; the hand-written kernel).
-        skip: ``f_G`` also reads the receiver's own embedding, ``f_G(x_i ‖ e'^1_i ‖ … ‖ e'^K_i)`` (off: the paper's
-            Eq. 9, where ``x_i`` reaches the output only through the attention it pays to itself).
     """
 
     def __init__(
@@ -164,7 +162,6 @@ class HGATLayer(nn.Module):
         heads: int = 4,
         attn_impl: str = "auto",
         rel_dims: Mapping[str, int] | None = None,
-        skip: bool = False,
     ) -> None:
         super().__init__()
         if hidden % heads:
@@ -180,8 +177,7 @@ class HGATLayer(nn.Module):
         self.key_value = nn.ModuleDict(
             {g: nn.Linear(d, 2 * hidden, bias=False) for g, d in sender_dims.items()}
         )
-        self.skip = skip
-        self.f_g = nn.Sequential(nn.Linear(hidden * len(self.groups) + (query_dim if skip else 0), hidden), nn.ReLU())
+        self.f_g = nn.Sequential(nn.Linear(hidden * len(self.groups), hidden), nn.ReLU())
         if rel_dims:  # U_k and U_v of a group in one bias-free Linear(c, 2H); absent in the absolute frame
             self.rel_key_value = nn.ModuleDict({g: nn.Linear(c, 2 * hidden, bias=False) for g, c in rel_dims.items()})
 
@@ -243,7 +239,7 @@ class HGATLayer(nn.Module):
             else:
                 o = masked_attention(q, k, v, mask, self.attn_impl)
             outs.append(o.transpose(-2, -3).flatten(-2))
-        out = self.f_g(torch.cat([query, *outs] if self.skip else outs, dim=-1))
+        out = self.f_g(torch.cat(outs, dim=-1))
         return (out, weights) if return_weights else out
 
 
@@ -266,16 +262,16 @@ class ObservationHGAT(nn.Module):
     ``forward(emb, masks, rel=None)``: ``emb {g: [B, n_g, H]}`` (must hold ``a`` and every obs group),
     ``masks {g: bool [B, n_a, n_g]}`` (``(a, "obs_mask", g)``) -> ``e' [B, n_a, H]``. With ``rel_dims``
     (egocentric frame), ``rel {g: [B, n_a, n_g, c_g] | [E_g, c_g]}`` are the pairs' relative states
-    (:class:`HGATLayer`). ``skip``: ``f_G`` also reads the agent's own embedding ``e_i``.
+    (:class:`HGATLayer`).
     """
 
     def __init__(
         self, group: str, obs_groups: Sequence[str], hidden: int = 256, heads: int = 4, attn_impl: str = "auto",
-        rel_dims: Mapping[str, int] | None = None, skip: bool = False,
+        rel_dims: Mapping[str, int] | None = None,
     ) -> None:
         super().__init__()
         self.group = group
-        self.layer = HGATLayer(hidden, {g: hidden for g in obs_groups}, hidden, heads, attn_impl, rel_dims, skip)
+        self.layer = HGATLayer(hidden, {g: hidden for g in obs_groups}, hidden, heads, attn_impl, rel_dims)
 
     def forward(self, emb, masks, return_weights: bool = False, rel=None):
         return self.layer(emb[self.group], emb, masks, return_weights, rel)

@@ -63,7 +63,6 @@ class HGATCore(nn.Module):
         gru: bool = True,
         attn_impl: str = "auto",
         frame: EgocentricFrame | None = None,
-        obs_skip: bool = False,
     ) -> None:
         super().__init__()
         self.group, self.hidden = group, hidden
@@ -77,8 +76,7 @@ class HGATCore(nn.Module):
         self.encoders = GroupEncoders(dims, hidden)
         rel_obs = None if frame is None else {g: frame.rel_dim(g) for g in self.obs_groups}
         rel_comm = None if frame is None else frame.rel_dim(None)
-        self.obs = (ObservationHGAT(group, self.obs_groups, hidden, heads, attn_impl, rel_obs, obs_skip)
-                    if obs_hgat else None)
+        self.obs = ObservationHGAT(group, self.obs_groups, hidden, heads, attn_impl, rel_obs) if obs_hgat else None
         self.comm = CommunicationHGAT(group, hidden, heads, n_hops, attn_impl, rel_comm) if comm else None
         self.recurrent = RecurrentUnit(hidden * (2 if comm else 1), hidden, n_out, gru)
 
