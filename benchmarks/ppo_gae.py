@@ -41,7 +41,7 @@ RECIPE = ["env=uav_recon", "env.n_uavs=20", "algo=mappo", "model=hgat", "model.h
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=5, help="timed calls per way (median kept)")
-    parser.add_argument("--set", nargs="*", default=[], metavar="SECTION.FIELD=VALUE", help="overrides of the recipe")
+    parser.add_argument("--set", nargs="*", action="extend", default=[], metavar="SECTION.FIELD=VALUE", help="overrides of the recipe")
     parser.add_argument("--out", default="benchmarks/results/ppo_gae", help="output folder")
     args = parser.parse_args()
     torch.set_num_threads(1)

@@ -574,7 +574,7 @@ def main(argv=None) -> int:
     p.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
     p.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))
     p.add_argument("--dtype", default="fp32", choices=("fp32", "bf16", "auto"), help="model.dtype of every run")
-    p.add_argument("--set", nargs="*", default=[], help="train overrides for every run, e.g. model.hidden=64")
+    p.add_argument("--set", nargs="*", action="extend", default=[], help="train overrides for every run, e.g. model.hidden=64")
     args = p.parse_args(argv)
     for name in ("frames", "seeds", "episodes"):
         if getattr(args, name) < 1:

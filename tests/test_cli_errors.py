@@ -137,3 +137,15 @@ def test_help_lists_every_command(capsys):
     out = capsys.readouterr().out
     for command in ("train", "evaluate", "tournament", "export"):
         assert command in out
+
+
+@pytest.mark.parametrize("command, option", [("sweep", "--set"), ("sweep", "--grid"), ("reproduce", "--set")])
+def test_repeated_list_options_add_up(command, option):
+    """``--set a --set b`` keeps both items, as ``--set a b`` does; an option not given stays None."""
+    from torchrl_hgat.cli import build_parser
+
+    name, required = option.lstrip("-"), (["--frames", "10", "--out", "x"] if command == "reproduce" else [])
+    apart = build_parser().parse_args([command, *required, option, "env.n_uavs=3", option, "model.hidden=8"])
+    together = build_parser().parse_args([command, *required, option, "env.n_uavs=3", "model.hidden=8"])
+    assert getattr(apart, name) == getattr(together, name) == ["env.n_uavs=3", "model.hidden=8"]
+    assert getattr(build_parser().parse_args([command, *required]), name) is None
