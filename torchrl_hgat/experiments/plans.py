@@ -213,6 +213,12 @@ PLANS: dict[str, Plan] = {
         "paid for closing on one; then benchmarks/predator_search.py and predator_prey_scaling.py",
         sets=(*_PP_VS_FLEE, "env.shaping_gamma=0.95"),
         grid=("env.search_shaping=1.0,3.0",), epsilons=(0.0,), rank="score", episodes=200),
+    "pp_vs_flee_search_wide": Plan(
+        "issue 22: pp_vs_flee_search at c = 1 in a 200 x 200 world (a quarter of the density): a predator is farther "
+        "than obs_range from every wall in 49% of the area (16% in 100 x 100), so training sees the open ground where "
+        "the last prey escape at scale; 2 seeds; then benchmarks/predator_prey_scaling.py",
+        sets=(*_PP_VS_FLEE, "env.shaping_gamma=0.95", "env.search_shaping=1.0", "env.area_size=200.0"),
+        epsilons=(0.0,), rank="score", episodes=200),
     "uav_frames": Plan(
         "issue 22: HGAT-VB UAV recon N = 20 in the absolute and the egocentric frame, hidden 64, fp32, 160,000 "
         "frames, 2 seeds (benchmarks/results/egocentric/ holds one seed each, from the train CLI)",
