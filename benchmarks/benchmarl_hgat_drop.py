@@ -1,21 +1,23 @@
-"""BenchMARL's ``Hgat`` with the PoIs nobody observes dropped, against every entity kept (issue 21): a ratio and the
-exactness, measured in one process.
+"""BenchMARL's ``Hgat`` three ways: sparse (its default), dense with the PoIs nobody observes dropped, and dense with
+every entity kept (issue 21): ratios and the exactness, measured in one process.
 
-    python benchmarks/benchmarl_hgat_drop.py [--frames 400] [--repeats 7] [--out benchmarks/results/benchmarl_hgat_drop]
+    python benchmarks/benchmarl_hgat_drop.py [--frames 400] [--repeats 7] [--frame absolute|egocentric]
+        [--out benchmarks/results/benchmarl_hgat_drop]
 
 A BenchMARL MAPPO ``Experiment`` of ``benchmarl_baselines.py``'s UAV recon task (N = 20 UAVs, 120 PoIs) and HGAT model
-(``HgatConfig``: hidden 128, 4 heads, one hop, no GRU), one torch thread; ``--frames`` states of a seeded
-random rollout (BenchMARL's MAPPO minibatch: 400). For the policy's and the critic's ``Hgat``, the core
-(:class:`~torchrl_hgat.modules.networks.HGATCore`: encoders, observation and communication HGAT; the head is the
-same both ways) runs forward and backward on the minibatch both ways, alternating:
+(``HgatConfig``: hidden 128, 4 heads, one hop, no GRU; ``--frame``, default absolute), one torch thread; ``--frames``
+states of a seeded random rollout (BenchMARL's MAPPO minibatch: 400). For the policy's and the critic's ``Hgat``, the
+core (:class:`~torchrl_hgat.modules.networks.HGATCore`: encoders, observation and communication HGAT; the head is
+the same every way) runs forward and backward on the minibatch each way, in turn (``Hgat.features``):
 
-- ``dropped``: the entities no agent of their world observes are left out (``Hgat``'s path outside ``torch.vmap``:
-  collection and the losses' minibatches),
-- ``all kept``: every entity (its path under ``torch.vmap``, i.e. torchrl's GAE, and every path before session 16).
+- ``sparse``: the unobserved entities dropped, attention over the masks' True entries (``attention="sparse"``,
+  ``Hgat``'s default path outside ``torch.vmap``: collection and the losses' minibatches; since session 17),
+- ``dropped``: the unobserved entities dropped, masked dense attention (``attention="dense"``; session 16),
+- ``all kept``: every entity, dense (the path under ``torch.vmap``, i.e. torchrl's GAE; every path before session 16).
 
 Timed in thread CPU seconds (waiting for a core does not count), median over ``--repeats``. Exactness: the max
-absolute difference of the features and of the gradients (beside the largest gradient). Writes ``benchmarl_hgat_drop.json`` with the command,
-the machine (``lscpu`` model and flags, cores, load) and the versions.
+absolute difference of the features and of the gradients from ``all kept`` (beside the largest gradient). Writes
+``benchmarl_hgat_drop.json`` with the command, the machine (``lscpu`` model and flags, cores, load) and the versions.
 """
 from __future__ import annotations
 
@@ -39,14 +41,14 @@ from benchmarl.algorithms import MappoConfig  # noqa: E402
 from benchmarl.experiment import Experiment  # noqa: E402
 
 
-def core_step(model: Hgat, td, keep_all: bool):
+WAYS = {"sparse": (True, False), "dropped": (False, False), "all kept": (False, True)}  # way: (sparse, keep_all)
+
+
+def core_step(model: Hgat, td, way: str):
     """The core's features ``[frames, N, D]`` and its parameters' gradients after ``features.square().sum()``."""
-    a = model.agent_group
-    states = {g: td.get(("entities", g)) for g in model.core.entity_groups}
-    masks = {g: td.get((a, "obs_mask", g)) for g in model.core.obs_groups}
-    comm = td.get((a, "comm_mask", a)) if model.core.comm is not None else None
+    model.sparse, keep_all = WAYS[way]
     model.zero_grad()
-    x = model.core(states, masks, comm, return_attention=keep_all)[0]
+    x = model.features(*model.core_inputs(td), keep_all=keep_all)
     x.square().sum().backward()
     return x.detach(), [p.grad.clone() for p in model.core.parameters() if p.grad is not None]
 
@@ -55,6 +57,7 @@ def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--frames", type=int, default=400, help="states in the minibatch")
     parser.add_argument("--repeats", type=int, default=7, help="timed repeats of each way")
+    parser.add_argument("--frame", default="absolute", choices=("absolute", "egocentric"), help="HgatConfig.frame")
     parser.add_argument("--out", type=Path, default=Path("benchmarks/results/benchmarl_hgat_drop"))
     args = parser.parse_args(argv)
     for name in ("frames", "repeats"):
@@ -62,7 +65,7 @@ def main(argv=None) -> dict:
             parser.error(f"--{name} must be >= 1, got {getattr(args, name)}")
     torch.set_num_threads(1)
     torch.manual_seed(0)
-    sets = {s: {} for s in SECTIONS}
+    sets = {**{s: {} for s in SECTIONS}, "hgat": {"frame": args.frame}}
     task = make_task("uav_recon", sets)
     model_config = make_model("hgat", task, sets)
     config = experiment_config(args.frames, 1, sets, Path(tempfile.mkdtemp()))
@@ -76,23 +79,26 @@ def main(argv=None) -> dict:
               "critic": next(m for m in exp.losses["uav"].critic_network.modules() if isinstance(m, Hgat))}
     rows = {}
     for name, model in models.items():
-        seconds = {"dropped": [], "all kept": []}
+        seconds = {way: [] for way in WAYS}
         for _ in range(args.repeats):
-            for way, keep_all in (("dropped", False), ("all kept", True)):
+            for way in WAYS:
                 start = time.thread_time()
-                core_step(model, td, keep_all)
+                core_step(model, td, way)
                 seconds[way].append(time.thread_time() - start)
-        (x0, g0), (x1, g1) = core_step(model, td, False), core_step(model, td, True)
-        rows[name] = {**{f"{way} s": statistics.median(s) for way, s in seconds.items()},
-                      "speed-up": statistics.median(seconds["all kept"]) / statistics.median(seconds["dropped"]),
-                      "max |d features|": float((x0 - x1).abs().max()),
-                      "max |d grad|": max(float((a - b).abs().max()) for a, b in zip(g0, g1)),
-                      "max |grad|": max(float(a.abs().max()) for a in g0)}
-        print(f"{name}: dropped {rows[name]['dropped s']:.3f} s, all kept {rows[name]['all kept s']:.3f} s, "
-              f"x{rows[name]['speed-up']:.2f}; max |d features| {rows[name]['max |d features|']:.1e}, "
-              f"max |d grad| {rows[name]['max |d grad|']:.1e} (of max |grad| {rows[name]['max |grad|']:.1e})", flush=True)
+        (x0, g0) = core_step(model, td, "all kept")
+        median = {way: statistics.median(s) for way, s in seconds.items()}
+        rows[name] = {**{f"{way} s": median[way] for way in WAYS}, "max |grad|": max(float(a.abs().max()) for a in g0)}
+        for way in ("sparse", "dropped"):
+            x1, g1 = core_step(model, td, way)
+            rows[name][f"{way} speed-up"] = median["all kept"] / median[way]
+            rows[name][f"{way} max |d features|"] = float((x1 - x0).abs().max())
+            rows[name][f"{way} max |d grad|"] = max(float((a - b).abs().max()) for a, b in zip(g1, g0))
+        model.sparse = True
+        print(f"{name}: " + ", ".join(f"{way} {median[way]:.3f} s" for way in WAYS) + "; against all kept: " +
+              ", ".join(f"{way} x{rows[name][f'{way} speed-up']:.2f} (max |d grad| {rows[name][f'{way} max |d grad|']:.1e})"
+                        for way in ("sparse", "dropped")) + f", of max |grad| {rows[name]['max |grad|']:.1e}", flush=True)
     result = {"command": "python " + " ".join(["benchmarks/benchmarl_hgat_drop.py", *sys.argv[1:]]),
-              "machine": machine(), "versions": versions(), "task": task.config,
+              "machine": machine(), "versions": versions(), "task": task.config, "frame": args.frame,
               "frames": args.frames, "repeats": args.repeats,
               "observed PoIs per world": {"mean": float(seen.mean()), "max": float(seen.max())}, "rows": rows}
     args.out.mkdir(parents=True, exist_ok=True)

@@ -264,3 +264,32 @@ def test_egocentric_hgat_is_unchanged_by_translating_the_world(tmp_path, frame):
         torch.testing.assert_close(moved, base, atol=1e-5, rtol=0)
     else:
         assert (moved - base).abs().max() > 1e-3
+
+
+@pytest.mark.parametrize("algorithm, gru", [(MappoConfig, False), (IqlConfig, True)])
+def test_sparse_and_dense_attention_give_the_same_outputs_and_gradients(tmp_path, algorithm, gru):
+    """``HgatConfig(attention="sparse")`` (neighbour lists from the masks) and ``"dense"`` (masked attention) give
+    the same outputs and gradients, for one batch dim (collection) and for ``[sequences, time]`` (the GRU's unroll)."""
+    task = uav_task(n_pois=12)
+    exp = experiment(task, algorithm, HgatConfig.for_task(task, hidden=16, heads=2, gru=gru), tmp_path, iters=1)
+    with torch.no_grad():
+        rollout = exp.test_env.rollout(4, policy=exp.policy, break_when_any_done=False)  # [2 worlds, 4 steps]
+    models = [m for m in exp.policy.modules() if isinstance(m, Hgat)]
+    if algorithm is MappoConfig:
+        models += [m for m in exp.losses["uav"].critic_network.modules() if isinstance(m, Hgat)]
+    for model in models:
+        assert model.sparse  # the default
+        for td in (rollout.flatten(0, 1), rollout):  # [8 states], [2 sequences, 4 steps]
+            results = []
+            for sparse in (True, False):
+                model.sparse = sparse
+                model.zero_grad()
+                out = model(td.clone())[model.out_key]
+                out.square().sum().backward()
+                results.append((out.detach(), [p.grad.clone() for p in model.parameters() if p.grad is not None]))
+            model.sparse = True
+            (out_s, grad_s), (out_d, grad_d) = results
+            torch.testing.assert_close(out_s, out_d, atol=1e-5, rtol=0)
+            assert len(grad_s) == len(grad_d) > 0
+            for a, b in zip(grad_s, grad_d):
+                torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-5)

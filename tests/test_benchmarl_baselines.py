@@ -153,8 +153,8 @@ def test_a_policy_sized_for_n_records_cannot_run(tmp_path):
     (["--seeds", "0"], ["argument --seeds: must be >= 1, got 0"]),
     (["--set", "model.hidden=3"], ["--set takes SECTION.FIELD=VALUE with SECTION one of experiment, algorithm, task, "
                                    "mlp, gnn, hgat; got 'model.hidden=3'"]),
-    (["--set", "hgat.hiden=3"], ["--set hgat.hiden: no such field for the selected runs; hgat fields: attn_impl, "
-                                 "comm, frame, gru, heads, hidden, n_hops, obs_hgat"]),
+    (["--set", "hgat.hiden=3"], ["--set hgat.hiden: no such field for the selected runs; hgat fields: attention, "
+                                 "attn_impl, comm, frame, gru, heads, hidden, n_hops, obs_hgat"]),
     (["--tasks", "navigation", "--set", "task.n_uavs=3"], ["--set task.n_uavs: no such field", "n_agents"]),
 ])
 def test_bad_arguments_name_the_argument_and_the_allowed_values(argv, expected, capsys):

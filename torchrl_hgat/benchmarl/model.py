@@ -34,6 +34,7 @@ from torch import nn
 from torchrl.data import Composite, Unbounded
 
 from ..checkpoint import load_checkpoint
+from ..edges import mask_to_edges
 from ..modules.frame import FRAMES, EgocentricFrame, sensing_range
 from ..modules.networks import HGATCore
 
@@ -54,7 +55,7 @@ class Hgat(Model):
     """The BenchMARL model of :class:`HgatConfig` (see the module docstring for keys and shapes)."""
 
     def __init__(self, hidden: int, heads: int, n_hops: int, obs_hgat: bool, comm: bool, gru: bool, attn_impl: str,
-                 frame: str, entity_dims: Dict[str, int], observes: Dict[str, List[str]],
+                 frame: str, attention: str, entity_dims: Dict[str, int], observes: Dict[str, List[str]],
                  state_scale: Optional[Dict[str, list]], sensing_range: Optional[float], **kwargs) -> None:
         super().__init__(**{k: kwargs.pop(k) for k in _BASE_ARGS})
         a = self.agent_group
@@ -69,6 +70,9 @@ class Hgat(Model):
                              f"HgatConfig.for_task(task, ...)")
         if frame not in FRAMES:
             raise ValueError(f"HgatConfig.frame must be one of {FRAMES}, got {frame!r}")
+        if attention not in ("sparse", "dense"):
+            raise ValueError(f"HgatConfig.attention must be one of ('sparse', 'dense'), got {attention!r}")
+        self.sparse = attention == "sparse"
         n_out = self.output_leaf_spec.shape[-1]
         groups = [a] + [g for g in observes[a] if g != a]
         ego = None
@@ -114,7 +118,9 @@ class Hgat(Model):
             zs.append(h)
         return torch.stack(zs, dim=-3)
 
-    def _forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+    def core_inputs(self, tensordict: TensorDictBase) -> tuple[dict, dict, Optional[torch.Tensor]]:
+        """The core's ``(states {g: [*, n_g, d_g]}, obs_masks {g: [*, n_a, n_g]}, comm_mask [*, n_a, n_a] | None)``:
+        ``("entities", g)`` as they are (absolute frame) or unscaled to the env's units (egocentric), and the masks."""
         a = self.agent_group
         states = {g: tensordict.get(("entities", g)) for g in self.core.entity_groups}
         if self.core.frame is not None:
@@ -122,11 +128,28 @@ class Hgat(Model):
                       for g, s in states.items()}
         obs_masks = {g: tensordict.get((a, "obs_mask", g)) for g in self.core.obs_groups}
         comm_mask = tensordict.get((a, "comm_mask", a)) if self.core.comm is not None else None
-        # the core drops the entities nobody observes (they change no output), but not under torch.vmap, which cannot
-        # take a data-dependent number of them (torchrl's GAE vmaps the critic over the root and "next" entries):
-        # return_attention=True keeps every entity
+        return states, obs_masks, comm_mask
+
+    def features(self, states: dict, obs_masks: dict, comm_mask: Optional[torch.Tensor],
+                 keep_all: bool = False) -> torch.Tensor:
+        """The core's features ``x [*, n_a, D]`` of :meth:`core_inputs`. The core drops the entities nobody observes
+        (they change no output) and, with ``attention="sparse"``, attends over the masks' True entries (neighbour
+        lists); ``keep_all``: every entity, dense (``torch.vmap`` cannot take their data-dependent number)."""
+        if keep_all:
+            return self.core(states, obs_masks, comm_mask, return_attention=True)[0]
+        if not self.sparse:
+            return self.core(states, obs_masks, comm_mask)[0]
+        batch = states[self.agent_group].shape[:-2]  # neighbour lists index one batch dim
+        states = {g: s.flatten(0, -3) for g, s in states.items()}
+        obs_masks = {g: mask_to_edges(m.flatten(0, -3)) for g, m in obs_masks.items()}
+        comm_mask = None if comm_mask is None else mask_to_edges(comm_mask.flatten(0, -3))
+        return self.core(states, obs_masks, comm_mask)[0].unflatten(0, batch)
+
+    def _forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        states, obs_masks, comm_mask = self.core_inputs(tensordict)
+        # torchrl's GAE vmaps the critic over the root and "next" entries: there every entity is kept
         vmapped = torch._C._functorch.is_batchedtensor(next(iter(states.values())))
-        x = self.core(states, obs_masks, comm_mask, return_attention=vmapped)[0]
+        x = self.features(states, obs_masks, comm_mask, keep_all=vmapped)
         z = self._recurrent(tensordict, x)
         if not self.centralised:
             out = self.recurrent.head(z)
@@ -143,7 +166,8 @@ class Hgat(Model):
 class HgatConfig(ModelConfig):
     """Config of :class:`Hgat`: ``hidden``, ``heads``, ``n_hops``, the ablations ``obs_hgat``, ``comm``, ``gru`` and
     ``frame`` (egocentric, the default of ``model.frame`` for HGAT networks, | absolute) as ``model.*`` of
-    docs/network.md; ``entity_dims {g: d_g}``, ``observes
+    docs/network.md; ``attention``: ``sparse`` (attention over the masks' True entries, outside ``torch.vmap``) or
+    ``dense`` (masked attention over ``[*, n_a, n_g]``), the same outputs; ``entity_dims {g: d_g}``, ``observes
     {a: [g, ...]}``, ``state_scale {g: (loc, scale)}`` and ``sensing_range``, the task's entity layout, filled by
     :meth:`for_task`."""
 
@@ -155,6 +179,7 @@ class HgatConfig(ModelConfig):
     gru: bool = True
     attn_impl: str = "auto"
     frame: str = "egocentric"
+    attention: str = "sparse"
     entity_dims: Optional[Dict[str, int]] = None
     observes: Optional[Dict[str, List[str]]] = None
     state_scale: Optional[Dict[str, list]] = None
