@@ -434,7 +434,7 @@ def markdown(table: dict, meta: dict) -> str:
     s, e = meta["settings"], meta["overrides"]["experiment"]
     base = ExperimentConfig.get_from_yaml()
     mappo, iql = [f"{e.get(k, getattr(base, k))} {what} of {e.get(b, getattr(base, b))}" for k, what, b in
-                  (("on_policy_n_minibatch_iters", "minibatches", "on_policy_minibatch_size"),
+                  (("on_policy_n_minibatch_iters", "passes over the batch in minibatches", "on_policy_minibatch_size"),
                    ("off_policy_n_optimizer_steps", "steps", "off_policy_train_batch_size"))]
     hgat = ", ".join(f"{k} {v}" for k, v in meta["overrides"]["hgat"].items())
     lines = [f"BenchMARL {meta['versions']['benchmarl']}'s `Experiment`, MAPPO and IQL (their yaml) x MLP, GNN "
@@ -442,8 +442,8 @@ def markdown(table: dict, meta: dict) -> str:
              f"{s['frames']:,} frames per run (whole batches of {e['on_policy_collected_frames_per_batch']:,}), "
              f"seeds {meta['seeds']}, {s['episodes']} seeded deterministic evaluation episodes at N and 2N; mean ± "
              f"std over seeds of each run's mean (one seed: ± std over episodes). Return: undiscounted episode "
-             f"return per agent. Updates per batch: MAPPO {mappo}, IQL {iql} (BenchMARL's yaml: 45 of 400, 1000 "
-             f"of 128)" + (f"; `--set {' '.join(s['set'])}`" if s["set"] else "") + f". Command: `{meta['command']}`; "
+             f"return per agent. Updates per batch: MAPPO {mappo}, IQL {iql} (BenchMARL's yaml: 45 passes, 1000 "
+             f"steps)" + (f"; `--set {' '.join(s['set'])}`" if s["set"] else "") + f". Command: `{meta['command']}`; "
              f"{meta['machine']['cores']} cores ({meta['machine']['cpu']}; 1-minute load average during the runs "
              f"{meta['run_load'][0]:.1f}–{meta['run_load'][1]:.1f}); "
              f"{meta['train_hours']:.2f} h of training in all.", ""]
@@ -524,7 +524,9 @@ def report(runs: list[Run], args, out: Path, meta: dict) -> dict:
     results = [r for run in runs if (r := _read(out / "runs" / run.name / "result.json"))]
     table = aggregate(results)
     sets = parse_sets(args.set, args.tasks, args.algorithms)
-    hgat = {**HGAT, **sets["hgat"]}
+    defaults = HgatConfig()
+    hgat = {**{f.name: getattr(defaults, f.name) for f in fields(HgatConfig) if f.name not in TASK_LAYOUT}, **HGAT,
+            **sets["hgat"]}
     meta = {**meta, "settings": settings(args), "seeds": args.seeds, "machine": {**meta["machine"],
             "load_end": [round(x, 2) for x in os.getloadavg()]}, "versions": versions(),
             "train_hours": sum(r["train_seconds"] for r in results) / 3600,

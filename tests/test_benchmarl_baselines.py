@@ -52,7 +52,8 @@ def test_end_to_end_writes_the_report(tmp_path):
     assert {"benchmarl", "torch_geometric", "vmas", "torch", "torchrl"} <= set(data["versions"])
     assert data["settings"] == {"frames": 40, "episodes": 2, "set": TINY}
     assert data["overrides"]["experiment"]["max_n_frames"] == 40
-    assert data["overrides"]["hgat"] == {**bb.HGAT, "hidden": 16, "heads": 2}
+    assert data["overrides"]["hgat"] == {"obs_hgat": True, "comm": True, "attn_impl": "auto", "frame": "egocentric",
+                                         "attention": "sparse", **bb.HGAT, "hidden": 16, "heads": 2}
 
     names = {f"uav_recon_{a}_{m}_s0" for a in ("mappo", "iql") for m in ("hgat", "mlp")}
     assert set(data["runs"]) == names
