@@ -29,8 +29,9 @@ Tasks (``TASKS``), all with discrete actions:
 Models (``MODELS``): ``mlp``: BenchMARL's ``MlpConfig`` yaml (256, 256, tanh); ``gnn``: BenchMARL's ``GnnConfig``
 yaml (``GraphConv``, add) with ``topology="full"`` (``from_pos`` needs ``pyg-lib``'s radius graph, not
 installable here), then the MLP yaml, ``SequenceModelConfig`` with an intermediate size of 256; ``hgat``:
-``HgatConfig`` (``HGAT``: hidden 128, 4 heads, one hop, no GRU, its default egocentric frame). Policies share parameters in a group (BenchMARL's
-default); the critic (MAPPO) is the same model, centralised as BenchMARL builds it.
+``HgatConfig`` (``HGAT``: hidden 128, 4 heads, one hop, no GRU, its default egocentric frame). Policies share
+parameters in a group (BenchMARL's default); the critic (MAPPO) is the same model, centralised as BenchMARL builds
+it.
 
 Algorithms: BenchMARL's ``MappoConfig`` and ``IqlConfig`` yaml as they are; ``ExperimentConfig`` yaml but the
 overrides of :func:`experiment_config`: ``max_n_frames = F`` (whole batches of ``min(6000, F)`` frames, the

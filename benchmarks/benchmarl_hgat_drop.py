@@ -94,9 +94,11 @@ def main(argv=None) -> dict:
             rows[name][f"{way} max |d features|"] = float((x1 - x0).abs().max())
             rows[name][f"{way} max |d grad|"] = max(float((a - b).abs().max()) for a, b in zip(g1, g0))
         model.sparse = True
-        print(f"{name}: " + ", ".join(f"{way} {median[way]:.3f} s" for way in WAYS) + "; against all kept: " +
-              ", ".join(f"{way} x{rows[name][f'{way} speed-up']:.2f} (max |d grad| {rows[name][f'{way} max |d grad|']:.1e})"
-                        for way in ("sparse", "dropped")) + f", of max |grad| {rows[name]['max |grad|']:.1e}", flush=True)
+        row = rows[name]
+        against = ", ".join(f"{way} x{row[f'{way} speed-up']:.2f} (max |d grad| {row[f'{way} max |d grad|']:.1e})"
+                            for way in ("sparse", "dropped"))
+        print(f"{name}: " + ", ".join(f"{way} {median[way]:.3f} s" for way in WAYS) + f"; against all kept: {against}, "
+              f"of max |grad| {row['max |grad|']:.1e}", flush=True)
     result = {"command": "python " + " ".join(["benchmarks/benchmarl_hgat_drop.py", *sys.argv[1:]]),
               "machine": machine(), "versions": versions(), "task": task.config, "frame": args.frame,
               "frames": args.frames, "repeats": args.repeats,

@@ -275,7 +275,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--only", nargs="+", help="methods to include (default: all, with the ablations)")
     rep.add_argument("--episodes", type=int, default=200, help="evaluation episodes per case and per tournament pair")
     rep.add_argument("--workers", type=int, default=2, help="runs at once (subprocesses, one thread each); 0: in this process")
-    rep.add_argument("--set", nargs="*", action="extend", help="config overrides applied to every run, e.g. model.hidden=64 (repeatable: each adds)")
+    rep.add_argument("--set", nargs="*", action="extend",
+                     help="config overrides applied to every run, e.g. model.hidden=64 (repeatable: each adds)")
     rep.add_argument("--dtype", default="fp32", choices=("fp32", "bf16", "auto"), help="model.dtype of every run")
     rep.add_argument("--bound", default=None,
                      help=f"the placement-bound table to include (default: {DEFAULT_BOUND} where it exists; '' for none)")
@@ -285,14 +286,16 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--plan", help="a named plan (--list-plans names them): it fills the options not given; --set "
                                    "items replace its items of their keys, --grid its grid")
     sw.add_argument("--list-plans", action="store_true", help="print each named plan and what it reproduces")
-    sw.add_argument("--grid", nargs="*", action="extend", help="KEY=V1,V2,... items; the points are their Cartesian product (repeatable: each adds)")
+    sw.add_argument("--grid", nargs="*", action="extend",
+                    help="KEY=V1,V2,... items; the points are their Cartesian product (repeatable: each adds)")
     sw.add_argument("--one-at-a-time", action=argparse.BooleanOptionalAction, default=None,
                     help="points: the base (--set alone) and one per --grid value, the other keys at the base's")
     sw.add_argument("--seconds", type=float, default=None,
                     help="budget of every run in training seconds (training.time_limit_minutes; collection and updates "
                          "count, checkpoints and evaluation do not); training.total_frames stays the cap")
     sw.add_argument("--seeds", type=int, help="seeds 0..S-1 of every point (training.seed; default 2)")
-    sw.add_argument("--set", nargs="*", action="extend", help="config overrides of every run, e.g. env=uav_recon_drgn model.hidden=128 (repeatable: each adds)")
+    sw.add_argument("--set", nargs="*", action="extend",
+                    help="config overrides of every run, e.g. env=uav_recon_drgn model.hidden=128 (repeatable: each adds)")
     sw.add_argument("--episodes", type=int, help="evaluation episodes per run and epsilon (default 64)")
     sw.add_argument("--epsilons", type=float, nargs="+",
                     help="test epsilons of the evaluation grid; the first ranks (default 0.3 0)")

@@ -9,7 +9,8 @@ the observation, not ``(a, "observation")``:
 - with ``gru=True``: ``(a, "_hidden_hgat_<model_index>")`` ``[*, n_a, hidden]`` and ``"is_init"`` ``[*, 1]``,
 
 runs :class:`~torchrl_hgat.modules.networks.HGATCore` (encoders, observation HGAT, communication HGAT; with
-``frame="egocentric"`` on the states unscaled to the env's units, read relative to each agent) to the features ``x_i``, then the recurrent unit to ``z_i`` ``[*, n_a, hidden]``, and writes BenchMARL's one output key:
+``frame="egocentric"`` on the states unscaled to the env's units, read relative to each agent) to the features
+``x_i``, then the recurrent unit to ``z_i`` ``[*, n_a, hidden]``, and writes BenchMARL's one output key:
 
 - decentralised (policies, Q-networks: ``logits``, ``action_value``): ``(a, key)`` ``[*, n_a, n_out]`` = head(z_i),
   the layout of :class:`~torchrl_hgat.modules.HGATQNet` / ``HGATActor``, so their checkpoints load whole;
