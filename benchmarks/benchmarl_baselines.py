@@ -1,7 +1,7 @@
 """BenchMARL's own runner: MAPPO and IQL x {MLP, GNN, HGAT} on VMAS discovery, VMAS navigation and UAV recon
 (N = 20), at equal frames, evaluated at N and 2N (issue #21).
 
-    python benchmarks/benchmarl_baselines.py --frames F [--seeds 3] [--episodes 64] [--workers 2] [--out DIR]
+    python benchmarks/benchmarl_baselines.py --frames F [TASK=F ...] [--seeds 3] [--episodes 64] [--workers 2] [--out DIR]
         [--tasks discovery navigation uav_recon] [--algorithms mappo iql] [--models mlp gnn hgat]
         [--set SECTION.FIELD=VALUE ...]
 
@@ -34,8 +34,8 @@ parameters in a group (BenchMARL's default); the critic (MAPPO) is the same mode
 it.
 
 Algorithms: BenchMARL's ``MappoConfig`` and ``IqlConfig`` yaml as they are; ``ExperimentConfig`` yaml but the
-overrides of :func:`experiment_config`: ``max_n_frames = F`` (whole batches of ``min(6000, F)`` frames, the
-yaml's batch), the updates per batch ``UPDATES`` (MAPPO: ``on_policy_n_minibatch_iters`` = 15 passes over the
+overrides of :func:`experiment_config`: ``max_n_frames = F``, the task's ``--frames`` (``F`` for every task,
+``TASK=F`` for one; whole batches of ``min(6000, F)`` frames, the yaml's batch), the updates per batch ``UPDATES`` (MAPPO: ``on_policy_n_minibatch_iters`` = 15 passes over the
 batch in minibatches of 400, 225 steps or 15 sample-gradients per frame, instead of the yaml's 45 passes; IQL:
 60 steps of 128 instead of 1000, 1.28 sample-gradients per frame as in the VMAS benchmark; the yaml's would take
 3x and 17x the CPU time), ``off_policy_memory_size = min(50,000, frames)`` (the yaml's 1M frames of
@@ -218,9 +218,39 @@ def plan(tasks, algorithms, models, seeds: int) -> list[Run]:
     return [Run(t, a, m, s) for t in tasks for a in algorithms for m in models for s in range(seeds)]
 
 
-def settings(args) -> dict:
-    """What a run's result depends on beside the run itself; a result with other settings is redone."""
-    return {"frames": args.frames, "episodes": args.episodes, "set": list(args.set)}
+def parse_frames(items: list[str], tasks: list[str]) -> dict[str, int]:
+    """``--frames``' ``F`` (every task) and ``TASK=F`` (that task) as ``{task: frames}`` for every selected task."""
+    default, frames = None, {}
+    for item in items:
+        name, _, text = item.rpartition("=")
+        if name and name not in TASKS:
+            raise ValueError(f"argument --frames: {item!r} names no task; tasks: {', '.join(TASKS)}")
+        try:
+            value = int(text)
+        except ValueError:
+            value = 0
+        if value < 1:
+            raise ValueError(f"argument --frames: takes F or TASK=F with F an integer >= 1, got {item!r}")
+        if name:
+            frames[name] = value
+        else:
+            default = value
+    missing = [t for t in tasks if t not in frames and default is None]
+    if missing:
+        raise ValueError(f"argument --frames: no frames for {', '.join(missing)}: give F for every task or TASK=F")
+    return {t: frames.get(t, default) for t in tasks}
+
+
+def frames_text(frames: dict[str, int]) -> str:
+    """``162,000`` when every task has the same frames, else ``discovery 162,000, uav_recon 60,000``."""
+    if len(set(frames.values())) == 1:
+        return f"{next(iter(frames.values())):,}"
+    return ", ".join(f"{t} {f:,}" for t, f in frames.items())
+
+
+def settings(args, task: str) -> dict:
+    """What a run of ``task``'s result depends on beside the run itself; a result with other settings is redone."""
+    return {"frames": args.frames[task], "episodes": args.episodes, "set": list(args.set)}
 
 
 def _read(path: Path) -> dict | None:
@@ -232,7 +262,7 @@ def _read(path: Path) -> dict | None:
 
 def finished(run: Run, args, out: Path) -> bool:
     result = _read(out / "runs" / run.name / "result.json")
-    return result is not None and result["settings"] == settings(args)
+    return result is not None and result["settings"] == settings(args, run.task)
 
 
 def latest_checkpoint(folder: Path) -> Path | None:
@@ -306,7 +336,7 @@ def evaluate_at(run: Run, args, sets: dict, n: int, policy_state) -> dict:
     reason}`` where the state dict does not fit its policy."""
     t = TASKS[run.task]
     with tempfile.TemporaryDirectory() as tmp:
-        exp = make_experiment(run, args.frames, args.episodes, sets, Path(tmp), n=n)
+        exp = make_experiment(run, args.frames[run.task], args.episodes, sets, Path(tmp), n=n)
         try:
             exp.policy.load_state_dict(policy_state)
         except RuntimeError as err:
@@ -331,14 +361,15 @@ def train_one(run: Run, args, out: Path) -> dict:
             shutil.rmtree(old.parent)
     t = TASKS[run.task]
     history = History(t.group, t.metric)
-    exp = make_experiment(run, args.frames, args.episodes, sets, folder, restore=restore, callbacks=[history])
+    exp = make_experiment(run, args.frames[run.task], args.episodes, sets, folder, restore=restore,
+                          callbacks=[history])
     n = exp.task.config[t.n_field]
     start, load_start = time.time(), os.getloadavg()[0]
     exp.run()
     train_wall = time.time() - start
     state = exp.policy.state_dict()
     result = {"run": run.name, "task": run.task, "algorithm": run.algorithm, "model": run.model, "seed": run.seed,
-              "settings": settings(args), "frames": exp.total_frames, "iterations": exp.n_iters_performed,
+              "settings": settings(args, run.task), "frames": exp.total_frames, "iterations": exp.n_iters_performed,
               "train_seconds": exp.total_time, "train_wall_seconds_this_call": train_wall,
               "restored_from": None if restore is None else restore.relative_to(out).as_posix(),
               "n": n, "task_config": exp.task.config, "model_config": repr(exp.model_config),
@@ -362,7 +393,7 @@ def train_runs(runs: list[Run], args, out: Path, argv: list[str]) -> None:
     one thread, its output in ``DIR/runs/NAME/run.log``; a failed run is reported and left out."""
     pending = [r for r in runs if not finished(r, args, out)]
     print(f"{len(pending)} of {len(runs)} runs to train ({len(runs) - len(pending)} done already; "
-          f"{args.frames:,} frames each, {args.workers} at a time)", flush=True)
+          f"frames each: {frames_text(args.frames)}; {args.workers} at a time)", flush=True)
     start, ended = time.time(), []
 
     def one(i_run):
@@ -432,7 +463,8 @@ def _fmt(at: dict | None, key: str, cannot: bool = False) -> str:
 
 def markdown(table: dict, meta: dict) -> str:
     """The report: what was run, then one table per task (return and metric at N and 2N, training s per run)."""
-    s, e = meta["settings"], meta["overrides"]["experiment"]
+    s = meta["settings"]
+    e = next(iter(meta["overrides"]["experiment"].values()))  # the updates per batch are the same for every task
     base = ExperimentConfig.get_from_yaml()
     mappo, iql = [f"{e.get(k, getattr(base, k))} {what} of {e.get(b, getattr(base, b))}" for k, what, b in
                   (("on_policy_n_minibatch_iters", "passes over the batch in minibatches", "on_policy_minibatch_size"),
@@ -440,7 +472,8 @@ def markdown(table: dict, meta: dict) -> str:
     hgat = ", ".join(f"{k} {v}" for k, v in meta["overrides"]["hgat"].items())
     lines = [f"BenchMARL {meta['versions']['benchmarl']}'s `Experiment`, MAPPO and IQL (their yaml) x MLP, GNN "
              f"(`GraphConv`, full graph, then the MLP) and HGAT (`HgatConfig`: {hgat}): "
-             f"{s['frames']:,} frames per run (whole batches of {e['on_policy_collected_frames_per_batch']:,}), "
+             f"frames per run: {frames_text(s['frames'])} (whole batches of "
+             f"{e['on_policy_collected_frames_per_batch']:,}), "
              f"seeds {meta['seeds']}, {s['episodes']} seeded deterministic evaluation episodes at N and 2N; mean ± "
              f"std over seeds of each run's mean (one seed: ± std over episodes). Return: undiscounted episode "
              f"return per agent. Updates per batch: MAPPO {mappo}, IQL {iql} (BenchMARL's yaml: 45 passes, 1000 "
@@ -453,7 +486,7 @@ def markdown(table: dict, meta: dict) -> str:
         n = next(iter(rows.values()))["n"]
         cols = ["return"] + ([t.metric] if t.metric else [])
         head = " | ".join(cols) + " | " + " | ".join(f"{c} at 2N = {2 * n}" for c in cols)
-        lines += [f"**{task}** (N = {n}, group `{t.group}`)", "", f"| algorithm | model | {head} | train s / run |",
+        lines += [f"**{task}** (N = {n}, group `{t.group}`, {s['frames'][task]:,} frames per run)", "", f"| algorithm | model | {head} | train s / run |",
                   "|---" * (3 + 2 * len(cols)) + "|"]
         for key, r in rows.items():
             algo, model = key.split()
@@ -528,12 +561,14 @@ def report(runs: list[Run], args, out: Path, meta: dict) -> dict:
     defaults = HgatConfig()
     hgat = {**{f.name: getattr(defaults, f.name) for f in fields(HgatConfig) if f.name not in TASK_LAYOUT}, **HGAT,
             **sets["hgat"]}
-    meta = {**meta, "settings": settings(args), "seeds": args.seeds, "machine": {**meta["machine"],
+    meta = {**meta, "settings": {"frames": args.frames, "episodes": args.episodes, "set": list(args.set)},
+            "seeds": args.seeds, "machine": {**meta["machine"],
             "load_end": [round(x, 2) for x in os.getloadavg()]}, "versions": versions(),
             "train_hours": sum(r["train_seconds"] for r in results) / 3600,
             "run_load": [min((x for r in results for x in r["load_average"]), default=0.0),
                          max((x for r in results for x in r["load_average"]), default=0.0)],
-            "overrides": {"experiment": experiment_overrides(args.frames, args.episodes, sets), "hgat": hgat,
+            "overrides": {"experiment": {task: experiment_overrides(args.frames[task], args.episodes, sets)
+                                         for task in args.tasks}, "hgat": hgat,
                           "gnn": {"topology": "full", "then": "MlpConfig yaml", "intermediate_sizes": [256]}}}
     md = markdown(table, meta)
     (out / "benchmarl_baselines.md").write_text(md)
@@ -553,7 +588,9 @@ def report(runs: list[Run], args, out: Path, meta: dict) -> dict:
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--frames", type=int, required=True, help="frames per run (rounded up to whole batches)")
+    p.add_argument("--frames", nargs="+", required=True, metavar="F|TASK=F",
+                   help="frames per run (rounded up to whole batches): F for every task, TASK=F for one "
+                        "(e.g. --frames 162000 uav_recon=60000)")
     p.add_argument("--seeds", type=int, default=3, help="seeds 0..S-1 of every (task, algorithm, model)")
     p.add_argument("--episodes", type=int, default=64, help="evaluation episodes at N and at 2N")
     p.add_argument("--workers", type=int, default=2, help="runs at once (subprocesses, one thread each)")
@@ -570,11 +607,15 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     """The arguments; argparse's error (exit 2) naming the argument and its allowed values for bad input."""
     p = parser()
     args = p.parse_args(argv)
-    for name in ("frames", "seeds", "episodes", "workers"):
-        if getattr(args, name) < 1:
-            p.error(f"argument --{name}: must be >= 1, got {getattr(args, name)}")
     for name in ("tasks", "algorithms", "models"):
         setattr(args, name, list(dict.fromkeys(getattr(args, name))))
+    try:
+        args.frames = parse_frames(args.frames, args.tasks)
+    except ValueError as err:
+        p.error(str(err))
+    for name in ("seeds", "episodes", "workers"):
+        if getattr(args, name) < 1:
+            p.error(f"argument --{name}: must be >= 1, got {getattr(args, name)}")
     try:
         parse_sets(args.set, args.tasks, args.algorithms)
     except ValueError as err:

@@ -50,8 +50,8 @@ def test_end_to_end_writes_the_report(tmp_path):
     assert "--out DIR" in data["command"] and str(tmp_path) not in json.dumps(data)  # no machine path
     assert set(data["machine"]) == {"cpu", "cores", "load_start", "load_end"}
     assert {"benchmarl", "torch_geometric", "vmas", "torch", "torchrl"} <= set(data["versions"])
-    assert data["settings"] == {"frames": 40, "episodes": 2, "set": TINY}
-    assert data["overrides"]["experiment"]["max_n_frames"] == 40
+    assert data["settings"] == {"frames": {"uav_recon": 40}, "episodes": 2, "set": TINY}
+    assert data["overrides"]["experiment"]["uav_recon"]["max_n_frames"] == 40
     assert data["overrides"]["hgat"] == {"obs_hgat": True, "comm": True, "attn_impl": "auto", "frame": "egocentric",
                                          "attention": "sparse", **bb.HGAT, "hidden": 16, "heads": 2}
 
@@ -83,6 +83,7 @@ def test_end_to_end_writes_the_report(tmp_path):
             assert row["cannot_run"] is None and set(row["at_2n"]) == {"return", "coverage"}
 
     md = (out / "benchmarl_baselines.md").read_text()
+    assert "**uav_recon** (N = 3, group `uav`, 40 frames per run)" in md
     assert "| algorithm | model | return | coverage | return at 2N = 6 | coverage at 2N = 6 | train s / run |" in md
     lines = [line for line in md.splitlines() if line.startswith(("| MAPPO", "| IQL"))]
     assert [line.split(" | ")[:2] for line in lines] == [["| MAPPO", "MLP"], ["| MAPPO", "HGAT"], ["| IQL", "MLP"],
@@ -97,7 +98,7 @@ def test_finished_runs_are_skipped_and_others_are_not(tmp_path, monkeypatch, cap
     runs = bb.plan(["uav_recon"], ["mappo"], ["mlp", "hgat"], 1)
     for run in runs:
         (tmp_path / "runs" / run.name).mkdir(parents=True)
-        (tmp_path / "runs" / run.name / "result.json").write_text(json.dumps({"settings": bb.settings(args)}))
+        (tmp_path / "runs" / run.name / "result.json").write_text(json.dumps({"settings": bb.settings(args, run.task)}))
     assert all(bb.finished(r, args, tmp_path) for r in runs)
     assert not bb.finished(runs[0], tiny_args(tmp_path, 80), tmp_path)  # other frames: redone
     monkeypatch.setattr(bb.subprocess, "run", lambda *a, **k: pytest.fail("a finished run was started"))
@@ -163,6 +164,33 @@ def test_bad_arguments_name_the_argument_and_the_allowed_values(argv, expected, 
         bb.parse_args(["--frames", "40", *argv])
     err = capsys.readouterr().err
     assert exit_.value.code == 2 and all(part in err for part in expected), err
+
+
+def test_frames_per_task():
+    """``--frames F TASK=F``: F for every task, TASK=F overrides that task's; a finished run of one task is skipped
+    whatever the frames of the others."""
+    args = bb.parse_args(["--frames", "162000", "uav_recon=60000"])
+    assert args.frames == {"discovery": 162000, "navigation": 162000, "uav_recon": 60000}
+    assert bb.settings(args, "uav_recon")["frames"] == 60000 and bb.settings(args, "navigation")["frames"] == 162000
+    assert bb.frames_text(args.frames) == "discovery 162,000, navigation 162,000, uav_recon 60,000"
+    assert bb.frames_text(bb.parse_args(["--frames", "40"]).frames) == "40"
+    only = bb.parse_args(["--frames", "navigation=600", "--tasks", "navigation"])
+    assert only.frames == {"navigation": 600}
+    assert bb.settings(only, "navigation") == bb.settings(bb.parse_args(["--frames", "600", "uav_recon=9"]),
+                                                          "navigation")
+
+
+@pytest.mark.parametrize("frames, expected", [
+    (["uav=60000"], "argument --frames: 'uav=60000' names no task; tasks: discovery, navigation, uav_recon"),
+    (["0"], "argument --frames: takes F or TASK=F with F an integer >= 1, got '0'"),
+    (["navigation=lots"], "argument --frames: takes F or TASK=F with F an integer >= 1, got 'navigation=lots'"),
+    (["uav_recon=60000"], "argument --frames: no frames for discovery, navigation: give F for every task or TASK=F"),
+])
+def test_bad_frames_name_the_argument_and_the_tasks(frames, expected, capsys):
+    with pytest.raises(SystemExit) as exit_:
+        bb.parse_args(["--frames", *frames])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and expected in err, err
 
 
 def test_every_set_adds_its_overrides():
