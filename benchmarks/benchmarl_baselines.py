@@ -3,7 +3,7 @@
 
     python benchmarks/benchmarl_baselines.py --frames F [TASK=F ...] [--seeds 3] [--episodes 64] [--workers 2] [--out DIR]
         [--tasks discovery navigation uav_recon] [--algorithms mappo iql] [--models mlp gnn hgat]
-        [--set SECTION.FIELD=VALUE ...]
+        [--set SECTION.FIELD=VALUE ...] [--results KEEP]
 
 Every (task, algorithm, model, seed) is one ``benchmarl.experiment.Experiment`` in a subprocess of this file (one
 torch thread), ``--workers`` at a time, in ``DIR/runs/TASK_ALGORITHM_MODEL_sSEED/``. Resumable: a run whose
@@ -11,7 +11,8 @@ torch thread), ``--workers`` at a time, in ``DIR/runs/TASK_ALGORITHM_MODEL_sSEED
 is restored from its latest BenchMARL checkpoint (``ExperimentConfig.restore_file``: weights, optimisers,
 replay buffer, frame counters and this script's training history; every ``CHECKPOINT_BATCHES`` batches, the
 latest kept, deleted once the result is written), or restarted where it has none; any other is redone from
-scratch.
+scratch. ``--results KEEP`` copies every finished run's ``result.json`` to ``KEEP/NAME.json`` and counts one found
+there as done: committed, it carries the finished runs to another machine (the run folders do not travel).
 
 Tasks (``TASKS``), all with discrete actions:
 
@@ -261,7 +262,15 @@ def _read(path: Path) -> dict | None:
 
 
 def finished(run: Run, args, out: Path) -> bool:
-    result = _read(out / "runs" / run.name / "result.json")
+    """Whether ``run`` has a result of these settings: in ``DIR/runs/NAME/result.json``, or in ``--results`` (then
+    copied into the run's folder, so that the report finds it)."""
+    path = out / "runs" / run.name / "result.json"
+    result = _read(path)
+    if (result is None or result["settings"] != settings(args, run.task)) and args.results is not None:
+        result = _read(Path(args.results) / f"{run.name}.json")
+        if result is not None and result["settings"] == settings(args, run.task):
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(result, indent=2, default=str))
     return result is not None and result["settings"] == settings(args, run.task)
 
 
@@ -378,6 +387,9 @@ def train_one(run: Run, args, out: Path) -> dict:
     result["run_seconds"] = time.time() - start  # this call: training and both evaluations
     result["load_average"] = [round(load_start, 2), round(os.getloadavg()[0], 2)]  # 1-minute, at start and end
     (folder / "result.json").write_text(json.dumps(result, indent=2, default=str))
+    if args.results is not None:
+        Path(args.results).mkdir(parents=True, exist_ok=True)
+        (Path(args.results) / f"{run.name}.json").write_text(json.dumps(result, indent=2, default=str))
     for ckpt in folder.glob("*/checkpoints"):
         shutil.rmtree(ckpt)
     return result
@@ -595,6 +607,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=64, help="evaluation episodes at N and at 2N")
     p.add_argument("--workers", type=int, default=2, help="runs at once (subprocesses, one thread each)")
     p.add_argument("--out", default="runs/benchmarl_baselines", help="folder of the runs and the report (reused)")
+    p.add_argument("--results", default=None, metavar="KEEP",
+                   help="folder that also receives every finished run's result (KEEP/NAME.json; commit it to "
+                        "keep the runs across machines); a result there with the same settings counts as done")
     p.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
     p.add_argument("--algorithms", nargs="+", default=list(ALGORITHMS), choices=list(ALGORITHMS))
     p.add_argument("--models", nargs="+", default=list(MODELS), choices=list(MODELS))

@@ -106,6 +106,29 @@ def test_finished_runs_are_skipped_and_others_are_not(tmp_path, monkeypatch, cap
     assert "0 of 2 runs to train (2 done already" in capsys.readouterr().out
 
 
+def test_results_kept_elsewhere_count_as_done_and_reach_the_run_folder(tmp_path, monkeypatch, capsys):
+    keep = tmp_path / "keep"
+    args = tiny_args(tmp_path / "out", 40, "--results", str(keep))
+    runs = bb.plan(["uav_recon"], ["mappo"], ["mlp", "hgat"], 1)
+    keep.mkdir()
+    kept = {"settings": bb.settings(args, "uav_recon"), "run": runs[0].name}
+    (keep / f"{runs[0].name}.json").write_text(json.dumps(kept))
+    (keep / f"{runs[1].name}.json").write_text(json.dumps({"settings": bb.settings(tiny_args(tmp_path, 80), "uav_recon")}))
+    assert bb.finished(runs[0], args, tmp_path / "out")
+    assert json.loads((tmp_path / "out" / "runs" / runs[0].name / "result.json").read_text()) == kept
+    assert not bb.finished(runs[1], args, tmp_path / "out")  # kept with other frames: redone
+    assert not bb.finished(runs[0], tiny_args(tmp_path / "other"), tmp_path / "other")  # no --results: not looked up
+
+
+@pytest.mark.slow
+def test_a_finished_run_is_copied_to_results(tmp_path):
+    keep = tmp_path / "keep"
+    args = tiny_args(tmp_path / "out", 40, "--results", str(keep))
+    run = bb.Run("uav_recon", "iql", "mlp", 0)
+    result = bb.train_one(run, args, tmp_path / "out")
+    assert json.loads((keep / f"{run.name}.json").read_text()) == json.loads(json.dumps(result, default=str))
+
+
 def test_an_interrupted_run_is_restored_from_its_checkpoint(tmp_path, monkeypatch):
     args = tiny_args(tmp_path, 80)  # two batches of 40, a checkpoint after each
     run = bb.Run("uav_recon", "iql", "hgat", 0)
