@@ -648,7 +648,8 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    shown = ["DIR" if a == args.out and Path(a).is_absolute() else a for a in argv]
+    hidden = {args.out: "DIR", args.results: "KEEP"}  # no absolute path of this machine in the report
+    shown = [hidden[a] if a in hidden and Path(a).is_absolute() else a for a in argv]
     meta = {"command": "python benchmarks/benchmarl_baselines.py " + shlex.join(shown), "machine": machine()}
     runs = plan(args.tasks, args.algorithms, args.models, args.seeds)
     train_runs(runs, args, out, argv)

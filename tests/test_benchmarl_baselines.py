@@ -37,7 +37,8 @@ def tiny_args(out: Path, frames: int = 40, *extra: str):
 def test_end_to_end_writes_the_report(tmp_path):
     out = tmp_path / "bm"
     argv = ["--frames", "40", "--seeds", "1", "--episodes", "2", "--workers", "1", "--tasks", "uav_recon",
-            "--algorithms", "mappo", "iql", "--models", "hgat", "mlp", "--out", str(out), "--set", *TINY]
+            "--algorithms", "mappo", "iql", "--models", "hgat", "mlp", "--out", str(out), "--results",
+            str(tmp_path / "keep"), "--set", *TINY]
     proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "benchmarl_baselines.py"), *argv],
                           capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
@@ -47,7 +48,8 @@ def test_end_to_end_writes_the_report(tmp_path):
     assert set(data) == {"command", "machine", "settings", "seeds", "versions", "train_hours", "run_load", "overrides",
                          "runs", "table"}
     assert data["command"].startswith("python benchmarks/benchmarl_baselines.py --frames 40")
-    assert "--out DIR" in data["command"] and str(tmp_path) not in json.dumps(data)  # no machine path
+    assert "--out DIR --results KEEP" in data["command"] and str(tmp_path) not in json.dumps(data)  # no machine path
+    assert sorted(p.stem for p in (tmp_path / "keep").iterdir()) == sorted(data["runs"])
     assert set(data["machine"]) == {"cpu", "cores", "load_start", "load_end"}
     assert {"benchmarl", "torch_geometric", "vmas", "torch", "torchrl"} <= set(data["versions"])
     assert data["settings"] == {"frames": {"uav_recon": 40}, "episodes": 2, "set": TINY}
