@@ -82,7 +82,7 @@ def test_a_second_sweep_trains_nothing_and_a_changed_one_is_refused(swept, capsy
     assert before == {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in files}
 
 
-def test_a_sweep_continued_from_a_committed_folder_trains_only_the_named_points(swept, tmp_path, capsys):
+def test_a_sweep_continued_from_a_committed_folder_trains_only_the_named_points(swept, tmp_path, capsys, monkeypatch):
     out, _ = swept
     committed = tmp_path / "committed"  # what a results folder keeps: the evaluations and the histories
     shutil.copytree(out / "evals", committed / "evals", ignore=shutil.ignore_patterns("*.log"))
@@ -105,6 +105,17 @@ def test_a_sweep_continued_from_a_committed_folder_trains_only_the_named_points(
         assert after[point]["frames"] == 320 and before[point]["frames"] == 320
         assert after[point]["train_seconds"] == pytest.approx(statistics.fmean(r["seconds"] for r in last))
     assert not (committed / "runs" / f"{POINTS[0]}__seed-0" / "checkpoint.pt").exists()
+    written = json.loads((committed / "sweep.json").read_text())
+    assert written["commands"] == [written["command"]]  # the committed folder had no sweep.json
+    monkeypatch.setattr("sys.argv", ["torchrl-hgat", *argv, "--points", "model.hidden-24"])  # the recorded command
+    assert cli_main([*argv, "--points", "model.hidden-24"]) == 0  # trains nothing: a second command
+    assert cli_main([*argv, "--points", "model.hidden-24"]) == 0  # the same again: recorded once
+    capsys.readouterr()
+    again = json.loads((committed / "sweep.json").read_text())
+    assert len(again["commands"]) == 2 and again["commands"][0] == written["command"]
+    assert again["commands"][1] == again["command"] and again["command"].endswith("--points model.hidden-24")
+    md = (committed / "sweep.md").read_text()
+    assert "Commands, in order" in md and f"1. `{written['command']}`" in md and f"2. `{again['command']}`" in md
 
 
 @pytest.mark.slow

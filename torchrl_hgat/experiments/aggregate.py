@@ -98,6 +98,15 @@ def _cell(entry: dict | None) -> str:
     return "–" if entry is None else f"{entry['mean']:.3f} ± {entry['std']:.3f}"
 
 
+def _commands(result: dict) -> list[str]:
+    """The markdown lines of the commands that made the sweep: one, or each of several in order."""
+    commands = result.get("commands") or [result["command"]]
+    if len(commands) == 1:
+        return [f"Command: `{commands[0]}`", ""]
+    return ["Commands, in order (each trained and evaluated what the ones before it had not):", "",
+            *[f"{i}. `{c}`" for i, c in enumerate(commands, 1)], ""]
+
+
 def markdown(result: dict) -> str:
     """The ranked table of a sweep ``result`` (see :func:`write_results`), one section per epsilon."""
     table, rank = result["points"], result["rank"]
@@ -105,7 +114,7 @@ def markdown(result: dict) -> str:
     seeds = max((len(e["seeds"]) for e in table), default=0)
     lines = [f"# Sweep: {len(table)} points × {seeds} seeds, ranked by {rank['metric']} at epsilon "
              f"{rank['epsilon']:g} ({'lowest' if rank['ascending'] else 'highest'} first)", "",
-             f"Command: `{result['command']}`", "", f"Every run: `{' '.join(common) or '(defaults)'}`. Each cell is "
+             *_commands(result), f"Every run: `{' '.join(common) or '(defaults)'}`. Each cell is "
              f"the mean ± std over seeds of the runs' means over {result['episodes']} seeded evaluation episodes "
              f"(seed {result['eval_seed']}).", ""]
     for eps in result["epsilons"]:

@@ -1,6 +1,7 @@
 """``torchrl-hgat sweep``: a grid over overrides × seeds, trained, evaluated, aggregated and ranked."""
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
@@ -19,9 +20,10 @@ def sweep(runs: list[Run], configs: dict[str, Config], out, episodes: int, epsil
     from the evaluations and histories ``out`` has (a sweep continued from a committed result folder).
 
     ``runs`` and ``configs`` as :func:`~torchrl_hgat.experiments.plan.sweep_plan` gives them. Returns the
-    ``sweep.json`` content: ``{"command", "rank", "epsilons", "episodes", "eval_seed", "points", "failed",
-    "paths"}`` (``points`` as :func:`~torchrl_hgat.experiments.aggregate.aggregate` gives them, ``failed``:
-    ``{run or evaluation: why}``).
+    ``sweep.json`` content: ``{"command", "commands", "rank", "epsilons", "episodes", "eval_seed", "points",
+    "failed", "paths"}`` (``command``: this call's; ``commands``: every call's that wrote ``out``'s sweep.json, in
+    order, a repeat of the last left out; ``points`` as :func:`~torchrl_hgat.experiments.aggregate.aggregate`
+    gives them, ``failed``: ``{run or evaluation: why}``).
     """
     from ..bookkeeping import versions
 
@@ -31,7 +33,9 @@ def sweep(runs: list[Run], configs: dict[str, Config], out, episodes: int, epsil
     failed = train_runs(chosen, configs, out, workers, stale=lambda run: [eval_path(run, out, e) for e in epsilons])
     done = [run for run in chosen if run.name not in failed]
     failed.update(evaluate_runs(done, out, epsilons, episodes, eval_seed, workers))
-    result = {"command": command, "rank": {"metric": rank, "epsilon": epsilons[0], "ascending": ascending},
+    commands = previous_commands(out)
+    commands += [command] if commands[-1:] != [command] else []
+    result = {"command": command, "commands": commands, "rank": {"metric": rank, "epsilon": epsilons[0], "ascending": ascending},
               "epsilons": list(epsilons), "episodes": episodes, "eval_seed": eval_seed,
               "points": aggregate(runs, out, epsilons, rank, ascending), "failed": failed, "versions": versions()}
     paths = write_results(result, out)
@@ -42,3 +46,12 @@ def sweep(runs: list[Run], configs: dict[str, Config], out, episodes: int, epsil
         print(f"best at epsilon {epsilons[0]:g}: {best['point']} ({rank} {e['mean']:.3f} ± {e['std']:.3f})")
     print(f"sweep done in {time.time() - start:.0f} s: " + ", ".join(str(p) for p in paths.values()), flush=True)
     return result
+
+
+def previous_commands(out: Path) -> list[str]:
+    """The commands recorded in ``out/sweep.json`` (a sweep.json from before ``commands``: its ``command``)."""
+    try:
+        old = json.loads((Path(out) / "sweep.json").read_text())
+    except (OSError, ValueError):
+        return []
+    return list(old.get("commands", [old["command"]] if old.get("command") else []))
