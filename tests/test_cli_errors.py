@@ -149,3 +149,43 @@ def test_repeated_list_options_add_up(command, option):
     together = build_parser().parse_args([command, *required, option, "env.n_uavs=3", "model.hidden=8"])
     assert getattr(apart, name) == getattr(together, name) == ["env.n_uavs=3", "model.hidden=8"]
     assert getattr(build_parser().parse_args([command, *required]), name) is None
+
+
+PP_TINY = ["env=predator_prey", "env.n_predators=3", "env.n_prey=2", "env.episode_length=10"]
+
+
+def test_random_baseline_runs_on_every_env_beside_fixed_groups(tmp_path, capsys):
+    """``--baseline random`` draws uniform actions for the groups that ``training.fixed_groups`` leaves free and
+    runs the fixed ones' policies: the same figures as that composition evaluated by hand."""
+    from tensordict.nn import TensorDictSequential
+
+    from torchrl_hgat.evaluation import evaluate
+    from torchrl_hgat.heuristics import RandomPolicy, predator_prey_heuristic
+
+    out = tmp_path / "random.json"
+    assert cli_main(["evaluate", "--baseline", "random", "--episodes", "6", "--chunk", "4", "--seed", "5", "--out",
+                     str(out), *PP_TINY, "training.fixed_groups=prey=flee_nearest_predator"]) == 0
+    written = json.loads(out.read_text())
+    assert written["fixed_groups"] == "prey=flee_nearest_predator" and written["baseline"] == "random"
+    cfg = parse_overrides(PP_TINY)
+
+    def by_hand(env):
+        drawn = RandomPolicy("predator", 5, generator=torch.Generator().manual_seed(0))
+        return TensorDictSequential(drawn, predator_prey_heuristic("prey", cfg.env))
+
+    expected = evaluate(lambda n, c: cfg.env.make(num_envs=n, seed=5 + c), by_hand, 6, chunk=4, seed=5)
+    assert written["metrics"] == json.loads(json.dumps(expected))
+    assert set(written["metrics"]) >= {"score", "caught"}
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["--baseline", "greedy", *PP_TINY], "--baseline greedy runs on UAV recon only (--baseline random runs on every env"),
+    (["--baseline", "greedy", "training.fixed_groups=uav=x"], "training.fixed_groups goes with --baseline random only"),
+    (["--baseline", "random", *PP_TINY, "training.fixed_groups=prey=chase_nearest_prey"],
+     "the fixed policies of group 'prey' of env=predator_prey are flee_nearest_predator"),
+    (["--baseline", "random", "training.lr=0.1"], "evaluate takes env.* overrides only, env=NAME and "
+                                                  "training.fixed_groups=..., got ['training.lr=0.1']"),
+])
+def test_bad_baseline_arguments_name_the_allowed_values(capsys, argv, expected):
+    one_line_error(capsys, ["evaluate", "--episodes", "2", *argv], expected)

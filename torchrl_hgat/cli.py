@@ -4,6 +4,7 @@
     torchrl-hgat train resume=runs/x/checkpoint.pt training.total_frames=800000
     torchrl-hgat evaluate --checkpoint PATH --episodes K [--epsilon E] [--out FILE.json] [env.key=value ...]
     torchrl-hgat evaluate --baseline random|greedy|greedy_memory --episodes K [--out FILE.json] [env.key=value ...]
+    torchrl-hgat evaluate --baseline random --episodes K env=NAME [training.fixed_groups=G=POLICY] [env.key=value ...]
     torchrl-hgat tournament --predators A.pt random heuristic --prey B.pt heuristic --episodes K [--out FILE.json]
     torchrl-hgat export CHECKPOINT OUT.pt        the policy alone (what evaluate and tournament need)
     torchrl-hgat reproduce --frames F --seeds S --out DIR [--only METHOD ...]   every method, one report
@@ -47,26 +48,36 @@ def _train(args) -> int:
     return 0
 
 
-def _baseline_policy(name: str, env):
-    from .heuristics import GreedyCoveragePolicy, RandomPolicy, TeamMemoryGreedyPolicy
+def _baseline_policy(name: str, env, cfg):
+    from tensordict.nn import TensorDictSequential
+
+    from .heuristics import GreedyCoveragePolicy, RandomPolicy, TeamMemoryGreedyPolicy, make_fixed_policies
+    from .heuristics import parse_fixed_groups
 
     base = getattr(env, "base_env", env)
-    if name == "random":
+    if name == "random":  # every group not in training.fixed_groups draws uniform actions
         import torch
 
-        return RandomPolicy("uav", generator=torch.Generator(device=base.device).manual_seed(0))
+        generator = torch.Generator(device=base.device).manual_seed(0)
+        fixed = parse_fixed_groups(cfg.training.fixed_groups)
+        drawn = [RandomPolicy(g, int(base.full_action_spec[g, "action"].space.n), generator=generator)
+                 for g in base.group_map if g not in fixed]
+        return TensorDictSequential(*drawn, *make_fixed_policies(cfg))
     greedy = TeamMemoryGreedyPolicy if name == "greedy_memory" else GreedyCoveragePolicy
     return greedy(recon_range=base.recon_range, area_size=base.area_size, max_speed=base.max_speed, acc=base.acc,
                   obs_range=base.obs_range, comm_range=base.comm_range)
 
 
 def _check_env_overrides(command: str, overrides: list[str], variant: bool = False) -> None:
-    """Refuse anything but ``env.*`` overrides (and ``env=NAME`` where ``variant``)."""
+    """Refuse anything but ``env.*`` overrides (and ``env=NAME`` and ``training.fixed_groups=...`` where
+    ``variant``)."""
     from .config import ConfigError
 
-    bad = [o for o in overrides if not (o.startswith("env.") or variant and o.startswith("env="))]
+    bad = [o for o in overrides
+           if not (o.startswith("env.") or variant and o.startswith(("env=", "training.fixed_groups=")))]
     if bad:
-        raise ConfigError(f"{command} takes env.* overrides only{' and env=NAME' if variant else ''}, got {bad}")
+        extra = ", env=NAME and training.fixed_groups=..." if variant else ""
+        raise ConfigError(f"{command} takes env.* overrides only{extra}, got {bad}")
 
 
 def _write(result: dict, out) -> str:
@@ -97,14 +108,20 @@ def _evaluate(args) -> int:
         result = evaluate_checkpoint(readable_file(args.checkpoint, "--checkpoint"), args.episodes, args.epsilon,
                                      args.seed, args.chunk, args.overrides, progress=sys.stdout.isatty())
     else:
+        from .heuristics import check_fixed_groups
+
         cfg = parse_overrides(args.overrides, base=Config())
-        if not isinstance(cfg.env, UAVReconConfig):
-            raise ConfigError("--baseline runs on UAV recon only; use the tournament for predator-prey")
+        if args.baseline != "random" and not isinstance(cfg.env, UAVReconConfig):
+            raise ConfigError(f"--baseline {args.baseline} runs on UAV recon only (--baseline random runs on every "
+                              f"env, with training.fixed_groups=GROUP=POLICY for the groups it does not draw for)")
+        if args.baseline != "random" and cfg.training.fixed_groups:
+            raise ConfigError(f"training.fixed_groups goes with --baseline random only, got --baseline {args.baseline}")
+        check_fixed_groups(cfg, cfg.env.make(num_envs=1))
         metrics = evaluate(lambda n, c: cfg.env.make(num_envs=n, seed=args.seed + c),
-                           lambda env: _baseline_policy(args.baseline, env), args.episodes, chunk=args.chunk,
+                           lambda env: _baseline_policy(args.baseline, env, cfg), args.episodes, chunk=args.chunk,
                            seed=args.seed, progress=sys.stdout.isatty())
         result = {"metrics": metrics, "episodes": args.episodes, "seed": args.seed, "baseline": args.baseline,
-                  "env": vars(cfg.env), "versions": versions()}
+                  "env": vars(cfg.env), "fixed_groups": cfg.training.fixed_groups, "versions": versions()}
     result["command"] = _command()
     print("  ".join(f"{k} {v['mean']:.3f} ± {v['std']:.3f}" for k, v in result["metrics"].items())
           + _write(result, args.out))
@@ -241,13 +258,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     ev = sub.add_parser("evaluate", help="evaluate a checkpoint or a baseline over whole episodes")
     ev.add_argument("--checkpoint", type=Path, help="a checkpoint written by train (or export)")
-    ev.add_argument("--baseline", choices=BASELINES, help="a built-in UAV recon policy instead of a checkpoint")
+    ev.add_argument("--baseline", choices=BASELINES,
+                    help="a built-in policy instead of a checkpoint: greedy and greedy_memory on UAV recon; random "
+                         "on every env (uniform actions for every group not in training.fixed_groups=G=POLICY)")
     ev.add_argument("--episodes", type=int, required=True, help="number of episodes")
     ev.add_argument("--epsilon", type=float, default=0.3, help="exploration epsilon at test (paper protocol: 0.3)")
     ev.add_argument("--out", help="JSON file to write (the result is printed either way)")
     ev.add_argument("--seed", type=int, default=1000, help="seed of the evaluation worlds and the policy's draws")
     ev.add_argument("--chunk", type=int, default=64, help="worlds run at once")
-    ev.add_argument("overrides", nargs="*", help="env overrides, e.g. env.n_uavs=30 env.poi_distribution=clustered")
+    ev.add_argument("overrides", nargs="*", help="env overrides, e.g. env.n_uavs=30 env.poi_distribution=clustered "
+                                                 "(a baseline also takes env=NAME and training.fixed_groups=...)")
     ev.set_defaults(func=_evaluate)
 
     tour = sub.add_parser("tournament", help="play every predator policy against every prey policy")
