@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Do two commits train the same? Runs the same seeded short trainings (HGAT-VB on UAV recon and on predator-prey
 # with 3-step returns; DQN and HGAT-AC on UAV recon) with the library of each commit and compares their
-# history.jsonl row by row, timing columns (seconds, frames_per_second, time/*) left out.
+# history.jsonl row by row in the columns both commits write (a column one of them adds, e.g. a new metric, is
+# listed, not compared), timing columns (seconds, frames_per_second, time/*) left out.
 # Usage: bash benchmarks/same_history.sh OLD_COMMIT [NEW_COMMIT=HEAD]    (run from the repository root)
 # Both commits need model.frame (session 9 on); the runs pin the absolute frame, the default before session 11, and
 # HGAT-VB's lr and target copy before issue 20's recipe (session 12).
@@ -32,8 +33,13 @@ for run in ("vb_uav", "vb_pp", "dqn_uav", "hgat_ac_uav"):
     rows = [[json.loads(line) for line in open(f"{d}/{run}/history.jsonl")] for d in sys.argv[1:]]
     strip = lambda r: {k: v for k, v in r.items()
                        if k not in ("seconds", "frames_per_second") and not k.startswith("time/")}
-    equal = len(rows[0]) == len(rows[1]) and all(strip(a) == strip(b) for a, b in zip(*rows))
+    keys = [set(strip(r[0])) if r else set() for r in rows]
+    common = lambda r: {k: v for k, v in strip(r).items() if k in keys[0] & keys[1]}
+    equal = len(rows[0]) == len(rows[1]) and all(common(a) == common(b) for a, b in zip(*rows))
     same &= equal
-    print(f"{run}: {len(rows[0])} rows, {'identical' if equal else 'DIFFERENT'}")
+    added = ", ".join(sorted(keys[1] - keys[0])) or "none"
+    removed = ", ".join(sorted(keys[0] - keys[1])) or "none"
+    print(f"{run}: {len(rows[0])} rows, {'identical' if equal else 'DIFFERENT'} in the columns both have "
+          f"(columns added: {added}; removed: {removed})")
 sys.exit(0 if same else 1)
 PY
