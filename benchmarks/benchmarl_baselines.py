@@ -264,14 +264,16 @@ def _read(path: Path) -> dict | None:
 def finished(run: Run, args, out: Path) -> bool:
     """Whether ``run`` has a result of these settings: in ``DIR/runs/NAME/result.json``, or in ``--results`` (then
     copied into the run's folder, so that the report finds it)."""
-    path = out / "runs" / run.name / "result.json"
+    want, path = settings(args, run.task), out / "runs" / run.name / "result.json"
     result = _read(path)
-    if (result is None or result["settings"] != settings(args, run.task)) and args.results is not None:
-        result = _read(Path(args.results) / f"{run.name}.json")
-        if result is not None and result["settings"] == settings(args, run.task):
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(json.dumps(result, indent=2, default=str))
-    return result is not None and result["settings"] == settings(args, run.task)
+    if result is not None and result["settings"] == want:
+        return True
+    kept = None if args.results is None else _read(Path(args.results) / f"{run.name}.json")
+    if kept is None or kept["settings"] != want:
+        return False
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(kept, indent=2, default=str))
+    return True
 
 
 def latest_checkpoint(folder: Path) -> Path | None:
@@ -386,10 +388,11 @@ def train_one(run: Run, args, out: Path) -> dict:
     result["eval"] = {"n": evaluate_at(run, args, sets, n, state), "2n": evaluate_at(run, args, sets, 2 * n, state)}
     result["run_seconds"] = time.time() - start  # this call: training and both evaluations
     result["load_average"] = [round(load_start, 2), round(os.getloadavg()[0], 2)]  # 1-minute, at start and end
-    (folder / "result.json").write_text(json.dumps(result, indent=2, default=str))
+    text = json.dumps(result, indent=2, default=str)
+    (folder / "result.json").write_text(text)
     if args.results is not None:
         Path(args.results).mkdir(parents=True, exist_ok=True)
-        (Path(args.results) / f"{run.name}.json").write_text(json.dumps(result, indent=2, default=str))
+        (Path(args.results) / f"{run.name}.json").write_text(text)
     for ckpt in folder.glob("*/checkpoints"):
         shutil.rmtree(ckpt)
     return result

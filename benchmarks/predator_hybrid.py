@@ -109,7 +109,7 @@ def play(checkpoints: dict[str, str], n: int, worlds: int, seed: int) -> dict:
 
 
 def markdown(result: dict) -> str:
-    lines = [f"# Learned predators' hunt and search, against flee-nearest prey", "",
+    lines = ["# Learned predators' hunt and search, against flee-nearest prey", "",
              f"Command: `{result['command']}`", "",
              f"Score S and the prey caught at the episode's end, mean ± std over {result['worlds']} seeded worlds "
              "(the same for every controller):", "",
@@ -150,9 +150,10 @@ def main() -> None:
               "versions": versions()}
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    table = markdown(result)
     out.with_suffix(".json").write_text(json.dumps(result, indent=2))
-    out.with_suffix(".md").write_text(markdown(result))
-    print(markdown(result))
+    out.with_suffix(".md").write_text(table)
+    print(table)
 
 
 if __name__ == "__main__":

@@ -35,7 +35,8 @@ def sweep(runs: list[Run], configs: dict[str, Config], out, episodes: int, epsil
     failed.update(evaluate_runs(done, out, epsilons, episodes, eval_seed, workers))
     commands = previous_commands(out)
     commands += [command] if commands[-1:] != [command] else []
-    result = {"command": command, "commands": commands, "rank": {"metric": rank, "epsilon": epsilons[0], "ascending": ascending},
+    result = {"command": command, "commands": commands,
+              "rank": {"metric": rank, "epsilon": epsilons[0], "ascending": ascending},
               "epsilons": list(epsilons), "episodes": episodes, "eval_seed": eval_seed,
               "points": aggregate(runs, out, epsilons, rank, ascending), "failed": failed, "versions": versions()}
     paths = write_results(result, out)
