@@ -31,7 +31,7 @@ import benchmarl_baselines as bb  # noqa: E402  (also puts the repo root on sys.
 
 from tensordict.nn import TensorDictModuleBase  # noqa: E402
 
-from torchrl_hgat.envs._common import ACTION_DIRECTIONS  # noqa: E402
+from torchrl_hgat.envs import ACTION_DIRECTIONS  # noqa: E402
 
 #: "+x", "-x", "+y", "-y", "none": the name of each action of ``ACTION_DIRECTIONS`` (unit accelerations)
 ACTION_NAMES = tuple("none" if dx == dy == 0 else ("+" if dx + dy > 0 else "-") + ("x" if dx else "y")
