@@ -1,18 +1,21 @@
-"""Constant actions on the BenchMARL benchmark's evaluation worlds, and the runs that evaluate to one (issue #21).
+"""Reference policies on the BenchMARL benchmark's evaluation worlds: random and constant actions, and the runs that
+evaluate to a constant action (issue #21).
 
-    python benchmarks/benchmarl_constant_actions.py [--tasks discovery navigation uav_recon] [--episodes 64]
+    python benchmarks/benchmarl_references.py [--tasks discovery navigation uav_recon] [--episodes 64]
         [--results KEEP] [--out DIR] [--set SECTION.FIELD=VALUE ...]
 
-A constant-action policy gives every agent the same action at every step, whatever it observes. Each of the 5
-actions (+x, -x, +y, -y, none: ``ACTION_DIRECTIONS``) is evaluated exactly as ``benchmarl_baselines.py`` evaluates
-a trained run: the same ``--episodes`` worlds (one episode each, seeded ``EVAL_SEED``) of a fresh BenchMARL
-Experiment of the task at N and at 2N, ``--set``'s ``task.*`` overrides applied. Then every finished run in
+A constant-action policy gives every agent the same action at every step, whatever it observes; the random policy
+draws every agent's action uniformly at every step (its own generator, seeded ``EVAL_SEED``). Each of them, the
+5 actions (+x, -x, +y, -y, none: ``ACTION_DIRECTIONS``) and random, is evaluated exactly as
+``benchmarl_baselines.py`` evaluates a trained run: the same ``--episodes`` worlds (one episode each, seeded
+``EVAL_SEED``) of a fresh BenchMARL Experiment of the task at N and at 2N, ``--set``'s ``task.*`` overrides
+applied. Then every finished run in
 ``--results`` (the benchmark's ``KEEP/NAME.json``, evaluated with the same episodes) is matched against them: a
 run whose return and metric at N both equal one action's to 1e-6 (relative) is listed with that action, a
 deterministic policy that took that action in every one of those worlds, or acted so that it made no difference.
 
-Writes ``DIR/constant_actions.json`` (command, machine, versions, the figures per task, size and action, the
-matches) and ``DIR/constant_actions.md`` (the table and the matches).
+Writes ``DIR/references.json`` (command, machine, versions, the figures per task, size and policy, the matches)
+and ``DIR/references.md`` (the table and the matches).
 """
 from __future__ import annotations
 
@@ -53,6 +56,21 @@ class ConstantAction(TensorDictModuleBase):
         return td
 
 
+class RandomAction(TensorDictModuleBase):
+    """Writes a uniform random action for every agent of ``group`` at every step from its own seeded generator."""
+
+    def __init__(self, group: str, seed: int):
+        super().__init__()
+        self.group, self.generator = group, torch.Generator().manual_seed(seed)
+        self.in_keys, self.out_keys = [(group, "observation")], [(group, "action")]
+
+    def forward(self, td):
+        shape = td.get((self.group, "observation")).shape[:-1]
+        action = torch.randint(len(ACTION_DIRECTIONS), shape, generator=self.generator)
+        td.set((self.group, "action"), action.to(td.device))
+        return td
+
+
 class _Evaluated:
     """What :func:`benchmarl_baselines.evaluate` reads of an Experiment, with another policy."""
 
@@ -60,17 +78,19 @@ class _Evaluated:
         self.test_env, self.max_steps, self.policy = exp.test_env, exp.max_steps, policy
 
 
-def evaluate_constant(task: str, n: int | None, episodes: int, sets: dict) -> dict:
-    """``{"n", "actions": {name: evaluation}}`` of every constant action in the benchmark's worlds of ``task`` at
-    ``n`` agents (None: the task's N)."""
+def evaluate_references(task: str, n: int | None, episodes: int, sets: dict) -> dict:
+    """``{"n", "policies": {name: evaluation}}`` of every constant action (``ACTION_NAMES``) and ``"random"`` in the
+    benchmark's worlds of ``task`` at ``n`` agents (None: the task's N)."""
     t = bb.TASKS[task]
     with tempfile.TemporaryDirectory() as tmp:
         exp = bb.make_experiment(bb.Run(task, "mappo", "mlp", 0), bb.BATCH, episodes, sets, Path(tmp), n=n)
         size = exp.task.config[t.n_field]
-        actions = {name: bb.evaluate(_Evaluated(exp, ConstantAction(t.group, a)), t.group, t.metric)
-                   for a, name in enumerate(ACTION_NAMES)}
+        policies = {name: ConstantAction(t.group, a) for a, name in enumerate(ACTION_NAMES)}
+        policies["random"] = RandomAction(t.group, bb.EVAL_SEED)
+        evaluations = {name: bb.evaluate(_Evaluated(exp, policy), t.group, t.metric)
+                       for name, policy in policies.items()}
         exp.close()
-    return {"n": size, "actions": actions}
+    return {"n": size, "policies": evaluations}
 
 
 def _close(a: float, b: float) -> bool:
@@ -79,37 +99,39 @@ def _close(a: float, b: float) -> bool:
 
 def matches(constant: dict, results: list[dict], metric: str | None) -> list[dict]:
     """The runs of ``results`` (the benchmark's result dicts of one task) whose evaluation at N equals a constant
-    action's in ``constant`` (:func:`evaluate_constant` at N): ``[{"run", "action", "at_2n"}]``, ``at_2n`` whether
+    action's in ``constant`` (:func:`evaluate_references` at N and 2N): ``[{"run", "action", "at_2n"}]``, ``at_2n`` whether
     the run's 2N evaluation equals that action's too (None: no 2N evaluation to compare)."""
     keys = ["return"] + ([metric] if metric else [])
     found = []
     for r in results:
         at_n = r["eval"]["n"]
-        for name, ev in constant["n"]["actions"].items():
+        for name in ACTION_NAMES:
+            ev = constant["n"]["policies"][name]
             if all(_close(at_n[k]["mean"], ev[k]["mean"]) for k in keys):
                 at_2n = r["eval"].get("2n", {})
                 same_2n = None if "cannot_run" in at_2n or not at_2n else all(
-                    _close(at_2n[k]["mean"], constant["2n"]["actions"][name][k]["mean"]) for k in keys)
+                    _close(at_2n[k]["mean"], constant["2n"]["policies"][name][k]["mean"]) for k in keys)
                 found.append({"run": r["run"], "action": name, "at_2n": same_2n})
     return found
 
 
 def markdown(data: dict) -> str:
-    lines = ["# Constant actions on the BenchMARL benchmark's evaluation worlds", "",
+    lines = ["# Random and constant actions on the BenchMARL benchmark's evaluation worlds", "",
              f"`{data['command']}`", "",
              f"{data['machine']['cpu']}, {data['machine']['cores']} cores; {data['episodes']} seeded episodes "
-             f"(seed {bb.EVAL_SEED}, the benchmark's) at N and 2N; every agent takes the same action at every step.",
+             f"(seed {bb.EVAL_SEED}, the benchmark's) at N and 2N. A constant action: every agent takes it at every "
+             "step; random: a uniform action for every agent at every step.",
              ""]
     for task, entry in data["tasks"].items():
         metric = bb.TASKS[task].metric
         cols = ["return"] + ([metric] if metric else [])
         n, n2 = entry["n"]["n"], entry["2n"]["n"]
         head = [f"{c} at N = {n}" for c in cols] + [f"{c} at 2N = {n2}" for c in cols]
-        lines += [f"## {task}", "", "| action | " + " | ".join(head) + " |", "|---" * (len(head) + 1) + "|"]
-        for name in ACTION_NAMES:
-            cells = [f"{entry[s]['actions'][name][c]['mean']:.3f} ± {entry[s]['actions'][name][c]['std']:.3f}"
+        lines += [f"## {task}", "", "| policy | " + " | ".join(head) + " |", "|---" * (len(head) + 1) + "|"]
+        for name in (*ACTION_NAMES, "random"):
+            cells = [f"{entry[s]['policies'][name][c]['mean']:.3f} ± {entry[s]['policies'][name][c]['std']:.3f}"
                      for s in ("n", "2n") for c in cols]
-            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+            lines.append(f"| {name if name == 'random' else 'constant ' + name} | " + " | ".join(cells) + " |")
         lines.append("")
         if entry["matches"]:
             lines.append("Runs whose evaluation at N equals a constant action's (to 1e-6):")
@@ -129,7 +151,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=64, help="evaluation episodes at N and at 2N (the benchmark's)")
     p.add_argument("--results", default="benchmarks/results/benchmarl_baselines/runs", metavar="KEEP",
                    help="folder of the benchmark's finished runs (NAME.json) to match; missing: no matches")
-    p.add_argument("--out", default="runs/benchmarl_constant_actions", help="folder of the report")
+    p.add_argument("--out", default="runs/benchmarl_references", help="folder of the report")
     p.add_argument("--set", nargs="+", action="extend", default=[], metavar="SECTION.FIELD=VALUE",
                    help="the benchmark's overrides (task.* shapes the worlds; the rest only builds the Experiment)")
     return p
@@ -151,23 +173,23 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     shown = ["DIR" if a == args.out and Path(a).is_absolute() else "KEEP" if a == args.results and
              Path(a).is_absolute() else a for a in argv]
-    data = {"command": "python benchmarks/benchmarl_constant_actions.py " + shlex.join(shown),
+    data = {"command": "python benchmarks/benchmarl_references.py " + shlex.join(shown),
             "machine": bb.machine(), "versions": bb.versions(), "episodes": args.episodes, "set": list(args.set),
             "tasks": {}}
     for task in tasks:
-        print(f"{task}: evaluating {len(ACTION_NAMES)} constant actions at N and 2N", flush=True)
-        at_n = evaluate_constant(task, None, args.episodes, sets)
-        entry = {"n": at_n, "2n": evaluate_constant(task, 2 * at_n["n"], args.episodes, sets)}
+        print(f"{task}: evaluating {len(ACTION_NAMES)} constant actions and random at N and 2N", flush=True)
+        at_n = evaluate_references(task, None, args.episodes, sets)
+        entry = {"n": at_n, "2n": evaluate_references(task, 2 * at_n["n"], args.episodes, sets)}
         results = [r for f in sorted(keep.glob(f"{task}_*.json")) if (r := bb._read(f))
                    and r["settings"]["episodes"] == args.episodes and r["settings"]["set"] == list(args.set)]
         entry["matches"] = matches(entry, results, bb.TASKS[task].metric)
         entry["runs_compared"] = [r["run"] for r in results]
         data["tasks"][task] = entry
     md = markdown(data)
-    (out / "constant_actions.json").write_text(json.dumps(data, indent=2, default=str))
-    (out / "constant_actions.md").write_text(md)
+    (out / "references.json").write_text(json.dumps(data, indent=2, default=str))
+    (out / "references.md").write_text(md)
     print(md)
-    print(f"wrote {out / 'constant_actions.md'}, {out / 'constant_actions.json'}")
+    print(f"wrote {out / 'references.md'}, {out / 'references.json'}")
     return 0
 
 

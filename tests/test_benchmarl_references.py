@@ -1,6 +1,6 @@
-"""benchmarks/benchmarl_constant_actions.py: the action names, the matching of runs against constant actions, and
-an end-to-end report on VMAS navigation, where standing still earns exactly 0 (its reward is the change of the
-distance to the goal, and no agents touch at spawn)."""
+"""benchmarks/benchmarl_references.py: the action names, the matching of runs against constant actions, and an
+end-to-end report on VMAS navigation, where standing still earns exactly 0 (its reward is the change of the
+distance to the goal, and no agents touch at spawn) and the seeded random policy repeats itself."""
 import importlib.util
 import json
 import sys
@@ -14,9 +14,8 @@ pytest.importorskip("vmas")
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
-_spec = importlib.util.spec_from_file_location("benchmarl_constant_actions",
-                                               ROOT / "benchmarks" / "benchmarl_constant_actions.py")
-ca = sys.modules["benchmarl_constant_actions"] = importlib.util.module_from_spec(_spec)
+_spec = importlib.util.spec_from_file_location("benchmarl_references", ROOT / "benchmarks" / "benchmarl_references.py")
+ca = sys.modules["benchmarl_references"] = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(ca)
 
 
@@ -32,7 +31,8 @@ def test_action_names_follow_the_action_table():
 
 
 def test_matches_needs_return_and_metric_and_reports_2n():
-    constant = {size: {"actions": {name: _ev(i + k, 0.1 * i + k) for i, name in enumerate(ca.ACTION_NAMES)}}
+    constant = {size: {"policies": {**{name: _ev(i + k, 0.1 * i + k) for i, name in enumerate(ca.ACTION_NAMES)},
+                                    "random": _ev(2.5, 0.2)}}  # random is never matched
                 for size, k in (("n", 0.0), ("2n", 10.0))}
     results = [
         {"run": "same_both", "eval": {"n": _ev(2.0, 0.2), "2n": _ev(12.0, 10.2)}},  # +y at N and 2N
@@ -66,19 +66,21 @@ def test_navigation_report_standing_still_earns_zero(tmp_path):
     out = tmp_path / "out"
     assert ca.main(["--tasks", "navigation", "--episodes", "2", "--results", str(keep), "--out", str(out)]) == 0
 
-    data = json.loads((out / "constant_actions.json").read_text())
+    data = json.loads((out / "references.json").read_text())
     nav = data["tasks"]["navigation"]
     assert (nav["n"]["n"], nav["2n"]["n"]) == (3, 6)
     for size in ("n", "2n"):
-        assert set(nav[size]["actions"]) == set(ca.ACTION_NAMES)
-        assert nav[size]["actions"]["none"]["return"] == {"mean": 0.0, "std": 0.0}
-        assert nav[size]["actions"]["none"]["episodes"] == 2
-        assert all(nav[size]["actions"][a]["return"]["mean"] != 0.0 for a in ca.ACTION_NAMES[:4])
+        assert set(nav[size]["policies"]) == {*ca.ACTION_NAMES, "random"}
+        assert nav[size]["policies"]["none"]["return"] == {"mean": 0.0, "std": 0.0}
+        assert nav[size]["policies"]["none"]["episodes"] == 2
+        assert all(nav[size]["policies"][a]["return"]["mean"] != 0.0 for a in (*ca.ACTION_NAMES[:4], "random"))
+    again = ca.evaluate_references("navigation", None, 2, ca.bb.parse_sets([], ["navigation"], ["mappo"]))
+    assert again["policies"]["random"] == nav["n"]["policies"]["random"]  # seeded: the same worlds, the same draws
     assert nav["runs_compared"] == ["navigation_iql_mlp_s0", "navigation_mappo_mlp_s0"]
     assert nav["matches"] == [{"run": "navigation_mappo_mlp_s0", "action": "none", "at_2n": True}]
     assert "--results KEEP --out DIR" in data["command"] and str(tmp_path) not in json.dumps(data)
-    md = (out / "constant_actions.md").read_text()
-    assert "| none | 0.000 ± 0.000 | 0.000 ± 0.000 |" in md and "`navigation_mappo_mlp_s0`: none (at 2N too)" in md
+    md = (out / "references.md").read_text()
+    assert "| constant none | 0.000 ± 0.000 | 0.000 ± 0.000 |" in md and "| random | " in md and "`navigation_mappo_mlp_s0`: none (at 2N too)" in md
 
 
 def test_bad_arguments_name_the_argument(capsys):
