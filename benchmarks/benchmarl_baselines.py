@@ -3,7 +3,7 @@
 
     python benchmarks/benchmarl_baselines.py --frames F [TASK=F ...] [--seeds 3] [--episodes 64] [--workers 2] [--out DIR]
         [--tasks discovery navigation uav_recon] [--algorithms mappo iql] [--models mlp gnn hgat]
-        [--set SECTION.FIELD=VALUE ...] [--results KEEP]
+        [--set SECTION.FIELD=VALUE ...] [--results KEEP] [--references FILE]
 
 Every (task, algorithm, model, seed) is one ``benchmarl.experiment.Experiment`` in a subprocess of this file (one
 torch thread), ``--workers`` at a time, in ``DIR/runs/TASK_ALGORITHM_MODEL_sSEED/``. Resumable: a run whose
@@ -55,7 +55,10 @@ the end of the episode, mean and std over the episodes.
 Writes ``DIR/benchmarl_baselines.json`` (command, machine, versions, settings, every run's frames, seconds,
 evaluations and history; the table: mean +- std over seeds of each run's mean, one seed: +- std over its
 episodes), ``DIR/benchmarl_baselines.md`` (the table) and ``DIR/curves_frames.png`` (training return of the
-episodes ended in each batch against frames, mean over seeds, per task).
+episodes ended in each batch against frames, mean over seeds, per task). ``--references FILE``
+(``benchmarl_references.py``'s ``references.json``, evaluated with the same episodes) adds to each task's table
+the random policy and the best constant action (by the return at N) in the same evaluation worlds, and the runs
+that evaluate to a constant action.
 """
 from __future__ import annotations
 
@@ -470,6 +473,19 @@ def aggregate(results: list[dict]) -> dict:
     return table
 
 
+def reference_rows(refs: dict, task: str) -> dict | None:
+    """``{"random": {"n", "2n"}, "constant": {"name", "n", "2n"}, "matches"}`` of ``task`` from
+    ``benchmarl_references.py``'s JSON ``refs`` (each ``n``/``2n`` an evaluation: mean and std over its episodes); the
+    constant action is the one of the highest return at N; None where ``refs`` has no entry for ``task``."""
+    entry = refs["tasks"].get(task)
+    if entry is None:
+        return None
+    pol = {where: entry[where]["policies"] for where in ("n", "2n")}
+    best = max((k for k in pol["n"] if k != "random"), key=lambda k: pol["n"][k]["return"]["mean"])
+    return {"random": {w: pol[w]["random"] for w in pol}, "constant": {"name": best, **{w: pol[w][best] for w in pol}},
+            "matches": entry["matches"]}
+
+
 def _fmt(at: dict | None, key: str, cannot: bool = False) -> str:
     if at is None:
         return "cannot run" if cannot else "–"
@@ -507,6 +523,11 @@ def markdown(table: dict, meta: dict) -> str:
             algo, model = key.split()
             cells = [_fmt(r["at_n"], c) for c in cols] + [_fmt(r["at_2n"], c, r["cannot_run"] is not None) for c in cols]
             lines.append(f"| {LABELS[algo]} | {LABELS[model]} | " + " | ".join(cells) + f" | {r['train_seconds']:.0f} |")
+        ref = meta.get("references", {}).get(task)
+        if ref is not None:
+            for label, at in (("random", ref["random"]), (f"constant {ref['constant']['name']}", ref["constant"])):
+                lines.append(f"| reference | {label} | " + " | ".join(_fmt(at[w], c) for w in ("n", "2n") for c in cols)
+                             + " | – |")
         blocked = [k for k, r in rows.items() if r["cannot_run"]]
         if blocked:
             reason = rows[blocked[0]]["cannot_run"]
@@ -514,6 +535,12 @@ def markdown(table: dict, meta: dict) -> str:
             lines += ["", f"Cannot run at 2N ({', '.join(LABELS[a] + ' ' + LABELS[m] for a, m in map(str.split, blocked))}"
                           f"): the trained policy's state dict does not load into the policy at 2N, its input is sized "
                           f"for N (e.g. \"{reason}\"; every reason in the JSON)."]
+        if ref is not None:
+            same = ", ".join(f"{m['run']} ({m['action']}{', at N only' if m['at_2n'] is False else ''})" for m in ref["matches"])
+            lines += ["", "Reference rows (`benchmarl_references.py`, the same evaluation worlds; ± std over episodes): "
+                          "random, a uniform action per agent and step; constant, the action of the highest return at "
+                          "N given to every agent at every step. Runs that evaluate to a constant action's figures at N: "
+                          + (same or "none") + "."]
         lines.append("")
     return "\n".join(lines)
 
@@ -585,6 +612,9 @@ def report(runs: list[Run], args, out: Path, meta: dict) -> dict:
             "overrides": {"experiment": {task: experiment_overrides(args.frames[task], args.episodes, sets)
                                          for task in args.tasks}, "hgat": hgat,
                           "gnn": {"topology": "full", "then": "MlpConfig yaml", "intermediate_sizes": [256]}}}
+    if args.references is not None:
+        refs = json.loads(Path(args.references).read_text())
+        meta["references"] = {task: rows for task in args.tasks if (rows := reference_rows(refs, task))}
     md = markdown(table, meta)
     (out / "benchmarl_baselines.md").write_text(md)
     runs_out = {r["run"]: {k: r[k] for k in ("task", "algorithm", "model", "seed", "n", "frames", "iterations",
@@ -613,6 +643,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--results", default=None, metavar="KEEP",
                    help="folder that also receives every finished run's result (KEEP/NAME.json; commit it to "
                         "keep the runs across machines); a result there with the same settings counts as done")
+    p.add_argument("--references", default=None, metavar="FILE",
+                   help="benchmarl_references.py's references.json (same --episodes): random and the best constant "
+                        "action beside each task's table")
     p.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
     p.add_argument("--algorithms", nargs="+", default=list(ALGORITHMS), choices=list(ALGORITHMS))
     p.add_argument("--models", nargs="+", default=list(MODELS), choices=list(MODELS))
@@ -638,6 +671,12 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
         parse_sets(args.set, args.tasks, args.algorithms)
     except ValueError as err:
         p.error(str(err))
+    if args.references is not None:
+        refs = _read(Path(args.references))
+        if refs is None or "tasks" not in refs:
+            p.error(f"argument --references: {args.references!r} is not a references.json of benchmarl_references.py")
+        if refs["episodes"] != args.episodes:
+            p.error(f"argument --references: evaluated with {refs['episodes']} episodes, --episodes is {args.episodes}")
     return args
 
 
@@ -651,7 +690,7 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    hidden = {args.out: "DIR", args.results: "KEEP"}  # no absolute path of this machine in the report
+    hidden = {args.out: "DIR", args.results: "KEEP", args.references: "REFERENCES"}  # no absolute path of this machine in the report
     shown = [hidden[a] if a in hidden and Path(a).is_absolute() else a for a in argv]
     meta = {"command": "python benchmarks/benchmarl_baselines.py " + shlex.join(shown), "machine": machine()}
     runs = plan(args.tasks, args.algorithms, args.models, args.seeds)

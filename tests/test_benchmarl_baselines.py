@@ -191,6 +191,54 @@ def test_bad_arguments_name_the_argument_and_the_allowed_values(argv, expected, 
     assert exit_.value.code == 2 and all(part in err for part in expected), err
 
 
+def _ev(ret, covered, std=0.5):
+    return {"episodes": 2, "return": {"mean": ret, "std": std}, "covered": {"mean": covered, "std": std / 10}}
+
+
+def test_references_add_random_and_the_best_constant_action_to_the_table(tmp_path):
+    """``--references``: a random row and the constant action of the highest return at N, in the task's columns,
+    and the runs benchmarl_references.py matched to a constant action."""
+    policies = {w: {"+x": _ev(0.5 + k, 0.05), "-x": _ev(0.75 + k, 0.1), "+y": _ev(0.25, 0.02), "-y": _ev(0.0, 0.0),
+                    "none": _ev(0.125, 0.01), "random": _ev(0.375, 0.04)} for w, k in (("n", 0.0), ("2n", 1.0))}
+    refs = {"episodes": 2, "tasks": {"discovery": {
+        "n": {"n": 5, "policies": policies["n"]}, "2n": {"n": 10, "policies": policies["2n"]},
+        "matches": [{"run": "discovery_mappo_mlp_s0", "action": "-x", "at_2n": False}]}}}
+    path = tmp_path / "references.json"
+    path.write_text(json.dumps(refs))
+    out = tmp_path / "out"
+    args = bb.parse_args(["--frames", "600", "--seeds", "1", "--episodes", "2", "--tasks", "discovery", "--algorithms",
+                          "mappo", "--models", "mlp", "--out", str(out), "--references", str(path)])
+    run = bb.Run("discovery", "mappo", "mlp", 0)
+    result = {"run": run.name, "task": "discovery", "algorithm": "mappo", "model": "mlp", "seed": 0, "n": 5,
+              "frames": 600, "iterations": 1, "train_seconds": 10.0, "run_seconds": 12.0, "load_average": [1.0],
+              "restored_from": None, "eval": {"n": {"n": 5, **_ev(0.75, 0.1)}, "2n": {"n": 10, **_ev(1.5, 0.2)}},
+              "history": [{"frames": 600, "return": 0.5, "covered": 0.05}]}
+    (out / "runs" / run.name).mkdir(parents=True)
+    (out / "runs" / run.name / "result.json").write_text(json.dumps(result))
+    data = bb.report([run], args, out, {"command": "test", "machine": bb.machine()})
+
+    assert data["references"]["discovery"]["constant"] == {"name": "-x", **{w: policies[w]["-x"] for w in ("n", "2n")}}
+    md = (out / "benchmarl_baselines.md").read_text()
+    assert "| MAPPO | MLP | 0.750 ± 0.500 | 0.100 ± 0.050 | 1.500 ± 0.500 | 0.200 ± 0.050 | 10 |" in md
+    assert "| reference | random | 0.375 ± 0.500 | 0.040 ± 0.050 | 0.375 ± 0.500 | 0.040 ± 0.050 | – |" in md
+    assert "| reference | constant -x | 0.750 ± 0.500 | 0.100 ± 0.050 | 1.750 ± 0.500 | 0.100 ± 0.050 | – |" in md
+    assert "constant action's figures at N: discovery_mappo_mlp_s0 (-x, at N only)." in md
+
+
+@pytest.mark.parametrize("content, expected", [
+    (None, "is not a references.json of benchmarl_references.py"),
+    ({"episodes": 64, "tasks": {}}, "argument --references: evaluated with 64 episodes, --episodes is 2"),
+])
+def test_bad_references_name_the_argument(tmp_path, content, expected, capsys):
+    path = tmp_path / "references.json"
+    if content is not None:
+        path.write_text(json.dumps(content))
+    with pytest.raises(SystemExit) as exit_:
+        bb.parse_args(["--frames", "40", "--episodes", "2", "--references", str(path)])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and expected in err, err
+
+
 def test_frames_per_task():
     """``--frames F TASK=F``: F for every task, TASK=F overrides that task's; a finished run of one task is skipped
     whatever the frames of the others."""
