@@ -15,7 +15,9 @@ Levers (a lever that cannot run records why):
 - ``base``: dense masks, SDPA attention (``model.attention=dense model.attn_impl=auto``), today's default;
 - ``manual attention``: the hand-written masked softmax (``model.attn_impl=manual``);
 - ``sparse attention``: segment softmax over neighbour lists, senders kept only where observed (``model.attention=sparse``);
-- ``torch.compile``: the network core compiled (``torch.compile(core.forward, dynamic=True)``).
+- ``torch.compile``: the network core compiled on fixed shapes (``torch.compile(core.forward_observed)``), the
+  data-dependent drop of unobserved entities outside it (``core.observed``) with their count rounded up to
+  ``COMPILE_MULTIPLE``, so a handful of shapes compile once each (warm-up: six minibatches, before the timing).
 
 Also recorded: the base step's self time by op class (GEMM: ``mm``/``addmm``/``bmm``; attention: SDPA's kernels;
 the rest) from ``torch.profiler``, and the GFLOP/s of a standalone ``[2560, 128] x [128, 256]`` GEMM (the
@@ -48,6 +50,18 @@ RECIPE = ["env=uav_recon", "env.n_uavs=20", "algo=hgat_vb", *FIRST_RECIPE, "mode
           "training.seed=0", "training.threads=1", "training.logger=none"]
 LEVERS = {"base": [], "manual attention": ["model.attn_impl=manual"], "sparse attention": ["model.attention=sparse"],
           "torch.compile": []}
+COMPILE_MULTIPLE = 16
+
+
+def compile_core(core) -> None:
+    """``core.forward`` = the drop of unobserved entities (count rounded up to ``COMPILE_MULTIPLE``), then the
+    compiled fixed-shape rest."""
+    compiled = torch.compile(core.forward_observed, dynamic=False)
+
+    def forward(states, obs_masks, comm_mask, h=None):
+        return compiled(*core.observed(states, obs_masks, COMPILE_MULTIPLE), comm_mask, h)
+
+    core.forward = forward
 
 
 def machine() -> dict:
@@ -138,9 +152,10 @@ def main() -> None:
         learner = build(extra)[3]
         try:
             if name == "torch.compile":
-                core = learner.loss.value_network.core
-                core.forward = torch.compile(core.forward, dynamic=True)
-            step(learner, batches[0])  # compiles where the lever compiles
+                compile_core(learner.loss.value_network.core)
+                for b in batches:  # compiles every shape the timed steps meet
+                    step(learner, b)
+            step(learner, batches[0])
             learners[name] = learner
         except Exception as err:  # noqa: BLE001 - recorded as the lever's outcome
             message = str(err).splitlines()[-1].replace(str(Path(torch.__file__).parent), "torch")

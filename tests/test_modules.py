@@ -168,6 +168,18 @@ def test_observed_only_keeps_exactly_the_observed_entities():
     assert observed_only(states, torch.zeros(2, 3, 5, dtype=torch.bool))[0].shape == (2, 1, 2)
 
 
+def test_observed_only_rounds_the_count_up_with_unobserved_entities():
+    states = torch.arange(2 * 7 * 2, dtype=torch.float32).view(2, 7, 2)
+    mask = torch.zeros(2, 3, 7, dtype=torch.bool)
+    mask[0, 0, 3] = mask[0, 2, 1] = mask[1, 1, 4] = True  # k = 2
+    kept, kept_mask = observed_only(states, mask, multiple=4)
+    assert kept.shape == (2, 4, 2) and kept_mask.shape == (2, 3, 4)
+    assert torch.equal(kept[0, :2], states[0, [1, 3]]) and torch.equal(kept[1, 0], states[1, 4])
+    assert kept_mask.sum() == 3 and not kept_mask[:, :, 2:].any()  # the padding is unobserved
+    assert observed_only(states, mask, multiple=5)[0].shape == (2, 5, 2)
+    assert observed_only(states, mask, multiple=8)[0] is states  # rounded past n_l: every entity, unchanged
+
+
 def test_gru_cell_matches_torch():
     torch.manual_seed(0)
     mine, ref = GRUCell(6, 8), torch.nn.GRUCell(6, 8)

@@ -118,15 +118,17 @@ def observed_senders(senders: torch.Tensor, edges: Edges, n_recv: int) -> tuple[
     return senders.reshape(-1, senders.shape[-1]).index_select(0, kept), FlatEdges(recv, send)
 
 
-def observed_only(senders: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def observed_only(senders: torch.Tensor, mask: torch.Tensor, multiple: int = 1) -> tuple[torch.Tensor, torch.Tensor]:
     """Drop the entities that no receiver of their world observes (they cannot change any output).
 
     senders ``[*, n_l, D]`` (e.g. states), mask ``[*, n_a, n_l]`` -> ``[*, k, D]``, ``[*, n_a, k]`` with k the
-    largest number of observed entities in a world (>= 1); worlds with fewer are padded with unobserved
-    ones. Returns the inputs unchanged when every entity is needed.
+    largest number of observed entities in a world (>= 1), rounded up to a ``multiple`` (at most n_l: fewer
+    distinct shapes, e.g. for a compiled network); worlds with fewer are padded with unobserved ones. Returns the
+    inputs unchanged when every entity is needed.
     """
     seen = mask.any(-2)
     k = max(int(seen.sum(-1).max()), 1)
+    k = min(-(-k // multiple) * multiple, senders.shape[-2])
     if k == senders.shape[-2]:
         return senders, mask
     idx = torch.argsort((~seen).to(torch.uint8), dim=-1, stable=True)[..., :k]

@@ -86,16 +86,28 @@ class HGATCore(nn.Module):
         return list(self.encoders.encoders)
 
     def forward(self, states, obs_masks, comm_mask, h=None, return_attention: bool = False):
-        if not return_attention:  # skip the entities of other groups that nobody observes
-            states, obs_masks = dict(states), dict(obs_masks)
-            n_a = states[self.group].shape[-2]
-            for g in self.obs_groups:
-                if g == self.group:
-                    continue
-                if isinstance(obs_masks[g], Edges):
-                    states[g], obs_masks[g] = observed_senders(states[g], obs_masks[g], n_a)
-                else:
-                    states[g], obs_masks[g] = observed_only(states[g], obs_masks[g])
+        if return_attention:  # the attention over every entity, observed or not
+            return self.forward_observed(states, obs_masks, comm_mask, h, True)
+        return self.forward_observed(*self.observed(states, obs_masks), comm_mask, h)
+
+    def observed(self, states, obs_masks, multiple: int = 1):
+        """``(states, obs_masks)`` without the entities of other groups that nobody in their world observes
+        (:func:`~torchrl_hgat.modules.hgat.observed_only`, their count rounded up to ``multiple``; for neighbour
+        lists :func:`~torchrl_hgat.modules.hgat.observed_senders`)."""
+        states, obs_masks = dict(states), dict(obs_masks)
+        n_a = states[self.group].shape[-2]
+        for g in self.obs_groups:
+            if g == self.group:
+                continue
+            if isinstance(obs_masks[g], Edges):
+                states[g], obs_masks[g] = observed_senders(states[g], obs_masks[g], n_a)
+            else:
+                states[g], obs_masks[g] = observed_only(states[g], obs_masks[g], multiple)
+        return states, obs_masks
+
+    def forward_observed(self, states, obs_masks, comm_mask, h=None, return_attention: bool = False):
+        """:meth:`forward` on the states and masks as they are (no entity dropped; with dense masks its shapes are the
+        inputs', so it can be compiled)."""
         rel_obs = rel_comm = None
         if self.frame is None:
             emb = self.encoders(states)
