@@ -226,6 +226,15 @@ PLANS: dict[str, Plan] = {
               "training.updates_per_batch=32", "training.total_frames=160000", "algo.eps_decay_frames=100000",
               "training.eval_episodes=0", "training.checkpoint_every=5", "training.logger=none"),
         grid=("model.frame=absolute,egocentric",), episodes=200, algo_sets=_FIRST),
+    "uav_recipe_long": Plan(
+        "issue 22: HGAT-VB at its defaults (the recipe, egocentric) on UAV recon's uniform PoIs, N = 20, hidden 128, "
+        "fp32, 160,000 frames (uav_recipe's 64,000 x 2.5), epsilon 0.9 -> 0.3 over 80,000, 2 seeds, 200 episodes: "
+        "does a longer run pass the greedy heuristic; then benchmarks/frame_transfer.py up to N = 10,000",
+        sets=("env=uav_recon", "env.n_uavs=20", "model.hidden=128", "model.dtype=fp32", "env.num_envs=32",
+              "training.frames_per_batch=3200", "training.warmup_frames=3200", "algo.eps_decay_frames=80000",
+              "training.total_frames=160000", "training.eval_episodes=0", "training.logger=none",
+              "training.checkpoint_every=5"),
+        episodes=200),
     "uav_seconds": Plan(
         "issue 24: HGAT-VB, HGAT-AC, DQN, DGN, MAPPO and IPPO on UAV recon N = 20 at equal training seconds (20 "
         "minutes each), each at its own defaults (HGAT-VB at its recipe, the HGAT networks egocentric), hidden 128, "
