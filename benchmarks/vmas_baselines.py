@@ -60,6 +60,9 @@ at its training N and at 2N (the transfer column). The task metrics are exactly 
 reads each group's episode return (a transform that copies it into the metrics; it draws no random numbers).
 A method whose network's input size is fixed by N (a centralised critic, QMIX's mixer, a padded observation)
 cannot load at 2N: ``load_networks`` raises, and the reason is recorded as "cannot run".
+Beside the methods, a ``random`` row: ``torchrl-hgat evaluate --baseline random`` (every learning agent draws a
+uniform action at every step; simple_tag's good agent flees as in training) in the same seeded episodes at N and
+2N (:func:`evaluate_random`, ``DIR/evals/TASK_random_atN.json``, reused when it exists).
 
 Targets of the issue, computed and printed, not asserted: (1) an HGAT method has the best return on UAV recon;
 (2) on discovery the best HGAT return is within the best baseline's 95% confidence interval or above it (t
@@ -96,7 +99,8 @@ from torchrl_hgat.experiments.plan import RESERVED, check_reserved, override_key
 METHODS = ("hgat_vb", "hgat_ac", "hgat_mappo", "mappo", "ippo", "iql", "qmix")
 HGAT = ("hgat_vb", "hgat_ac", "hgat_mappo")
 LABELS = {"hgat_vb": "HGAT-VB", "hgat_ac": "HGAT-AC", "hgat_mappo": "HGAT-MAPPO", "mappo": "MAPPO", "ippo": "IPPO",
-          "iql": "IQL", "qmix": "QMIX"}
+          "iql": "IQL", "qmix": "QMIX",
+          "random": "random"}
 #: methods that are an algorithm with another model than its own (``algo=A model=M``); the others are ``algo=METHOD``
 COMBINED = {"hgat_mappo": ("mappo", "hgat")}
 EVAL_SEED = 1000  # the evaluate CLI's default
@@ -250,6 +254,59 @@ def evaluate_checkpoint(checkpoint: Path, episodes: int, epsilon: float, seed: i
     return {"metrics": metrics, "seconds": time.time() - start, **about}
 
 
+def random_overrides(task_name: str, n: int, extra=()) -> list[str]:
+    """The ``torchrl-hgat evaluate --baseline random`` overrides of ``task_name`` at ``n`` agents: its env at the
+    recipe's settings (``extra``'s ``env.*`` items that apply, :func:`recipe`) and its fixed groups."""
+    task = TASKS[task_name]
+    env_items = [o for o in recipe(task_name, METHODS[0], 0, 3200, extra=extra) if o.startswith("env.")
+                 and o not in task.env and override_key(o) not in (f"env.{task.n_field}", "env.num_envs")]
+    fixed = [f"training.fixed_groups={task.fixed_groups}"] if task.fixed_groups else []
+    return [*task.env, f"env.{task.n_field}={n}", *env_items, *fixed]
+
+
+def evaluate_random(task_name: str, n: int, episodes: int, seed: int = EVAL_SEED, extra=()) -> dict:
+    """``{"metrics", "seconds", "baseline": "random", "episodes", "seed", "overrides"}`` of ``episodes`` seeded
+    episodes of the random baseline (``torchrl-hgat evaluate --baseline random`` with :func:`random_overrides`;
+    its env metrics exactly, plus ``<group>_return`` of every group)."""
+    from torchrl_hgat.bookkeeping import quiet_torchrl
+    from torchrl_hgat.environment import make_env
+    from torchrl_hgat.evaluation import evaluate
+    from torchrl_hgat.heuristics import baseline_policy
+
+    overrides = random_overrides(task_name, n, extra)
+    cfg = parse_overrides(overrides)
+    groups = list(cfg.env.make(num_envs=1).group_map)
+
+    def make(k, c):
+        env = make_env(cfg.env, num_envs=k, seed=seed + c)
+        env.append_transform(_return_metrics(groups))
+        return env
+
+    start = time.time()
+    with quiet_torchrl():
+        metrics = evaluate(make, lambda env: baseline_policy("random", env, cfg), episodes, seed=seed)
+    return {"metrics": metrics, "seconds": time.time() - start, "baseline": "random", "episodes": episodes,
+            "seed": seed, "overrides": overrides}
+
+
+def random_path(task_name: str, out: Path, k: int) -> Path:
+    return out / "evals" / f"{task_name}_random_at{k}.json"
+
+
+def run_random(tasks, episodes: int, out: Path, extra=()) -> None:
+    """The random baseline's evaluations at N and 2N of every task (in this process; those on disk with the same
+    episodes and overrides are kept)."""
+    for name in tasks:
+        for k in (TASKS[name].n, 2 * TASKS[name].n):
+            path = random_path(name, out, k)
+            old = read_json(path)
+            if old is not None and old["episodes"] == episodes and old["overrides"] == random_overrides(name, k, extra):
+                continue
+            print(f"random baseline: {name} at N = {k}", flush=True)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(evaluate_random(name, k, episodes, extra=extra), indent=2))
+
+
 def eval_path(run: TaskRun, out: Path, k: int) -> Path:
     return out / "evals" / f"{run.name}_at{k}.json"
 
@@ -304,7 +361,7 @@ def aggregate(evals: dict) -> dict:
     metrics: the task's, ``return`` = the learning group's, and the other groups' ``<g>_return``)."""
     table: dict = {}
     for task_name, task in TASKS.items():
-        for method in METHODS:
+        for method in (*METHODS, "random"):
             entry = {"at_n": None, "at_2n": None, "cannot_run": None, "seeds": []}
             for label, k in (("at_n", task.n), ("at_2n", 2 * task.n)):
                 results = [v for (t, m, _s, n), v in sorted(evals.items()) if (t, m, n) == (task_name, method, k)]
@@ -506,6 +563,11 @@ def report(runs: list[TaskRun], args, out: Path, failed: dict[str, str]) -> dict
             data = read_json(eval_path(run, out, k))
             if data is not None:
                 evals[(run.task, run.method, run.seed, k)] = data
+    for name in dict.fromkeys(run.task for run in runs):
+        for k in (TASKS[name].n, 2 * TASKS[name].n):
+            data = read_json(random_path(name, out, k))
+            if data is not None:
+                evals[(name, "random", 0, k)] = data
     table = aggregate(evals)
     goals = targets(table)
     per_run = {}
@@ -595,6 +657,7 @@ def main(argv=None) -> int:
                         stale=lambda run: [case.path for case in eval_cases(run, out, args.epsilon)])
     done = [run for run in runs if run.name not in failed]
     failed.update(run_evaluations(done, args.episodes, args.epsilon, out, args.workers))
+    run_random(args.tasks, args.episodes, out, args.set)
     report(runs, args, out, failed)
     print(f"wrote {out / 'vmas_baselines.md'}, {out / 'vmas_baselines.json'}, {out / 'curves_frames.png'}, "
           f"{out / 'curves_seconds.png'}")

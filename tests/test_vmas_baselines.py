@@ -70,6 +70,48 @@ def test_table_and_targets_on_hand_set_evaluations():
     assert "best baseline's 95% CI or better: met" in md
 
 
+def test_a_random_row_beside_the_methods_and_not_in_the_targets():
+    evals = _evals()
+    evals[("discovery", "random", 0, 5)] = _eval("agent_return", 5.0, covered=0.9)  # above every method
+    evals[("discovery", "random", 0, 10)] = _eval("agent_return", 4.0, covered=0.95)
+    table = vb.aggregate(evals)
+    assert list(table["discovery"]) == ["hgat_vb", "mappo", "random"]
+    assert table["discovery"]["random"]["at_n"]["return"]["std"] == 0.5  # one "seed": the std over its episodes
+    goals = vb.targets(table)
+    assert goals == vb.targets(vb.aggregate(_evals()))  # random is no baseline of the targets
+    meta = {"frames": 640, "seeds": 3, "episodes": 64, "epsilon": 0.0, "command": "CMD",
+            "machine": {"cores": 2, "cpu": "cpu"}, "wall_clock_hours": 0.5}
+    md = vb.markdown(table, goals, meta)
+    assert "| random | 5.000 ± 0.500 | 0.900 ± 0.100 | 4.000 ± 0.500 | 0.80 | 0.950 ± 0.100 | – |" in md
+
+
+TINY_UAV = ["env.n_pois=6", "env.episode_length=10"]
+
+
+def test_the_random_row_is_the_evaluate_clis_random_baseline(tmp_path):
+    """The same seeded episodes as ``torchrl-hgat evaluate --baseline random``, its metrics to the last bit, plus
+    the group's return."""
+    from torchrl_hgat.cli import main
+
+    assert vb.random_overrides("uav_recon", 3, TINY_UAV) == ["env=uav_recon", "env.n_uavs=3", *TINY_UAV]
+    assert vb.random_overrides("simple_tag", 3) == ["env=vmas", "env.scenario=simple_tag", "env.num_adversaries=3",
+                                                    "training.fixed_groups=agent=flee_nearest_adversary"]
+    ours = vb.evaluate_random("uav_recon", 3, 4, extra=TINY_UAV)
+    assert main(["evaluate", "--baseline", "random", "--episodes", "4", "--out", str(tmp_path / "cli.json"),
+                 *vb.random_overrides("uav_recon", 3, TINY_UAV)]) == 0
+    cli = json.loads((tmp_path / "cli.json").read_text())["metrics"]
+    assert {k: v for k, v in ours["metrics"].items() if k != "uav_return"} == cli
+    assert set(ours["metrics"]["uav_return"]) == {"mean", "std", "n"} and ours["metrics"]["uav_return"]["n"] == 4
+
+    vb.run_random(["uav_recon"], 4, tmp_path, TINY_UAV)
+    saved = json.loads(vb.random_path("uav_recon", tmp_path, 20).read_text())  # the task's N (20), its 2N (40)
+    assert saved["overrides"] == vb.random_overrides("uav_recon", 20, TINY_UAV) and saved["episodes"] == 4
+    assert vb.random_path("uav_recon", tmp_path, 40).exists()
+    mtime = vb.random_path("uav_recon", tmp_path, 20).stat().st_mtime_ns
+    vb.run_random(["uav_recon"], 4, tmp_path, TINY_UAV)  # on disk with the same settings: kept
+    assert vb.random_path("uav_recon", tmp_path, 20).stat().st_mtime_ns == mtime
+
+
 def test_the_good_agent_flees_its_nearest_adversary_and_the_walls():
     from torchrl_hgat.heuristics import FleeNearestAdversary
 
@@ -166,7 +208,10 @@ def test_a_seconds_budget_over_sittings_trains_resumes_and_reevaluates(tmp_path,
     assert "training 1 of 1 runs (0 resumed)" in printed and "evaluating 2 of 2 run/N cases" in printed
     result = json.loads((out / "vmas_baselines.json").read_text())
     assert (result["frames"], result["seconds"], result["failed"]) == (100000, 1.0, {})
-    assert list(result["evaluations"]) == ["uav_recon|iql|0|20", "uav_recon|iql|0|40"]
+    assert list(result["evaluations"]) == ["uav_recon|iql|0|20", "uav_recon|iql|0|40", "uav_recon|random|0|20",
+                                           "uav_recon|random|0|40"]
+    assert "random baseline: uav_recon at N = 40" in printed and "uav_recon" in result["table"]
+    assert set(result["table"]["uav_recon"]) == {"iql", "random"}
     assert "1 training seconds (at most 100,000 frames) per run" in (out / "vmas_baselines.md").read_text()
     summary = json.loads((out / "runs" / name / "summary.json").read_text())
     assert summary["time_limit_reached"] and summary["config"]["algo"]["eps_decay_frames"] == 50000
@@ -182,6 +227,7 @@ def test_a_seconds_budget_over_sittings_trains_resumes_and_reevaluates(tmp_path,
     assert vb.main(argv) == 0
     again = capsys.readouterr().out
     assert "training 0 of 1 runs" in again and "evaluating 0 of 2 run/N cases" in again
+    assert "random baseline" not in again  # its evaluations are kept
     argv[1], argv[3] = "120000", "2"
     assert vb.main(argv) == 0
     printed = capsys.readouterr().out

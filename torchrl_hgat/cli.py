@@ -48,26 +48,6 @@ def _train(args) -> int:
     return 0
 
 
-def _baseline_policy(name: str, env, cfg):
-    from tensordict.nn import TensorDictSequential
-
-    from .heuristics import GreedyCoveragePolicy, RandomPolicy, TeamMemoryGreedyPolicy, make_fixed_policies
-    from .heuristics import parse_fixed_groups
-
-    base = getattr(env, "base_env", env)
-    if name == "random":  # every group not in training.fixed_groups draws uniform actions
-        import torch
-
-        generator = torch.Generator(device=base.device).manual_seed(0)
-        fixed = parse_fixed_groups(cfg.training.fixed_groups)
-        drawn = [RandomPolicy(g, int(base.full_action_spec[g, "action"].space.n), generator=generator)
-                 for g in base.group_map if g not in fixed]
-        return TensorDictSequential(*drawn, *make_fixed_policies(cfg))
-    greedy = TeamMemoryGreedyPolicy if name == "greedy_memory" else GreedyCoveragePolicy
-    return greedy(recon_range=base.recon_range, area_size=base.area_size, max_speed=base.max_speed, acc=base.acc,
-                  obs_range=base.obs_range, comm_range=base.comm_range)
-
-
 def _check_env_overrides(command: str, overrides: list[str], variant: bool = False) -> None:
     """Refuse anything but ``env.*`` overrides (and ``env=NAME`` and ``training.fixed_groups=...`` where
     ``variant``)."""
@@ -108,7 +88,7 @@ def _evaluate(args) -> int:
         result = evaluate_checkpoint(readable_file(args.checkpoint, "--checkpoint"), args.episodes, args.epsilon,
                                      args.seed, args.chunk, args.overrides, progress=sys.stdout.isatty())
     else:
-        from .heuristics import check_fixed_groups
+        from .heuristics import baseline_policy, check_fixed_groups
 
         cfg = parse_overrides(args.overrides, base=Config())
         if args.baseline != "random" and not isinstance(cfg.env, UAVReconConfig):
@@ -118,7 +98,7 @@ def _evaluate(args) -> int:
             raise ConfigError(f"training.fixed_groups goes with --baseline random only, got --baseline {args.baseline}")
         check_fixed_groups(cfg, cfg.env.make(num_envs=1))
         metrics = evaluate(lambda n, c: cfg.env.make(num_envs=n, seed=args.seed + c),
-                           lambda env: _baseline_policy(args.baseline, env, cfg), args.episodes, chunk=args.chunk,
+                           lambda env: baseline_policy(args.baseline, env, cfg), args.episodes, chunk=args.chunk,
                            seed=args.seed, progress=sys.stdout.isatty())
         result = {"metrics": metrics, "episodes": args.episodes, "seed": args.seed, "baseline": args.baseline,
                   "env": vars(cfg.env), "fixed_groups": cfg.training.fixed_groups, "versions": versions()}

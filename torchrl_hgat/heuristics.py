@@ -16,7 +16,7 @@ from typing import Callable
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModuleBase
+from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 
 from .config import ConfigError
 from .envs import ACTION_DIRECTIONS, squared_distance
@@ -34,6 +34,7 @@ __all__ = [
     "parse_fixed_groups",
     "check_fixed_groups",
     "make_fixed_policies",
+    "baseline_policy",
     "choose_action",
 ]
 
@@ -482,3 +483,21 @@ def check_fixed_groups(cfg, env) -> None:
 def make_fixed_policies(cfg) -> list[TensorDictModuleBase]:
     """The policies of ``cfg.training.fixed_groups`` (checked by :func:`check_fixed_groups`), one per fixed group."""
     return [FIXED_POLICIES[name].make(cfg.env) for name in parse_fixed_groups(cfg.training.fixed_groups).values()]
+
+
+def baseline_policy(name: str, env, cfg) -> TensorDictModuleBase:
+    """The policy of ``torchrl-hgat evaluate --baseline name`` (``random``, ``greedy``, ``greedy_memory``) in ``env``
+    (the env of ``cfg``, transformed or not). ``random``: every group not in ``cfg.training.fixed_groups`` draws uniform actions (a generator seeded 0 on the
+    env's device), the fixed groups their policies; ``greedy`` / ``greedy_memory``: UAV recon's heuristics."""
+    base = getattr(env, "base_env", env)
+    if name == "random":
+        generator = torch.Generator(device=base.device).manual_seed(0)
+        fixed = parse_fixed_groups(cfg.training.fixed_groups)
+        drawn = [RandomPolicy(g, int(base.full_action_spec[g, "action"].space.n), generator=generator)
+                 for g in base.group_map if g not in fixed]
+        return TensorDictSequential(*drawn, *make_fixed_policies(cfg))
+    if name not in ("greedy", "greedy_memory"):
+        raise ConfigError(f"baseline must be one of random, greedy, greedy_memory, got {name!r}")
+    greedy = TeamMemoryGreedyPolicy if name == "greedy_memory" else GreedyCoveragePolicy
+    return greedy(recon_range=base.recon_range, area_size=base.area_size, max_speed=base.max_speed, acc=base.acc,
+                  obs_range=base.obs_range, comm_range=base.comm_range)
