@@ -219,6 +219,18 @@ PLANS: dict[str, Plan] = {
         "the last prey escape at scale; 2 seeds; then benchmarks/predator_prey_scaling.py",
         sets=(*_PP_VS_FLEE, "env.shaping_gamma=0.95", "env.search_shaping=1.0", "env.area_size=200.0"),
         epsilons=(0.0,), rank="score", episodes=200),
+    "pp_vs_flee_n100": Plan(
+        "issue 22: HGAT-VB predators (its defaults: the recipe's lr and target copy, egocentric) trained at 100 v 100 "
+        "in 447 x 447 (5 v 5's density) against flee-nearest prey, where a predator mostly sees no prey, as uav_n1000 "
+        "trained UAVs at scale: one world, 40 updates of 16 world-steps per 100 frames, epsilon to 0.3 over 15,000 "
+        "frames, 2 hours, one seed; then benchmarks/predator_prey_scaling.py",
+        sets=("env=predator_prey", "env.n_predators=100", "env.n_prey=100", "env.area_size=447.2",
+              "training.fixed_groups=prey=flee_nearest_predator", "model.hidden=128", "model.dtype=fp32",
+              "model.frame=egocentric", "env.num_envs=1", "training.batch_size=16", "training.buffer_size=10000",
+              "training.frames_per_batch=100", "training.updates_per_batch=40", "training.warmup_frames=100",
+              "training.total_frames=100000000", "algo.eps_decay_frames=15000", "training.checkpoint_every=20",
+              "training.eval_episodes=0", "training.logger=none"),
+        seeds=1, seconds=7200, epsilons=(0.0,), rank="score", episodes=8),
     "uav_frames": Plan(
         "issue 22: HGAT-VB UAV recon N = 20 in the absolute and the egocentric frame, hidden 64, fp32, 160,000 "
         "frames, 2 seeds (benchmarks/results/egocentric/ holds one seed each, from the train CLI)",
