@@ -5,7 +5,8 @@ evaluate to a constant action (issue #21).
         [--results KEEP] [--out DIR] [--set SECTION.FIELD=VALUE ...]
 
 A constant-action policy gives every agent the same action at every step, whatever it observes; the random policy
-draws every agent's action uniformly at every step (its own generator, seeded ``EVAL_SEED``). Each of them, the
+(``heuristics.RandomPolicy``) draws every agent's action uniformly at every step (its own generator, seeded
+``EVAL_SEED``). Each of them, the
 5 actions (+x, -x, +y, -y, none: ``ACTION_DIRECTIONS``) and random, is evaluated exactly as
 ``benchmarl_baselines.py`` evaluates a trained run: the same ``--episodes`` worlds (one episode each, seeded
 ``EVAL_SEED``) of a fresh BenchMARL Experiment of the task at N and at 2N, ``--set``'s ``task.*`` overrides
@@ -35,6 +36,7 @@ import benchmarl_baselines as bb  # noqa: E402  (also puts the repo root on sys.
 from tensordict.nn import TensorDictModuleBase  # noqa: E402
 
 from torchrl_hgat.envs import ACTION_DIRECTIONS  # noqa: E402
+from torchrl_hgat.heuristics import RandomPolicy  # noqa: E402
 
 #: "+x", "-x", "+y", "-y", "none": the name of each action of ``ACTION_DIRECTIONS`` (unit accelerations)
 ACTION_NAMES = tuple("none" if dx == dy == 0 else ("+" if dx + dy > 0 else "-") + ("x" if dx else "y")
@@ -56,21 +58,6 @@ class ConstantAction(TensorDictModuleBase):
         return td
 
 
-class RandomAction(TensorDictModuleBase):
-    """Writes a uniform random action for every agent of ``group`` at every step from its own seeded generator."""
-
-    def __init__(self, group: str, seed: int):
-        super().__init__()
-        self.group, self.generator = group, torch.Generator().manual_seed(seed)
-        self.in_keys, self.out_keys = [(group, "observation")], [(group, "action")]
-
-    def forward(self, td):
-        shape = td.get((self.group, "observation")).shape[:-1]
-        action = torch.randint(len(ACTION_DIRECTIONS), shape, generator=self.generator)
-        td.set((self.group, "action"), action.to(td.device))
-        return td
-
-
 class _Evaluated:
     """What :func:`benchmarl_baselines.evaluate` reads of an Experiment, with another policy."""
 
@@ -86,7 +73,8 @@ def evaluate_references(task: str, n: int | None, episodes: int, sets: dict) -> 
         exp = bb.make_experiment(bb.Run(task, "mappo", "mlp", 0), bb.BATCH, episodes, sets, Path(tmp), n=n)
         size = exp.task.config[t.n_field]
         policies = {name: ConstantAction(t.group, a) for a, name in enumerate(ACTION_NAMES)}
-        policies["random"] = RandomAction(t.group, bb.EVAL_SEED)
+        policies["random"] = RandomPolicy(t.group, len(ACTION_DIRECTIONS),
+                                          torch.Generator().manual_seed(bb.EVAL_SEED))
         evaluations = {name: bb.evaluate(_Evaluated(exp, policy), t.group, t.metric)
                        for name, policy in policies.items()}
         exp.close()
