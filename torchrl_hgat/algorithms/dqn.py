@@ -9,9 +9,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..config import option
-from ..transforms import PaddedObservation, padded_size
+from ..transforms import PaddedObservation
 from ._q import QLearning, QLearningConfig
-from .q_networks import PaddedQNet
+from .q_networks import FlatQNet
 from .registry import register
 
 
@@ -27,8 +27,8 @@ class DQNConfig(QLearningConfig):
 @register
 class DQN(QLearning):
     """Epsilon-greedy, :class:`RecurrentDQNLoss` (one-step TD targets, nothing recurrent here) and ``HardUpdate``
-    (:class:`~torchrl_hgat.algorithms._q.QLearning`, as HGAT-VB), on a :class:`PaddedQNet` per group; the env gets
-    :class:`PaddedObservation`."""
+    (:class:`~torchrl_hgat.algorithms._q.QLearning`, as HGAT-VB), on a ReLU :class:`FlatQNet` of the padded vector
+    per group; the env gets :class:`PaddedObservation`."""
 
     config_class = DQNConfig
     bf16 = False  # of model=auto: TorchRL's MultiAgentMLP, no compute dtype
@@ -36,9 +36,7 @@ class DQN(QLearning):
     own_model = "mlp"
 
     def own_network(self, env, group):
-        n_agents = env.full_observation_spec[(group, "state")].shape[-2]
-        n_actions = env.full_action_spec[(group, "action")].space.n
-        return PaddedQNet(group, n_agents, padded_size(env, group), n_actions, self.cfg.model.hidden, self.config.depth)
+        return FlatQNet(env, group, self.cfg.model.hidden, self.config.depth, "relu", padded=True)
 
     def own_transforms(self, env, groups):
         return [PaddedObservation.from_env(env, groups, self.cfg.model.normalize_states)]

@@ -2,8 +2,8 @@
 writes ``(a, "action_value")`` ``[*, n_a, n_actions]``, so that any of them trains with any Q-learning loss.
 
 - ``hgat``: :class:`~torchrl_hgat.modules.HGATQNet` (the paper's recurrent HGAT; any N; the entity states and masks);
-- ``mlp``: :class:`FlatQNet`, a parameter-shared MLP on the flat observation (``algo=dqn``'s own is
-  :class:`PaddedQNet`, the same MLP, always on the padded vector); built for one N;
+- ``mlp``: :class:`FlatQNet`, a parameter-shared MLP on the flat observation (``algo=dqn``'s own is the same MLP,
+  ReLU, always on the padded vector); built for one N;
 - ``dgn``: :class:`DGNQNet`, DGN's relation convolutions over the communication graph on the padded vector;
   the communication mask is ``[n_a, n_a]``, so it runs at any N, its encoder's input (the padded vector) at one.
 """
@@ -12,7 +12,7 @@ from __future__ import annotations
 import torch
 from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from torch import nn
-from torchrl.modules import MultiAgentMLP, QValueModule
+from torchrl.modules import QValueModule
 
 from ..modules import HGATLayer, HGATQNet
 from ..transforms import PaddedObservation, padded_size
@@ -38,23 +38,14 @@ class DuelingHead(nn.Module):
         return self.value(features) + advantage - advantage.mean(-1, keepdim=True)
 
 
-class PaddedQNet(TensorDictModule):
-    """``(a, "padded_obs")`` ``[*, n_a, D]`` -> ``(a, "action_value")`` ``[*, n_a, n_actions]`` through TorchRL's
-    ``MultiAgentMLP`` (``share_params=True``, ``centralized=False``, ReLU)."""
-
-    def __init__(self, group: str, n_agents: int, n_inputs: int, n_actions: int, hidden: int, depth: int) -> None:
-        mlp = MultiAgentMLP(n_agent_inputs=n_inputs, n_agent_outputs=n_actions, n_agents=n_agents, centralized=False,
-                            share_params=True, depth=depth, num_cells=hidden, activation_class=nn.ReLU)
-        super().__init__(mlp, in_keys=[(group, "padded_obs")], out_keys=[(group, "action_value")])
-        self.group, self.n_actions = group, n_actions
-
-
 class FlatQNet(TensorDictModule):
     """``(a, obs)`` ``[*, n_a, D]`` -> ``(a, "action_value")`` ``[*, n_a, n_actions]``: a shared decentralised
-    ``MultiAgentMLP``; ``obs`` is ``"observation"`` or ``"padded_obs"`` (:func:`flat_obs`)."""
+    ``MultiAgentMLP``; ``obs`` is ``"observation"`` or ``"padded_obs"`` (:func:`flat_obs`), ``"padded_obs"`` always
+    with ``padded``."""
 
-    def __init__(self, env, group: str, hidden: int, depth: int, activation: str = "tanh") -> None:
-        obs, size = flat_obs(env, group)
+    def __init__(self, env, group: str, hidden: int, depth: int, activation: str = "tanh",
+                 padded: bool = False) -> None:
+        obs, size = ("padded_obs", padded_size(env, group)) if padded else flat_obs(env, group)
         n_agents, n_actions = group_sizes(env, group)
         super().__init__(agent_mlp(size, n_actions, n_agents, False, hidden, depth, activation), in_keys=[(group, obs)],
                          out_keys=[(group, "action_value")])
