@@ -20,7 +20,7 @@ Levers (a lever that cannot run records why):
   ``COMPILE_MULTIPLE``, so a handful of shapes compile once each (warm-up: six minibatches, before the timing).
 
 Also recorded: the base step's self time by op class (GEMM: ``mm``/``addmm``/``bmm``; attention: SDPA's kernels;
-the rest) from ``torch.profiler``, and the GFLOP/s of a standalone ``[2560, 128] x [128, 256]`` GEMM (the
+``cat``, what per-part matmuls would remove; ``copy_``; the rest) from ``torch.profiler``, and the GFLOP/s of a standalone ``[2560, 128] x [128, 256]`` GEMM (the
 update's commonest shape) on this core, which bounds what removing overhead can give.
 Writes ``update_levers.json`` and ``update_levers.png`` (time per step by lever) with the command, the machine
 (``lscpu`` model and flags, cores, load) and the versions.
@@ -118,18 +118,19 @@ def gemm_gflops(repeats: int = 30) -> float:
 
 
 def op_classes(learner, batches) -> dict:
-    """Self CPU time share of GEMMs, SDPA and the rest over a few base steps."""
+    """Self CPU time share of GEMMs, SDPA, ``cat``, ``copy_`` and the rest over a few base steps."""
     from torch.profiler import profile
 
     with profile() as prof:
         for b in batches:
             step(learner, b)
-    totals = {"gemm": 0.0, "attention": 0.0, "other": 0.0}
+    totals = {"gemm": 0.0, "attention": 0.0, "cat": 0.0, "copy": 0.0, "other": 0.0}
     for e in prof.key_averages():
         if not e.key.startswith("aten::"):
             continue
         kind = "gemm" if e.key in ("aten::mm", "aten::addmm", "aten::bmm") else \
-            "attention" if "scaled_dot_product" in e.key else "other"
+            "attention" if "scaled_dot_product" in e.key else \
+            "cat" if e.key == "aten::cat" else "copy" if e.key == "aten::copy_" else "other"
         totals[kind] += e.self_cpu_time_total
     whole = sum(totals.values())
     return {k: v / whole for k, v in totals.items()}
