@@ -151,17 +151,21 @@ class TaskRun(Run):
         return algo_of(self.method)
 
 
+def env_items(task_name: str, extra) -> list[str]:
+    """The ``env.*`` items of ``extra`` whose field the env of ``task_name`` has."""
+    from torchrl_hgat.config.env import ENVS
+
+    fields = ENVS[TASKS[task_name].env[0].split("=", 1)[1]].__dataclass_fields__
+    return [o for o in extra if o.startswith("env.") and o.split("=", 1)[0][4:] in fields]
+
+
 def recipe(task_name: str, method: str, seed: int, frames: int, dtype: str = "fp32", extra=(),
            seconds: float | None = None) -> list[str]:
     """The ``torchrl-hgat train`` overrides of a run but its ``training.out_dir`` (the recipe, a
     ``training.time_limit_minutes`` of ``seconds``, then ``extra``; an ``env.*`` item of ``extra`` applies to the
     tasks whose env has that field); a bad ``seconds`` raises :class:`~torchrl_hgat.config.ConfigError`."""
-    from torchrl_hgat.config.env import ENVS
-
     task = TASKS[task_name]
-    env_name = task.env[0].split("=", 1)[1]
-    fields = ENVS[env_name].__dataclass_fields__
-    extra = [o for o in extra if not o.startswith("env.") or o.split("=", 1)[0][4:] in fields]
+    extra = [o for o in extra if not o.startswith("env.") or o in env_items(task_name, extra)]
     batch = min(3200, frames)
     algo_fields = ALGORITHMS[algo_of(method)].config_class.__dataclass_fields__
     eps = [f"algo.eps_decay_frames={max(batch, min(200_000, frames // 2))}"] if "eps_decay_frames" in algo_fields else []
@@ -255,13 +259,12 @@ def evaluate_checkpoint(checkpoint: Path, episodes: int, epsilon: float, seed: i
 
 
 def random_overrides(task_name: str, n: int, extra=()) -> list[str]:
-    """The ``torchrl-hgat evaluate --baseline random`` overrides of ``task_name`` at ``n`` agents: its env at the
-    recipe's settings (``extra``'s ``env.*`` items that apply, :func:`recipe`) and its fixed groups."""
+    """The ``torchrl-hgat evaluate --baseline random`` overrides of ``task_name`` at ``n`` agents: its env with
+    ``extra``'s ``env.*`` items that apply (:func:`env_items`, as :func:`recipe`) and its fixed groups."""
     task = TASKS[task_name]
-    env_items = [o for o in recipe(task_name, METHODS[0], 0, 3200, extra=extra) if o.startswith("env.")
-                 and o not in task.env and override_key(o) not in (f"env.{task.n_field}", "env.num_envs")]
     fixed = [f"training.fixed_groups={task.fixed_groups}"] if task.fixed_groups else []
-    return [*task.env, f"env.{task.n_field}={n}", *env_items, *fixed]
+    env = [o for o in env_items(task_name, extra) if override_key(o) not in (f"env.{task.n_field}", "env.num_envs")]
+    return [*task.env, f"env.{task.n_field}={n}", *env, *fixed]
 
 
 def evaluate_random(task_name: str, n: int, episodes: int, seed: int = EVAL_SEED, extra=()) -> dict:
