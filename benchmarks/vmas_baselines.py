@@ -165,7 +165,8 @@ def recipe(task_name: str, method: str, seed: int, frames: int, dtype: str = "fp
     ``training.time_limit_minutes`` of ``seconds``, then ``extra``; an ``env.*`` item of ``extra`` applies to the
     tasks whose env has that field); a bad ``seconds`` raises :class:`~torchrl_hgat.config.ConfigError`."""
     task = TASKS[task_name]
-    extra = [o for o in extra if not o.startswith("env.") or o in env_items(task_name, extra)]
+    applying = env_items(task_name, extra)
+    extra = [o for o in extra if not o.startswith("env.") or o in applying]
     batch = min(3200, frames)
     algo_fields = ALGORITHMS[algo_of(method)].config_class.__dataclass_fields__
     eps = [f"algo.eps_decay_frames={max(batch, min(200_000, frames // 2))}"] if "eps_decay_frames" in algo_fields else []
