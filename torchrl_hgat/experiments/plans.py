@@ -231,6 +231,19 @@ PLANS: dict[str, Plan] = {
               "training.total_frames=100000000", "algo.eps_decay_frames=15000", "training.checkpoint_every=20",
               "training.eval_episodes=0", "training.logger=none"),
         seeds=1, seconds=7200, epsilons=(0.0,), rank="score", episodes=8),
+    "pp_vs_flee_n100_worlds4": Plan(
+        "issue 22: pp_vs_flee_n100 with the levers against its unstable greedy policy: 4 worlds per batch (400 frames, "
+        "40 updates of 16 world-steps, a 20,000-frame buffer), the learning rate linear from 3e-3 to 3e-4 over "
+        "150,000 frames, epsilon to 0.3 over 40,000 frames, a snapshot every 5 minutes for selection on validation "
+        "worlds, 105 minutes, one seed; then benchmarks/predator_prey_scaling.py",
+        sets=("env=predator_prey", "env.n_predators=100", "env.n_prey=100", "env.area_size=447.2",
+              "training.fixed_groups=prey=flee_nearest_predator", "model.hidden=128", "model.dtype=fp32",
+              "model.frame=egocentric", "env.num_envs=4", "training.batch_size=16", "training.buffer_size=20000",
+              "training.frames_per_batch=400", "training.updates_per_batch=40", "training.warmup_frames=400",
+              "training.total_frames=150000", "training.lr_schedule=linear", "training.lr_end=3e-4",
+              "algo.eps_decay_frames=40000", "training.checkpoint_every=5", "training.snapshot_minutes=5",
+              "training.eval_episodes=0", "training.logger=none"),
+        seeds=1, seconds=6300, epsilons=(0.0,), rank="score", episodes=8),
     "uav_frames": Plan(
         "issue 22: HGAT-VB UAV recon N = 20 in the absolute and the egocentric frame, hidden 64, fp32, 160,000 "
         "frames, 2 seeds (benchmarks/results/egocentric/ holds one seed each, from the train CLI)",
