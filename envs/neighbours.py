@@ -48,21 +48,24 @@ def radius_edges(recv_pos: torch.Tensor, send_pos: torch.Tensor, radius: float) 
     n_cells = B * side * side
     if n_cells <= 16 * B * (n + m):  # a table of every cell's first sender and count
         per_cell = torch.bincount(sorted_keys, minlength=n_cells)
-        start, count = (torch.cumsum(per_cell, 0) - per_cell)[key_r], per_cell[key_r]  # [B·n·9]
+        start = (torch.cumsum(per_cell, 0) - per_cell).index_select(0, key_r)  # [B·n·9]
+        count = per_cell.index_select(0, key_r)
     else:  # cells far outnumber the entities (a small radius in a wide world): binary search instead
         start = torch.searchsorted(sorted_keys, key_r)
         count = torch.searchsorted(sorted_keys, key_r, right=True) - start
     total = int(count.sum())
     pair_cell = torch.repeat_interleave(torch.arange(count.numel(), device=device), count, output_size=total)
     first = torch.cumsum(count, 0) - count
-    slot = start[pair_cell] + torch.arange(total, device=device) - first[pair_cell]
-    flat_send = order[slot]  # in [0, B·m)
+    slot = (start - first).index_select(0, pair_cell) + torch.arange(total, device=device)
+    flat_send = order.index_select(0, slot)  # in [0, B·m)
     flat_recv = pair_cell // 9  # in [0, B·n)
-    world = flat_recv // n
-    recv, send = flat_recv % n, flat_send % m
-    a, b = recv_pos[world, recv], send_pos[world, send]
+    a = recv_pos.reshape(-1, 2).index_select(0, flat_recv)
+    b = send_pos.reshape(-1, 2).index_select(0, flat_send)
     dx, dy = a[:, 0] - b[:, 0], a[:, 1] - b[:, 1]
-    return Edges(world, recv, send).keep(dx * dx + dy * dy < radius * radius)
+    kept = (dx * dx + dy * dy < radius * radius).nonzero().squeeze(-1)
+    flat_recv, flat_send = flat_recv.index_select(0, kept), flat_send.index_select(0, kept)
+    world = flat_recv // n  # a pair's two ends are in one world
+    return Edges(world, flat_recv - world * n, flat_send - world * m)
 
 
 def self_edges(batch: int, n: int, device) -> Edges:
@@ -80,6 +83,7 @@ class RangeNeighbours:
     (positions: the first two state entries; ``r`` may be ``math.inf``), or, where ``r`` is None, when j is i itself
     (the identity; g = a). ``alive``: the groups with a bool ``(g, "alive")`` ``[B, n_g]``; a dead entity is at
     neither end of any edge. The edges are exactly the True entries of the dense masks an env builds by this rule.
+    ``rule(tensors, keys)`` builds only the mask keys ``keys`` (a network reads its own group's).
     """
 
     ranges: tuple[tuple[tuple[str, str, str], float | None], ...]
@@ -94,9 +98,11 @@ class RangeNeighbours:
         groups = dict.fromkeys(g for (a, _, s), _ in self.ranges for g in (a, s))
         return (*((g, "state") for g in groups), *((g, "alive") for g in self.alive))
 
-    def __call__(self, tensors) -> dict[tuple, Edges]:
+    def __call__(self, tensors, keys=None) -> dict[tuple, Edges]:
         out = {}
         for (a, kind, g), radius in self.ranges:
+            if keys is not None and (a, kind, g) not in keys:
+                continue
             recv, send = tensors[(a, "state")], tensors[(g, "state")]
             if radius is None:
                 edges = self_edges(recv.shape[0], recv.shape[-2], recv.device)

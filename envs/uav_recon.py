@@ -44,7 +44,8 @@ AUTO_DENSE_MAX = 2 ** 18
 class UAVNeighbours:
     """Rule 5 as neighbour lists: ``rule({("uav","state"): [B,N,4], ("poi","state"): [B,n,2]}) -> {mask key: Edges}``.
 
-    The edges are exactly the True entries of the env's dense masks for the same states (same distance rule).
+    The edges are exactly the True entries of the env's dense masks for the same states (same distance rule);
+    ``rule(tensors, keys)`` builds only the mask keys ``keys``.
     """
 
     obs_range: float
@@ -52,11 +53,12 @@ class UAVNeighbours:
     in_keys: ClassVar[tuple] = (("uav", "state"), ("poi", "state"))
     mask_keys: ClassVar[tuple] = (("uav", "obs_mask", "uav"), ("uav", "obs_mask", "poi"), ("uav", "comm_mask", "uav"))
 
-    def __call__(self, tensors) -> dict[tuple, Edges]:
+    def __call__(self, tensors, keys=None) -> dict[tuple, Edges]:
         uav, poi = tensors[("uav", "state")][..., :2], tensors[("poi", "state")]
-        return {("uav", "obs_mask", "uav"): radius_edges(uav, uav, self.obs_range),
-                ("uav", "obs_mask", "poi"): radius_edges(uav, poi, self.obs_range),
-                ("uav", "comm_mask", "uav"): radius_edges(uav, uav, self.comm_range)}
+        rules = {("uav", "obs_mask", "uav"): lambda: radius_edges(uav, uav, self.obs_range),
+                 ("uav", "obs_mask", "poi"): lambda: radius_edges(uav, poi, self.obs_range),
+                 ("uav", "comm_mask", "uav"): lambda: radius_edges(uav, uav, self.comm_range)}
+        return {k: rule() for k, rule in rules.items() if keys is None or k in keys}
 
 
 class UAVReconEnv(EnvBase):

@@ -307,3 +307,37 @@ def test_greedy_without_masks_runs_in_an_env_that_emits_none():
     assert ro["uav", "action"].shape == (2, 5, 8) and ("uav", "obs_mask", "poi") not in ro.keys(True)
     with pytest.raises(ValueError, match="team-memory greedy heuristic reads the dense masks"):
         env.rollout(2, TeamMemoryGreedyPolicy(area_size=50.0))
+
+
+def test_predator_prey_heuristics_act_the_same_with_and_without_masks():
+    """Without masks (env.masks=none) chase-nearest and flee-nearest find the nearest seen entity from neighbour
+    lists; their actions equal those from the env's dense masks over an episode, dead prey and a tie included."""
+    from torchrl_hgat.heuristics import predator_prey_heuristic
+
+    kw = dict(num_envs=4, n_predators=7, n_prey=9, area_size=80.0, seed=5)
+    dense, none = PredatorPreyEnv(masks="dense", **kw), PredatorPreyEnv(masks="none", **kw)
+    start = dense.reset().select(("predator", "state"), ("prey", "state"), ("prey", "alive"))
+    start["prey", "alive"][0, 2] = start["prey", "alive"][3, 0] = False
+    start["prey", "state"][1, 3, :2] = start["predator", "state"][1, 0, :2] + torch.tensor([5.0, 0.0])
+    start["prey", "state"][1, 4, :2] = start["predator", "state"][1, 0, :2] - torch.tensor([5.0, 0.0])  # a tie
+    td_d, td_n = dense.reset(start.clone(), set_state=True), none.reset(start.clone(), set_state=True)
+    assert ("predator", "obs_mask", "prey") not in td_n.keys(True)
+    policy = TensorDictSequential(predator_prey_heuristic("predator", dense), predator_prey_heuristic("prey", dense))
+    for _ in range(8):
+        td_d, td_n = policy(td_d), policy(td_n)
+        for group in ("predator", "prey"):
+            assert torch.equal(td_d[group, "action"], td_n[group, "action"])
+        td_d, td_n = dense.step_mdp(dense.step(td_d)), none.step_mdp(none.step(td_n))
+
+
+def test_nearest_in_range_picks_the_first_of_equally_near_and_skips_the_dead():
+    from torchrl_hgat.heuristics import nearest_in_range
+
+    pos = torch.tensor([[[0.0, 0.0], [50.0, 50.0], [10.0, 0.0]]])
+    other = torch.tensor([[[3.0, 0.0], [-3.0, 0.0], [0.0, 2.0], [10.0, 1.0]]])
+    index, seen = nearest_in_range(pos, other, 5.0)
+    assert index.tolist() == [[2, 0, 3]] and seen.tolist() == [[True, False, True]]
+    index, seen = nearest_in_range(pos, other, 5.0, live_other=torch.tensor([[True, True, False, False]]))
+    assert index.tolist() == [[0, 0, 0]] and seen.tolist() == [[True, False, False]]
+    index, seen = nearest_in_range(pos, other, 5.0, live=torch.tensor([[False, True, True]]))
+    assert index.tolist() == [[0, 0, 3]] and seen.tolist() == [[False, False, True]]

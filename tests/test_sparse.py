@@ -45,9 +45,47 @@ def test_edge_attention_equals_masked_attention_with_empty_rows():
     e = mask_to_edges(mask)
     recv, send = e.flat(n, m)
     flat = lambda x: x.transpose(1, 2).flatten(0, 1)  # [B, h, s, d] -> [B*s, h, d]
-    sparse = edge_attention(flat(q), flat(k), flat(v), recv, send).unflatten(0, (B, n)).transpose(1, 2)
-    torch.testing.assert_close(sparse, dense, atol=1e-6, rtol=0)
-    assert (sparse[0, :, 1] == 0).all() and (sparse[2] == 0).all()
+    for impl in ("gather", "csr"):
+        sparse = edge_attention(flat(q), flat(k), flat(v), recv, send, impl=impl).unflatten(0, (B, n)).transpose(1, 2)
+        torch.testing.assert_close(sparse, dense, atol=1e-6, rtol=0)
+        assert (sparse[0, :, 1] == 0).all() and (sparse[2] == 0).all()
+
+
+@pytest.mark.parametrize("relative", [False, True])
+def test_edge_attention_csr_kernels_give_the_gather_kernels_outputs_and_gradients(relative):
+    """The sparse-matrix kernels against the gathers: every output and every input's gradient, with receivers that
+    hear nobody (first, middle, last rows), a repeated edge and senders that nobody hears."""
+    gen = torch.Generator().manual_seed(3)
+    R, S, h, d, c, E = 30, 25, 4, 8, 5, 200
+    recv = torch.randint(1, R - 2, (E,), generator=gen).sort().values
+    recv = recv[(recv != 10)]
+    send = torch.randint(0, S - 3, (recv.numel(),), generator=gen)
+    recv, send = torch.cat([recv, recv[-1:]]), torch.cat([send, send[-1:]])  # the last edge twice
+    inputs = [torch.randn(R, h, d, generator=gen), torch.randn(S, h, d, generator=gen),
+              torch.randn(S, h, d, generator=gen)]
+    if relative:
+        inputs += [torch.randn(recv.numel(), c, generator=gen), torch.randn(c, h, d, generator=gen),
+                   torch.randn(c, h, d, generator=gen)]
+    weights = torch.randn(R, h, d, generator=gen)
+    results = {}
+    for impl in ("gather", "csr"):
+        leaves = [x.clone().requires_grad_() for x in inputs]
+        out = edge_attention(*leaves[:3], recv, send, *leaves[3:], impl=impl)
+        (out * weights).sum().backward()
+        results[impl] = [out.detach(), *(x.grad for x in leaves)]
+    for gather, csr in zip(results["gather"], results["csr"]):
+        torch.testing.assert_close(csr, gather, atol=1e-5, rtol=0)
+    assert (results["csr"][0][[0, 10, R - 1]] == 0).all()
+
+
+def test_edge_attention_impl_auto_picks_csr_for_fp32_on_the_cpu_and_rejects_unknown_impls():
+    from torchrl_hgat.modules.hgat import resolve_edge_impl
+
+    assert resolve_edge_impl("auto", torch.zeros(1)) == "csr"
+    assert resolve_edge_impl("auto", torch.zeros(1, dtype=torch.bfloat16)) == "gather"
+    assert resolve_edge_impl("gather", torch.zeros(1)) == "gather"
+    with pytest.raises(ValueError, match="edge impl must be one of"):
+        resolve_edge_impl("dense", torch.zeros(1))
 
 
 def _world(B=3, N=7, n=11, side=40.0, seed=1, masks="dense"):

@@ -117,6 +117,31 @@ def test_hgat_q_network_gives_the_same_outputs_with_and_without_masks_predator_p
     _same_outputs(dense, none, td_d, td_n)
 
 
+@pytest.mark.parametrize("frame", ["absolute", "egocentric"])
+def test_sparse_networks_edge_kernels_give_the_same_outputs_and_gradients(frame):
+    """An HGAT-VB network on rebuilt neighbour lists with its layers' edge kernel set to the gathers and to the CSR
+    products: the same action values and parameter gradients, dead prey included."""
+    from torchrl_hgat.modules.hgat import HGATLayer
+
+    env = PredatorPreyEnv(num_envs=3, n_predators=6, n_prey=5, area_size=70.0, masks="none", seed=4)
+    td = env.reset()
+    td["prey", "alive"][1, 2] = False
+    torch.manual_seed(0)
+    net = HGATQNet.from_env(env, group="predator", hidden=32, heads=4, frame=frame)
+    assert net.sparse
+    results = {}
+    for impl in ("gather", "csr"):
+        for layer in net.modules():
+            if isinstance(layer, HGATLayer):
+                layer.edge_impl = impl
+        net.zero_grad()
+        values = net(td.clone())["predator", "action_value"]
+        (values * torch.linspace(-1, 1, values.numel()).reshape(values.shape)).sum().backward()
+        results[impl] = [values.detach(), *(p.grad.clone() for p in net.parameters())]
+    for gather, csr in zip(results["gather"], results["csr"]):
+        torch.testing.assert_close(csr, gather, atol=1e-5, rtol=0)
+
+
 @needs_vmas
 def test_hgat_q_network_gives_the_same_outputs_with_and_without_masks_vmas():
     from torchrl_hgat.envs import VmasEntityEnv

@@ -25,7 +25,8 @@ class Edges(NamedTuple):
 
     def keep(self, selected: torch.Tensor) -> Edges:
         """The edges where bool ``selected [E]`` is True."""
-        return Edges(self.world[selected], self.recv[selected], self.send[selected])
+        index = selected.nonzero().squeeze(-1)
+        return Edges(*(x.index_select(0, index) for x in self))
 
 
 def mask_to_edges(mask: torch.Tensor) -> Edges:

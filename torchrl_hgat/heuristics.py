@@ -72,6 +72,32 @@ def _wall_push(pos: torch.Tensor, area_size: float, margin: float) -> torch.Tens
     return low - high
 
 
+def nearest_in_range(pos: torch.Tensor, other: torch.Tensor, radius: float, live: torch.Tensor | None = None,
+                     live_other: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """For each entity at ``pos [B, n, 2]``: the index ``[B, n]`` of the nearest entity at ``other [B, m, 2]``
+    closer than ``radius`` (the first on a tie, as ``argmin``; 0 where none), and whether there is one ``[B, n]``.
+
+    ``live`` bool ``[B, n]`` and ``live_other`` ``[B, m]`` (None: all alive) exclude dead entities at either end. The
+    envs' rule for worlds without masks, from :func:`~torchrl_hgat.envs.neighbours.radius_edges`: no ``[B, n, m]``
+    distance matrix.
+    """
+    B, n, m = pos.shape[0], pos.shape[-2], other.shape[-2]
+    edges = radius_edges(pos, other, radius)
+    recv, send = edges.world * n + edges.recv, edges.world * m + edges.send
+    keep = torch.ones_like(recv, dtype=torch.bool)
+    if live is not None:
+        keep &= live.reshape(-1)[recv]
+    if live_other is not None:
+        keep &= live_other.reshape(-1)[send]
+    recv, send, local = recv[keep], send[keep], edges.send[keep]
+    d = squared_distance(pos.reshape(-1, 1, 2)[recv], other.reshape(-1, 1, 2)[send]).reshape(-1)
+    best = d.new_full((B * n,), float("inf")).scatter_reduce(0, recv, d, "amin")
+    first = local.masked_fill(d != best[recv], m)  # the smallest index among the nearest
+    index = torch.full((B * n,), m, dtype=torch.long, device=pos.device).scatter_reduce(0, recv, first, "amin")
+    seen = index < m
+    return index.masked_fill(~seen, 0).reshape(B, n), seen.reshape(B, n)
+
+
 class RandomPolicy(TensorDictModuleBase):
     """Uniform actions for agent group ``group``: reads ``(group, "state")`` ``[B, n, d]``,
     writes ``(group, "action")`` int64 ``[B, n]`` in ``0..n_actions-1``.
@@ -309,12 +335,13 @@ class ChaseNearestPredator(TensorDictModuleBase):
         pos, vel = state[..., :2], state[..., 2:4]                          # [B, Np, 2]
         prey = tensordict.get((t, "state"))
         aim = prey[..., :2] + self.lead * self.dt * prey[..., 2:4]          # [B, Nq, 2]
-        d = squared_distance(pos, prey[..., :2])                            # [B, Np, Nq]
-        sees = tensordict.get((g, "obs_mask", t), None)
-        if sees is None:  # the env's rule (masks="none")
-            sees = (d < self.obs_range ** 2) & tensordict.get((t, "alive")).unsqueeze(-2)
-        d = d.masked_fill(~sees, float("inf"))
-        nearest = d.argmin(-1)                                              # [B, Np]
+        mask = tensordict.get((g, "obs_mask", t), None)
+        if mask is None:  # the env's rule (masks="none"), from neighbour lists
+            nearest, sees = nearest_in_range(pos, prey[..., :2], self.obs_range,
+                                             live_other=tensordict.get((t, "alive")))
+        else:
+            d = squared_distance(pos, prey[..., :2]).masked_fill(~mask, float("inf"))  # [B, Np, Nq]
+            nearest, sees = d.argmin(-1), mask.any(-1)                              # [B, Np]
         target = torch.gather(aim, -2, nearest.unsqueeze(-1).expand(*nearest.shape, 2))
         chase = self.max_speed * _unit(target - pos)
 
@@ -326,7 +353,7 @@ class ChaseNearestPredator(TensorDictModuleBase):
         heading = torch.where((pos > self.area_size - margin) & (heading > 0), -heading, heading)
         wander = self.max_speed * _unit(heading)
 
-        desired = torch.where(sees.any(-1, keepdim=True), chase, wander)
+        desired = torch.where(sees.unsqueeze(-1), chase, wander)
         tensordict.set((g, "action"), choose_action(vel, desired, self.acc, self.max_speed, self.dt))
         return tensordict
 
@@ -360,12 +387,12 @@ class FleeNearestPrey(TensorDictModuleBase):
         state = tensordict.get((g, "state"))
         pos, vel = state[..., :2], state[..., 2:4]                          # [B, Nq, 2]
         threat = tensordict.get((t, "state"))[..., :2]                      # [B, Np, 2]
-        d = squared_distance(pos, threat)                                   # [B, Nq, Np]
-        sees = tensordict.get((g, "obs_mask", t), None)
-        if sees is None:  # the env's rule (masks="none")
-            sees = (d < self.obs_range ** 2) & tensordict.get((g, "alive")).unsqueeze(-1)
-        d = d.masked_fill(~sees, float("inf"))
-        nearest = d.argmin(-1)
+        mask = tensordict.get((g, "obs_mask", t), None)
+        if mask is None:  # the env's rule (masks="none"), from neighbour lists
+            nearest, sees = nearest_in_range(pos, threat, self.obs_range, tensordict.get((g, "alive")))
+        else:
+            d = squared_distance(pos, threat).masked_fill(~mask, float("inf"))  # [B, Nq, Np]
+            nearest, sees = d.argmin(-1), mask.any(-1)                      # [B, Nq]
         danger = torch.gather(threat, -2, nearest.unsqueeze(-1).expand(*nearest.shape, 2))
         away = _unit(pos - danger)
         # slide along a wall instead of running into it; turn 90° (toward the centre) if blocked
@@ -375,7 +402,7 @@ class FleeNearestPrey(TensorDictModuleBase):
         turn = torch.stack((-away[..., 1], away[..., 0]), -1)
         turn = torch.where(((self.area_size / 2 - pos) * turn).sum(-1, keepdim=True) < 0, -turn, turn)
         slide = torch.where((slide == 0).all(-1, keepdim=True), turn, slide)
-        flee = torch.where(sees.any(-1, keepdim=True), self.max_speed * _unit(slide),
+        flee = torch.where(sees.unsqueeze(-1), self.max_speed * _unit(slide),
                            torch.zeros_like(pos))
         walls = self.max_speed * _wall_push(pos, self.area_size, margin)
         desired = _cap(flee + walls, self.max_speed)

@@ -6,6 +6,7 @@ of a sending group ``l``, ``H`` for the hidden size and ``h`` for the number of 
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from typing import NamedTuple
 
@@ -16,6 +17,10 @@ from torch import nn
 from ..edges import Edges
 
 ATTN_IMPLS = ("auto", "manual", "sdpa")
+# the CSR tensors of edge_attention's "csr" kernels are built from valid edge lists on every call: torch's notices that
+# sparse CSR is in beta and that its invariant checks are off say nothing to a user of this module
+warnings.filterwarnings("ignore", message="Sparse CSR tensor support is in beta state")
+warnings.filterwarnings("ignore", message="Sparse invariant checks are implicitly disabled")
 
 
 def resolve_impl(impl: str, q: torch.Tensor) -> str:
@@ -71,19 +76,113 @@ def relative_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, mask: 
     return w @ v + torch.einsum("...hic,chd->...hid", rel_mean, rel_value.to(w.dtype)), w
 
 
+EDGE_IMPLS = ("auto", "gather", "csr")
+
+
+class _EdgeGraph:
+    """An edge list ``recv, send`` int64 ``[E]`` (receivers non-decreasing) as the CSR layout of the ``[R, S]``
+    matrix whose nonzeros are the edges (:func:`_sddmm`, :func:`_spmm`), and of its transpose, built when first used
+    (the backward)."""
+
+    def __init__(self, recv: torch.Tensor, send: torch.Tensor, n_recv: int, n_send: int):
+        self.recv, self.send, self.shape = recv, send, (n_recv, n_send)
+        self.crow = _row_offsets(recv, n_recv)
+        self._transpose = None
+
+    def transpose(self) -> tuple[_EdgeGraph, torch.Tensor]:
+        """The graph of the transposed matrix and the permutation of the edges into its order."""
+        if self._transpose is None:
+            order = torch.argsort(self.send, stable=True)
+            self._transpose = _EdgeGraph(self.send[order], self.recv[order], *self.shape[::-1]), order
+        return self._transpose
+
+
+def _row_offsets(rows: torch.Tensor, n_rows: int) -> torch.Tensor:
+    return torch.cat([rows.new_zeros(1), torch.bincount(rows, minlength=n_rows).cumsum(0)])
+
+
+def _sddmm(a: torch.Tensor, b: torch.Tensor, graph: _EdgeGraph) -> torch.Tensor:
+    """``[h, E]``: ``a[:, recv[e]] · b[:, send[e]]`` for a ``[h, R, d]``, b ``[h, S, d]`` (no ``[E, d]`` gathers)."""
+    h, E = a.shape[0], graph.recv.numel()
+    pattern = torch.sparse_csr_tensor(graph.crow.expand(h, -1), graph.send.expand(h, -1), a.new_zeros(h, E),
+                                      (h, *graph.shape))
+    return torch.sparse.sampled_addmm(pattern, a, b.transpose(-1, -2), beta=0.0).values()
+
+
+def _spmm(values: torch.Tensor, b: torch.Tensor, graph: _EdgeGraph) -> torch.Tensor:
+    """``[h, R, d]``: ``Σ_e values[:, e] b[:, send[e]]`` into row ``recv[e]``, for values ``[h, E]``, b ``[h, S, d]``."""
+    return torch.stack([torch.sparse_csr_tensor(graph.crow, graph.send, w, graph.shape) @ x
+                        for w, x in zip(values, b)])
+
+
+class _EdgeDot(torch.autograd.Function):
+    """:func:`_sddmm` with its gradients as :func:`_spmm` on the graph and its transpose."""
+
+    @staticmethod
+    def forward(ctx, a, b, graph):
+        ctx.save_for_backward(a, b)
+        ctx.graph = graph
+        return _sddmm(a, b, graph)
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, grad):
+        a, b = ctx.saved_tensors
+        graph_t, order = ctx.graph.transpose()
+        grad = grad.contiguous()
+        return _spmm(grad, b, ctx.graph), _spmm(grad[:, order], a, graph_t), None
+
+
+class _EdgeSum(torch.autograd.Function):
+    """:func:`_spmm` with its gradients as :func:`_sddmm` and :func:`_spmm` on the transposed graph."""
+
+    @staticmethod
+    def forward(ctx, values, b, graph):
+        ctx.save_for_backward(values, b)
+        ctx.graph = graph
+        return _spmm(values, b, graph)
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, grad):
+        values, b = ctx.saved_tensors
+        graph_t, order = ctx.graph.transpose()
+        grad = grad.contiguous()
+        return _sddmm(grad, b, ctx.graph), _spmm(values[:, order].contiguous(), grad, graph_t), None
+
+
+def resolve_edge_impl(impl: str, q: torch.Tensor) -> str:
+    """``"auto"``: the sparse-matrix kernels (``"csr"``) for fp32 on the CPU, the gathers (``"gather"``) otherwise."""
+    if impl not in EDGE_IMPLS:
+        raise ValueError(f"edge impl must be one of {EDGE_IMPLS}, got {impl!r}")
+    if impl != "auto":
+        return impl
+    return "csr" if q.device.type == "cpu" and q.dtype == torch.float32 else "gather"
+
+
 def edge_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, recv: torch.Tensor, send: torch.Tensor,
                    rel: torch.Tensor | None = None, rel_key: torch.Tensor | None = None,
-                   rel_value: torch.Tensor | None = None) -> torch.Tensor:
+                   rel_value: torch.Tensor | None = None, impl: str = "auto") -> torch.Tensor:
     """Scaled dot-product attention over an edge list: segment softmax and scatter-sum, no dense mask.
 
     q ``[R, h, d]`` (the receivers of every world, flattened), k and v ``[S, h, d]`` (the senders), recv and send
-    int64 ``[E]``: receiver ``recv[e]`` attends to sender ``send[e]``. Returns ``[R, h, d]``; a receiver with no
-    edge gets zeros, as an all-False row of :func:`masked_attention`. With ``rel [E, c]`` and ``rel_key``,
-    ``rel_value [c, h, d]``, the keys and values of edge e are ``k + U_k rel[e]``, ``v + U_v rel[e]``
+    int64 ``[E]``, recv non-decreasing: receiver ``recv[e]`` attends to sender ``send[e]``. Returns ``[R, h, d]``; a
+    receiver with no edge gets zeros, as an all-False row of :func:`masked_attention`. With ``rel [E, c]`` and
+    ``rel_key``, ``rel_value [c, h, d]``, the keys and values of edge e are ``k + U_k rel[e]``, ``v + U_v rel[e]``
     (the sparse form of :func:`relative_attention`).
+
+    ``impl``: ``"gather"`` forms each edge's query, key and value rows (``[E, h, d]``); ``"csr"`` computes the
+    edges' dot products and the weighted sums as sparse-matrix products (``torch.sparse.sampled_addmm`` and CSR
+    ``@``, fp32), without those rows; ``"auto"`` picks by :func:`resolve_edge_impl`. Both are exact to float rounding.
     """
     R, h = q.shape[0], q.shape[1]
-    dot = (q.index_select(0, recv) * k.index_select(0, send)).sum(-1)
+    csr = resolve_edge_impl(impl, q) == "csr"
+    if csr:
+        graph = _EdgeGraph(recv, send, R, k.shape[0])
+        heads_first = [x.transpose(0, 1).contiguous() for x in (q, k, v)]  # [h, R | S, d]
+        dot = _EdgeDot.apply(heads_first[0], heads_first[1], graph).t()  # [E, h]
+    else:
+        dot = (q.index_select(0, recv) * k.index_select(0, send)).sum(-1)
     if rel is not None:
         q_rel = torch.einsum("rhd,chd->rhc", q, rel_key)  # [R, h, c]
         dot = dot + (q_rel.index_select(0, recv) * rel.to(q_rel.dtype).unsqueeze(-2)).sum(-1)
@@ -92,8 +191,11 @@ def edge_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, recv: torc
     top = scores.new_full((R, h), float("-inf")).scatter_reduce(0, index, scores.detach(), "amax")
     weight = (scores - top.index_select(0, recv)).exp()
     weight = weight / weight.new_zeros(R, h).index_add(0, recv, weight).index_select(0, recv)
-    out = (weight.unsqueeze(-1) * v.index_select(0, send).float()).to(v.dtype)
-    out = v.new_zeros(R, h, v.shape[-1]).index_add(0, recv, out)
+    if csr:
+        out = _EdgeSum.apply(weight.t().contiguous(), heads_first[2], graph).transpose(0, 1)  # [R, h, d]
+    else:
+        out = (weight.unsqueeze(-1) * v.index_select(0, send).float()).to(v.dtype)
+        out = v.new_zeros(R, h, v.shape[-1]).index_add(0, recv, out)
     if rel is None:
         return out
     rel_mean = weight.new_zeros(R, h, rel.shape[-1]).index_add(0, recv, weight.unsqueeze(-1) * rel.float().unsqueeze(-2))
@@ -154,6 +256,8 @@ class HGATLayer(nn.Module):
         rel_dims: ``{group: c}`` for the sending groups whose keys and values also depend on the pair's relative
             features ``r_ij`` (egocentric frame): ``k_ij = W_k e_j + U_k r_ij``, ``v_ij = W_v e_j + U_v r_ij``
             (:func:`relative_attention`; the hand-written kernel).
+        edge_impl: the kernel of neighbour-list masks, ``"auto"``, ``"gather"`` or ``"csr"`` (see
+            :func:`edge_attention`); an attribute, so a built network's can be switched.
     """
 
     def __init__(
@@ -164,8 +268,11 @@ class HGATLayer(nn.Module):
         heads: int = 4,
         attn_impl: str = "auto",
         rel_dims: Mapping[str, int] | None = None,
+        edge_impl: str = "auto",
     ) -> None:
         super().__init__()
+        if edge_impl not in EDGE_IMPLS:
+            raise ValueError(f"edge_impl must be one of {EDGE_IMPLS}, got {edge_impl!r}")
         if hidden % heads:
             raise ValueError(f"hidden={hidden} is not divisible by heads={heads}")
         if attn_impl not in ATTN_IMPLS:
@@ -173,7 +280,7 @@ class HGATLayer(nn.Module):
         if not sender_dims:
             raise ValueError("HGATLayer needs at least one sending group")
         self.groups = list(sender_dims)
-        self.hidden, self.heads, self.attn_impl = hidden, heads, attn_impl
+        self.hidden, self.heads, self.attn_impl, self.edge_impl = hidden, heads, attn_impl, edge_impl
         # all groups' query projections in one matmul; keys and values of a group in one matmul
         self.query = nn.Linear(query_dim, hidden * len(self.groups), bias=False)
         self.key_value = nn.ModuleDict(
@@ -226,7 +333,8 @@ class HGATLayer(nn.Module):
                 split = (self.heads, -1)
                 o = edge_attention(q.reshape(-1, *q.shape[-1:]).unflatten(-1, split),
                                    k.reshape(-1, k.shape[-1]).unflatten(-1, split),
-                                   v.reshape(-1, v.shape[-1]).unflatten(-1, split), recv, send, r, **rel_kv)
+                                   v.reshape(-1, v.shape[-1]).unflatten(-1, split), recv, send, r, **rel_kv,
+                                   impl=self.edge_impl)
                 outs.append(o.flatten(-2).reshape(*batch, n_a, -1))
                 continue
             q, k, v = self._split_heads(q), self._split_heads(k), self._split_heads(v)

@@ -298,7 +298,7 @@ class _HGATModule(TensorDictModuleBase):
             return masks
         worlds = td.get((self.group, "state")).shape[:-2]  # the leading dims: one world each
         tensors = {k: td.get(k).reshape(-1, *td.get(k).shape[len(worlds):]) for k in self.neighbours.in_keys}
-        edges = self.neighbours(tensors)
+        edges = self.neighbours(tensors, self.mask_keys)
         if self.sparse:
             return {k: edges[k] for k in self.mask_keys}
         masks = {}
