@@ -13,7 +13,7 @@ the env step, on ``max(1, 1000 // (2n))`` worlds of n v n at constant density, n
 
 And the predator forward's top operators by self CPU time (``torch.profiler``), and the edges per predator.
 
-``python benchmarks/profile_predator_step.py --checkpoint PT [--sizes 5 1000] [--steps 12]
+``python benchmarks/profile_predator_step.py --checkpoint PT [--sizes 5 1000] [--steps 12] [--edge-impl gather]
 [--out benchmarks/results/predator_prey_scaling/profile_predator_step]`` writes OUT.json and OUT.md with the
 command, the machine (lscpu model, cores, load) and the versions.
 """
@@ -38,6 +38,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from predator_prey_scaling import against_flee, machine, world  # noqa: E402
 
 from torchrl_hgat.bookkeeping import seed_everything, versions  # noqa: E402
+from torchrl_hgat.modules.hgat import HGATLayer  # noqa: E402
 
 MODULE_STAGES = {"encoders": "predator encoders", "obs": "predator observation HGAT",
                  "comm": "predator communication HGAT", "recurrent": "predator recurrent"}
@@ -52,7 +53,7 @@ class TimedRule:
 
     def __call__(self, tensors, keys=None):
         start = time.process_time()
-        out = self.rule(tensors, keys)
+        out = self.rule(tensors) if keys is None else self.rule(tensors, keys)
         self.times["predator neighbours"] += time.process_time() - start
         for key, e in out.items():
             self.edges[key] = len(e)
@@ -71,12 +72,16 @@ def time_modules(core, times: dict) -> None:
             st, times[st] + time.process_time() - s.pop()))
 
 
-def profile_size(checkpoint: str, n: int, steps: int) -> dict:
+def profile_size(checkpoint: str, n: int, steps: int, edge_impl: str = "auto") -> dict:
     seed_everything(0)
     worlds = max(1, 1000 // (2 * n))
     _, _, nets, env, policy = against_flee(checkpoint, [*world(n), f"env.num_envs={worlds}"])
     predators, prey = policy[0], policy[1]
     network = nets["predator"]
+    if edge_impl != "auto":
+        for layer in network.modules():
+            if isinstance(layer, HGATLayer):
+                layer.edge_impl = edge_impl
     times, edges = defaultdict(float), {}
     time_modules(network.core, times)
     if network.neighbours is not None:
@@ -146,6 +151,8 @@ def main() -> None:
     p.add_argument("--checkpoint", required=True, help="a predator-prey checkpoint")
     p.add_argument("--sizes", type=int, nargs="+", default=[5, 1000])
     p.add_argument("--steps", type=int, default=12)
+    p.add_argument("--edge-impl", default="auto", choices=("auto", "gather", "csr"),
+                   help="the predator network's edge-attention kernel (HGATLayer.edge_impl; auto: its default)")
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--out", default="benchmarks/results/predator_prey_scaling/profile_predator_step")
     args = p.parse_args()
@@ -154,9 +161,9 @@ def main() -> None:
     if any(n < 1 for n in args.sizes):
         p.error(f"--sizes must be >= 1, got {args.sizes}")
     torch.set_num_threads(args.threads)
-    rows = [profile_size(args.checkpoint, n, args.steps) for n in args.sizes]
+    rows = [profile_size(args.checkpoint, n, args.steps, args.edge_impl) for n in args.sizes]
     result = {"command": "python benchmarks/profile_predator_step.py " + " ".join(sys.argv[1:]),
-              "threads": args.threads, "checkpoint": args.checkpoint, "sizes": rows, "machine": machine(),
+              "threads": args.threads, "checkpoint": args.checkpoint, "edge_impl": args.edge_impl, "sizes": rows, "machine": machine(),
               "versions": versions()}
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
