@@ -11,9 +11,12 @@ the env step, on ``max(1, 1000 // (2n))`` worlds of n v n at constant density, n
   action choice, the TensorDict);
 - ``prey heuristic`` and ``env step``.
 
-And the predator forward's top operators by self CPU time (``torch.profiler``), and the edges per predator.
+And the predator forward's top operators by self CPU time (``torch.profiler``), the edges per predator, and
+``predator_prey_scaling.py``'s per-agent acting and update costs. The machine's speed drifts (the same step takes
+up to 1.5× longer for a minute), so the sizes run in ``--repeats`` interleaved rounds and each figure is the median
+over rounds, each ratio the median of the rounds' ratios.
 
-``python benchmarks/profile_predator_step.py --checkpoint PT [--sizes 5 1000] [--steps 12] [--edge-impl gather]
+``python benchmarks/profile_predator_step.py --checkpoint PT [--sizes 5 1000] [--steps 12] [--repeats 3] [--edge-impl gather]
 [--out benchmarks/results/predator_prey_scaling/profile_predator_step]`` writes OUT.json and OUT.md with the
 command, the machine (lscpu model, cores, load) and the versions.
 """
@@ -35,7 +38,7 @@ if str(ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from predator_prey_scaling import against_flee, machine, world  # noqa: E402
+from predator_prey_scaling import against_flee, cost, machine, world  # noqa: E402
 
 from torchrl_hgat.bookkeeping import seed_everything, versions  # noqa: E402
 from torchrl_hgat.modules.hgat import HGATLayer  # noqa: E402
@@ -122,12 +125,40 @@ def profile_size(checkpoint: str, n: int, steps: int, edge_impl: str = "auto") -
                         for e in ops[:12]]}
 
 
+def run(checkpoint: str, sizes: list[int], steps: int, edge_impl: str, repeats: int) -> dict:
+    """``repeats`` rounds over ``sizes`` (interleaved, so that a slow spell of the machine hits every size): each
+    size's :func:`profile_size` and ``predator_prey_scaling.cost`` (the acting step as that script times it, and
+    the update); ``{"repeats": [[row per size]], "sizes": [median row per size], "ratios": {metric: [per round]}}``
+    with the ratios of the last size to the first."""
+    rounds = []
+    for _ in range(repeats):
+        rows = []
+        for n in sizes:
+            row = profile_size(checkpoint, n, steps, edge_impl)
+            row["cost"] = cost(checkpoint, n)
+            rows.append(row)
+        rounds.append(rows)
+    medians = []
+    for i, first in enumerate(rounds[0]):
+        rows = [r[i] for r in rounds]
+        medians.append({**first, "us_per_agent": {s: statistics.median(r["us_per_agent"][s] for r in rows)
+                                                  for s in first["us_per_agent"]},
+                        "total_us_per_agent": statistics.median(r["total_us_per_agent"] for r in rows),
+                        "cost": {k: statistics.median(r["cost"][k] for r in rows) for k in first["cost"]
+                                 if k.endswith(("agent", "sample"))}})
+    metrics = {"step by stages": lambda r: r["total_us_per_agent"],
+               "acting (predator_prey_scaling)": lambda r: r["cost"]["decision_us_per_agent"],
+               "update (predator_prey_scaling)": lambda r: r["cost"]["update_us_per_agent_sample"]}
+    ratios = {name: [get(r[-1]) / get(r[0]) for r in rounds] for name, get in metrics.items()}
+    return {"repeats": rounds, "sizes": medians, "ratios": ratios}
+
+
 def markdown(result: dict) -> str:
     rows = result["sizes"]
     lines = [f"# One predator–prey acting step by stage ({result['threads']} thread)", "",
              f"Command: `{result['command']}`", "", f"Machine: {result['machine']['lscpu_model']}, "
              f"{result['machine']['cpus']} cores, load {result['machine']['load_average'][0]:.2f}", "",
-             "CPU µs per agent (both sides), median over steps:", "",
+             f"CPU µs per agent (both sides), median over steps, then over {len(result['repeats'])} rounds:", "",
              "| stage | " + " | ".join(f"{r['n']} v {r['n']}" for r in rows) + " | ratio |",
              "|---" * (len(rows) + 2) + "|"]
     for stage in rows[0]["us_per_agent"]:
@@ -136,13 +167,17 @@ def markdown(result: dict) -> str:
         lines.append(f"| {stage} | " + " | ".join(f"{v:.2f}" for v in values) + f" | {ratio} |")
     totals = [r["total_us_per_agent"] for r in rows]
     lines.append("| **total** | " + " | ".join(f"**{v:.2f}**" for v in totals) + f" | **{totals[-1] / totals[0]:.2f}** |")
+    lines += ["", f"Ratio {rows[-1]['n']} v {rows[-1]['n']} / {rows[0]['n']} v {rows[0]['n']} per agent, each round "
+                  "(median):", ""]
+    lines += [f"- {name}: " + ", ".join(f"{v:.2f}" for v in values) + f" ({statistics.median(values):.2f})"
+              for name, values in result["ratios"].items()]
     for r in rows:
         if r["edges_per_predator"]:
             lines += ["", f"Edges per predator at {r['n']} v {r['n']}: "
                       + ", ".join(f"{k} {v:.1f}" for k, v in r["edges_per_predator"].items())]
         lines += ["", f"Predator forward's top operators at {r['n']} v {r['n']} (share of self CPU time, calls per "
-                      "forward): " + ", ".join(f"{o['op']} {o['self_cpu_share']:.0%} ({o['calls']:.0f})"
-                                               for o in r["top_ops"][:8])]
+                      "forward, first round): " + ", ".join(f"{o['op']} {o['self_cpu_share']:.0%} ({o['calls']:.0f})"
+                                                            for o in r["top_ops"][:8])]
     return "\n".join(lines) + "\n"
 
 
@@ -151,6 +186,7 @@ def main() -> None:
     p.add_argument("--checkpoint", required=True, help="a predator-prey checkpoint")
     p.add_argument("--sizes", type=int, nargs="+", default=[5, 1000])
     p.add_argument("--steps", type=int, default=12)
+    p.add_argument("--repeats", type=int, default=3, help="rounds over the sizes, interleaved")
     p.add_argument("--edge-impl", default="auto", choices=("auto", "gather", "csr"),
                    help="the predator network's edge-attention kernel (HGATLayer.edge_impl; auto: its default)")
     p.add_argument("--threads", type=int, default=1)
@@ -160,10 +196,12 @@ def main() -> None:
         p.error(f"--checkpoint {args.checkpoint}: no such file")
     if any(n < 1 for n in args.sizes):
         p.error(f"--sizes must be >= 1, got {args.sizes}")
+    if args.repeats < 1 or args.steps < 1:
+        p.error(f"--repeats and --steps must be >= 1, got {args.repeats} and {args.steps}")
     torch.set_num_threads(args.threads)
-    rows = [profile_size(args.checkpoint, n, args.steps, args.edge_impl) for n in args.sizes]
     result = {"command": "python benchmarks/profile_predator_step.py " + " ".join(sys.argv[1:]),
-              "threads": args.threads, "checkpoint": args.checkpoint, "edge_impl": args.edge_impl, "sizes": rows, "machine": machine(),
+              "threads": args.threads, "checkpoint": args.checkpoint, "edge_impl": args.edge_impl,
+              **run(args.checkpoint, args.sizes, args.steps, args.edge_impl, args.repeats), "machine": machine(),
               "versions": versions()}
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

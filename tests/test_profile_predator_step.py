@@ -28,6 +28,18 @@ def test_stages_cover_the_step_and_the_sparse_path_counts_its_edges(edge_impl):
     edges = sparse["edges_per_predator"]
     assert set(edges) == {"predator/obs_mask/predator", "predator/obs_mask/prey", "predator/comm_mask/predator"}
     assert edges["predator/obs_mask/predator"] == 1.0  # itself only
-    lines = pps.markdown({"threads": 1, "command": "c", "sizes": [dense, sparse],
+
+
+def test_rounds_interleave_the_sizes_and_report_medians():
+    result = pps.run(str(CHECKPOINT), [5, 300], steps=1, edge_impl="auto", repeats=3)
+    assert [[row["n"] for row in r] for r in result["repeats"]] == [[5, 300]] * 3
+    for i, row in enumerate(result["sizes"]):
+        totals = sorted(r[i]["total_us_per_agent"] for r in result["repeats"])
+        assert row["total_us_per_agent"] == totals[1]
+        assert set(row["cost"]) == {"decision_us_per_agent", "update_us_per_agent_sample"}
+    acting = [r[1]["cost"]["decision_us_per_agent"] / r[0]["cost"]["decision_us_per_agent"] for r in result["repeats"]]
+    assert result["ratios"]["acting (predator_prey_scaling)"] == acting
+    lines = pps.markdown({"threads": 1, "command": "c", **result,
                           "machine": {"lscpu_model": "cpu", "cpus": 2, "load_average": [0.5]}}).splitlines()
     assert sum(line.startswith("| predator ") for line in lines) == 6 and lines[-1].startswith("Predator forward's")
+    assert sum(line.startswith("- ") for line in lines) == 3
