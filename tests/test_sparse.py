@@ -78,6 +78,17 @@ def test_edge_attention_csr_kernels_give_the_gather_kernels_outputs_and_gradient
     assert (results["csr"][0][[0, 10, R - 1]] == 0).all()
 
 
+@pytest.mark.parametrize("impl", ["gather", "csr"])
+@pytest.mark.parametrize("senders", [0, 3])
+def test_edge_attention_without_edges_gives_zeros_and_zero_gradients(impl, senders):
+    q = torch.randn(5, 2, 4, requires_grad=True)
+    k, v = (torch.randn(senders, 2, 4, requires_grad=True) for _ in range(2))
+    none = torch.zeros(0, dtype=torch.long)
+    out = edge_attention(q, k, v, none, none, torch.zeros(0, 3), torch.randn(3, 2, 4), torch.randn(3, 2, 4), impl=impl)
+    out.sum().backward()
+    assert out.shape == (5, 2, 4) and (out == 0).all() and (q.grad == 0).all()
+
+
 def test_edge_attention_impl_auto_picks_csr_for_fp32_on_the_cpu_and_rejects_unknown_impls():
     from torchrl_hgat.modules.hgat import resolve_edge_impl
 
