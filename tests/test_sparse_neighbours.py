@@ -120,7 +120,9 @@ def test_hgat_q_network_gives_the_same_outputs_with_and_without_masks_predator_p
 @pytest.mark.parametrize("frame", ["absolute", "egocentric"])
 def test_sparse_networks_edge_kernels_give_the_same_outputs_and_gradients(frame):
     """An HGAT-VB network on rebuilt neighbour lists with its layers' edge kernel set to the gathers and to the CSR
-    products: the same action values and parameter gradients, dead prey included."""
+    products, dead prey included: in float64 the same action values and parameter gradients to 1e-10; in fp32 each
+    kernel within 1e-4 of a tensor's largest entry of the float64 values (fp32's rounding of sums over many edges,
+    which differs between CPU kinds, reaches 2e-5 of it for the gathers)."""
     from torchrl_hgat.modules.hgat import HGATLayer
 
     env = PredatorPreyEnv(num_envs=3, n_predators=6, n_prey=5, area_size=70.0, masks="none", seed=4)
@@ -130,16 +132,23 @@ def test_sparse_networks_edge_kernels_give_the_same_outputs_and_gradients(frame)
     net = HGATQNet.from_env(env, group="predator", hidden=32, heads=4, frame=frame)
     assert net.sparse
     results = {}
+    for dtype in (torch.float32, torch.float64):
+        net, data = net.to(dtype), td.apply(lambda x: x.to(dtype) if x.is_floating_point() else x)
+        for impl in ("gather", "csr"):
+            for layer in net.modules():
+                if isinstance(layer, HGATLayer):
+                    layer.edge_impl = impl
+            net.zero_grad()
+            values = net(data.clone())["predator", "action_value"]
+            (values * torch.linspace(-1, 1, values.numel()).reshape(values.shape)).sum().backward()
+            results[impl, dtype] = [values.detach(), *(p.grad.clone() for p in net.parameters())]
+    exact = results["gather", torch.float64]
+    for csr, gather in zip(results["csr", torch.float64], exact):
+        torch.testing.assert_close(csr, gather, atol=1e-10, rtol=0)
     for impl in ("gather", "csr"):
-        for layer in net.modules():
-            if isinstance(layer, HGATLayer):
-                layer.edge_impl = impl
-        net.zero_grad()
-        values = net(td.clone())["predator", "action_value"]
-        (values * torch.linspace(-1, 1, values.numel()).reshape(values.shape)).sum().backward()
-        results[impl] = [values.detach(), *(p.grad.clone() for p in net.parameters())]
-    for gather, csr in zip(results["gather"], results["csr"]):
-        torch.testing.assert_close(csr, gather, atol=1e-5, rtol=0)
+        for fp32, reference in zip(results[impl, torch.float32], exact):
+            scale = reference.abs().max().item()
+            torch.testing.assert_close(fp32.double(), reference.double(), atol=1e-4 * scale, rtol=0)
 
 
 @needs_vmas
@@ -163,7 +172,7 @@ def test_predator_prey_losses_on_rebuilt_neighbours_equal_those_on_stored_masks(
     losses = {}
     for masks in ("dense", "none"):
         cfg = parse_overrides([f"algo={algo}", "env=predator_prey", f"env.masks={masks}", "env.n_predators=3",
-                               "env.n_prey=4", "env.area_size=40", "env.num_envs=4", "model.hidden=16"])
+                               "env.n_prey=4", "env.area_size=40", "env.num_envs=4", "model.hidden=16", "model.dtype=fp32"])
         algorithm = get_algorithm(cfg)
         torch.manual_seed(0)
         nets = algorithm.build_networks(cfg.env.make(num_envs=1))

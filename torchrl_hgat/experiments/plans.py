@@ -204,6 +204,13 @@ PLANS: dict[str, Plan] = {
         sets=(*(o for o in _PP_VS_FLEE if override_key(o) != "training.total_frames"), "training.total_frames=384000",
               "training.lr_schedule=linear", "training.lr_end=3e-4", "training.snapshot_minutes=4"),
         epsilons=(0.0,), rank="score", episodes=200),
+    "pp_vs_flee_long": Plan(
+        "issue 22: pp_vs_flee_lr_decay's control, pp_vs_flee (5 v 5) at its 384,000 frames with the constant learning "
+        "rate 3e-3, a snapshot every 4 minutes for the same selection on validation worlds, 2 seeds: does the decay or "
+        "the frames lift the predators at scale; then benchmarks/predator_prey_scaling.py",
+        sets=(*(o for o in _PP_VS_FLEE if override_key(o) != "training.total_frames"), "training.total_frames=384000",
+              "training.snapshot_minutes=4"),
+        epsilons=(0.0,), rank="score", episodes=200),
     "pp_vs_flee_n20": Plan(
         "issue 22: pp_vs_flee at 20 v 20 in 200 x 200 (the paper's density), where a predator often sees no prey, "
         "so that searching pays: 96,000 frames (1.92M predator-steps, 2x pp_vs_flee's), epsilon to its end over "

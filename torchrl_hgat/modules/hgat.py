@@ -174,6 +174,7 @@ def edge_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, recv: torc
     ``impl``: ``"gather"`` forms each edge's query, key and value rows (``[E, h, d]``); ``"csr"`` computes the
     edges' dot products and the weighted sums as sparse-matrix products (``torch.sparse.sampled_addmm`` and CSR
     ``@``, fp32), without those rows; ``"auto"`` picks by :func:`resolve_edge_impl`. Both are exact to float rounding.
+    The softmax and the weighted sums run in fp32 for bf16 inputs, in the inputs' dtype otherwise.
     """
     R, h = q.shape[0], q.shape[1]
     csr = resolve_edge_impl(impl, q) == "csr"
@@ -186,7 +187,7 @@ def edge_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, recv: torc
     if rel is not None:
         q_rel = torch.einsum("rhd,chd->rhc", q, rel_key)  # [R, h, c]
         dot = dot + (q_rel.index_select(0, recv) * rel.to(q_rel.dtype).unsqueeze(-2)).sum(-1)
-    scores = dot.float() * (1.0 / math.sqrt(q.shape[-1]))  # [E, h]
+    scores = dot.to(torch.promote_types(dot.dtype, torch.float32)) * (1.0 / math.sqrt(q.shape[-1]))  # [E, h]
     index = recv.unsqueeze(-1).expand(-1, h)
     top = scores.new_full((R, h), float("-inf")).scatter_reduce(0, index, scores.detach(), "amax")
     weight = (scores - top.index_select(0, recv)).exp()
@@ -194,12 +195,13 @@ def edge_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, recv: torc
     if csr:
         out = _EdgeSum.apply(weight.t().contiguous(), heads_first[2], graph).transpose(0, 1)  # [R, h, d]
     else:
-        out = (weight.unsqueeze(-1) * v.index_select(0, send).float()).to(v.dtype)
+        out = (weight.unsqueeze(-1) * v.index_select(0, send).to(weight.dtype)).to(v.dtype)
         out = v.new_zeros(R, h, v.shape[-1]).index_add(0, recv, out)
     if rel is None:
         return out
-    rel_mean = weight.new_zeros(R, h, rel.shape[-1]).index_add(0, recv, weight.unsqueeze(-1) * rel.float().unsqueeze(-2))
-    return out + torch.einsum("rhc,chd->rhd", rel_mean, rel_value.float()).to(v.dtype)
+    rel_weighted = weight.unsqueeze(-1) * rel.to(weight.dtype).unsqueeze(-2)  # [E, h, c]
+    rel_mean = weight.new_zeros(R, h, rel.shape[-1]).index_add(0, recv, rel_weighted)
+    return out + torch.einsum("rhc,chd->rhd", rel_mean, rel_value.to(weight.dtype)).to(v.dtype)
 
 
 class FlatEdges(NamedTuple):
