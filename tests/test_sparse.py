@@ -54,7 +54,8 @@ def test_edge_attention_equals_masked_attention_with_empty_rows():
 @pytest.mark.parametrize("relative", [False, True])
 def test_edge_attention_csr_kernels_give_the_gather_kernels_outputs_and_gradients(relative):
     """The sparse-matrix kernels against the gathers: every output and every input's gradient, with receivers that
-    hear nobody (first, middle, last rows), a repeated edge and senders that nobody hears."""
+    hear nobody (first, middle, last rows), a repeated edge and senders that nobody hears; equal to 1e-10 in
+    float64, and in fp32 each kernel within 1e-5 of a tensor's largest entry of the float64 values."""
     gen = torch.Generator().manual_seed(3)
     R, S, h, d, c, E = 30, 25, 4, 8, 5, 200
     recv = torch.randint(1, R - 2, (E,), generator=gen).sort().values
@@ -68,14 +69,31 @@ def test_edge_attention_csr_kernels_give_the_gather_kernels_outputs_and_gradient
                    torch.randn(c, h, d, generator=gen)]
     weights = torch.randn(R, h, d, generator=gen)
     results = {}
+    for dtype in (torch.float32, torch.float64):
+        for impl in ("gather", "csr"):
+            leaves = [x.to(dtype).clone().requires_grad_() for x in inputs]
+            out = edge_attention(*leaves[:3], recv, send, *leaves[3:], impl=impl)
+            assert out.dtype == dtype
+            (out * weights.to(dtype)).sum().backward()
+            results[impl, dtype] = [out.detach(), *(x.grad for x in leaves)]
+    exact = results["gather", torch.float64]
+    for csr, gather in zip(results["csr", torch.float64], exact):
+        torch.testing.assert_close(csr, gather, atol=1e-10, rtol=0)
     for impl in ("gather", "csr"):
-        leaves = [x.clone().requires_grad_() for x in inputs]
-        out = edge_attention(*leaves[:3], recv, send, *leaves[3:], impl=impl)
-        (out * weights).sum().backward()
-        results[impl] = [out.detach(), *(x.grad for x in leaves)]
-    for gather, csr in zip(results["gather"], results["csr"]):
-        torch.testing.assert_close(csr, gather, atol=1e-5, rtol=0)
-    assert (results["csr"][0][[0, 10, R - 1]] == 0).all()
+        for fp32, reference in zip(results[impl, torch.float32], exact):
+            torch.testing.assert_close(fp32.double(), reference, atol=1e-5 * reference.abs().max().item(), rtol=0)
+    assert (results["csr", torch.float32][0][[0, 10, R - 1]] == 0).all()
+
+
+def test_edge_attention_csr_kernels_take_bf16_inputs():
+    """Asked for explicitly with bf16 inputs, the sparse-matrix kernels compute in fp32 (they take no bf16) and
+    return bf16, within bf16's rounding of the gathers' outputs."""
+    gen = torch.Generator().manual_seed(5)
+    recv, send = torch.tensor([0, 0, 1, 3, 3, 3]), torch.tensor([1, 2, 0, 0, 1, 2])
+    q, k, v = (torch.randn(n, 2, 4, generator=gen).bfloat16() for n in (4, 3, 3))
+    outs = {impl: edge_attention(q, k, v, recv, send, impl=impl) for impl in ("gather", "csr")}
+    assert outs["csr"].dtype == torch.bfloat16
+    torch.testing.assert_close(outs["csr"].float(), outs["gather"].float(), atol=2e-2, rtol=2e-2)
 
 
 @pytest.mark.parametrize("impl", ["gather", "csr"])

@@ -173,14 +173,15 @@ def edge_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, recv: torc
 
     ``impl``: ``"gather"`` forms each edge's query, key and value rows (``[E, h, d]``); ``"csr"`` computes the
     edges' dot products and the weighted sums as sparse-matrix products (``torch.sparse.sampled_addmm`` and CSR
-    ``@``, fp32), without those rows; ``"auto"`` picks by :func:`resolve_edge_impl`. Both are exact to float rounding.
+    ``@``, in fp32 for bf16 inputs), without those rows; ``"auto"`` picks by :func:`resolve_edge_impl`. Both are exact to float rounding.
     The softmax and the weighted sums run in fp32 for bf16 inputs, in the inputs' dtype otherwise.
     """
     R, h = q.shape[0], q.shape[1]
     csr = resolve_edge_impl(impl, q) == "csr"
     if csr:
         graph = _EdgeGraph(recv, send, R, k.shape[0])
-        heads_first = [x.transpose(0, 1).contiguous() for x in (q, k, v)]  # [h, R | S, d]
+        wide = torch.promote_types(q.dtype, torch.float32)  # the sparse kernels take no bf16
+        heads_first = [x.transpose(0, 1).to(wide).contiguous() for x in (q, k, v)]  # [h, R | S, d]
         dot = _EdgeDot.apply(heads_first[0], heads_first[1], graph).t()  # [E, h]
     else:
         dot = (q.index_select(0, recv) * k.index_select(0, send)).sum(-1)
@@ -193,7 +194,7 @@ def edge_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, recv: torc
     weight = (scores - top.index_select(0, recv)).exp()
     weight = weight / weight.new_zeros(R, h).index_add(0, recv, weight).index_select(0, recv)
     if csr:
-        out = _EdgeSum.apply(weight.t().contiguous(), heads_first[2], graph).transpose(0, 1)  # [R, h, d]
+        out = _EdgeSum.apply(weight.t().contiguous(), heads_first[2], graph).transpose(0, 1).to(v.dtype)  # [R, h, d]
     else:
         out = (weight.unsqueeze(-1) * v.index_select(0, send).to(weight.dtype)).to(v.dtype)
         out = v.new_zeros(R, h, v.shape[-1]).index_add(0, recv, out)
