@@ -172,7 +172,8 @@ def test_predator_prey_losses_on_rebuilt_neighbours_equal_those_on_stored_masks(
     losses = {}
     for masks in ("dense", "none"):
         cfg = parse_overrides([f"algo={algo}", "env=predator_prey", f"env.masks={masks}", "env.n_predators=3",
-                               "env.n_prey=4", "env.area_size=40", "env.num_envs=4", "model.hidden=16", "model.dtype=fp32"])
+                               "env.n_prey=4", "env.area_size=40", "env.num_envs=4", "model.hidden=16",
+                               "model.dtype=fp32"])
         algorithm = get_algorithm(cfg)
         torch.manual_seed(0)
         nets = algorithm.build_networks(cfg.env.make(num_envs=1))

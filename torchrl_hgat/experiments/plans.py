@@ -80,6 +80,9 @@ _PP_VS_FLEE = ("env=predator_prey", "training.fixed_groups=prey=flee_nearest_pre
                "model.dtype=fp32", "env.num_envs=32", "training.frames_per_batch=3200", "training.warmup_frames=3200",
                "algo.eps_decay_frames=96000", "training.total_frames=192000", "training.eval_episodes=0",
                "training.checkpoint_every=5", "training.logger=none")
+# pp_vs_flee at 2x its frames (pp_vs_flee_lr_decay and its control pp_vs_flee_long)
+_PP_VS_FLEE_384K = (*(o for o in _PP_VS_FLEE if override_key(o) != "training.total_frames"),
+                    "training.total_frames=384000")
 # benchmarks/ac_runs.sh's: the same at equal frames, fp32, no end-of-run evaluation
 _AC = ("model.hidden=128", "model.dtype=fp32", "model.frame=absolute", "env.num_envs=32",
        "training.frames_per_batch=3200", "training.updates_per_batch=32", "training.warmup_frames=3200",
@@ -201,15 +204,13 @@ PLANS: dict[str, Plan] = {
         "issue 22: pp_vs_flee (5 v 5) with the lever that steadied pp_vs_flee_n100_worlds4's late policies: the "
         "learning rate linear from 3e-3 to 3e-4 over 384,000 frames (2x pp_vs_flee's), a snapshot every 4 minutes "
         "for selection on validation worlds at 100 and 1,000 per side, 2 seeds; then benchmarks/predator_prey_scaling.py",
-        sets=(*(o for o in _PP_VS_FLEE if override_key(o) != "training.total_frames"), "training.total_frames=384000",
-              "training.lr_schedule=linear", "training.lr_end=3e-4", "training.snapshot_minutes=4"),
+        sets=(*_PP_VS_FLEE_384K, "training.lr_schedule=linear", "training.lr_end=3e-4", "training.snapshot_minutes=4"),
         epsilons=(0.0,), rank="score", episodes=200),
     "pp_vs_flee_long": Plan(
         "issue 22: pp_vs_flee_lr_decay's control, pp_vs_flee (5 v 5) at its 384,000 frames with the constant learning "
         "rate 3e-3, a snapshot every 4 minutes for the same selection on validation worlds, 2 seeds: does the decay or "
         "the frames lift the predators at scale; then benchmarks/predator_prey_scaling.py",
-        sets=(*(o for o in _PP_VS_FLEE if override_key(o) != "training.total_frames"), "training.total_frames=384000",
-              "training.snapshot_minutes=4"),
+        sets=(*_PP_VS_FLEE_384K, "training.snapshot_minutes=4"),
         epsilons=(0.0,), rank="score", episodes=200),
     "pp_vs_flee_n20": Plan(
         "issue 22: pp_vs_flee at 20 v 20 in 200 x 200 (the paper's density), where a predator often sees no prey, "

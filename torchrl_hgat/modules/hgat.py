@@ -173,14 +173,15 @@ def edge_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, recv: torc
 
     ``impl``: ``"gather"`` forms each edge's query, key and value rows (``[E, h, d]``); ``"csr"`` computes the
     edges' dot products and the weighted sums as sparse-matrix products (``torch.sparse.sampled_addmm`` and CSR
-    ``@``, in fp32 for bf16 inputs), without those rows; ``"auto"`` picks by :func:`resolve_edge_impl`. Both are exact to float rounding.
-    The softmax and the weighted sums run in fp32 for bf16 inputs, in the inputs' dtype otherwise.
+    ``@``), without those rows; ``"auto"`` picks by :func:`resolve_edge_impl`. Both are exact to float rounding.
+    The softmax and the weighted sums (and the whole ``"csr"`` kernel, which takes no bf16) run in fp32 for bf16
+    inputs, in the inputs' dtype otherwise.
     """
     R, h = q.shape[0], q.shape[1]
     csr = resolve_edge_impl(impl, q) == "csr"
+    wide = torch.promote_types(q.dtype, torch.float32)  # fp32 for bf16, the dtype itself otherwise
     if csr:
         graph = _EdgeGraph(recv, send, R, k.shape[0])
-        wide = torch.promote_types(q.dtype, torch.float32)  # the sparse kernels take no bf16
         heads_first = [x.transpose(0, 1).to(wide).contiguous() for x in (q, k, v)]  # [h, R | S, d]
         dot = _EdgeDot.apply(heads_first[0], heads_first[1], graph).t()  # [E, h]
     else:
@@ -188,7 +189,7 @@ def edge_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, recv: torc
     if rel is not None:
         q_rel = torch.einsum("rhd,chd->rhc", q, rel_key)  # [R, h, c]
         dot = dot + (q_rel.index_select(0, recv) * rel.to(q_rel.dtype).unsqueeze(-2)).sum(-1)
-    scores = dot.to(torch.promote_types(dot.dtype, torch.float32)) * (1.0 / math.sqrt(q.shape[-1]))  # [E, h]
+    scores = dot.to(wide) * (1.0 / math.sqrt(q.shape[-1]))  # [E, h]
     index = recv.unsqueeze(-1).expand(-1, h)
     top = scores.new_full((R, h), float("-inf")).scatter_reduce(0, index, scores.detach(), "amax")
     weight = (scores - top.index_select(0, recv)).exp()
