@@ -47,6 +47,12 @@ is termination only). VMAS's per-agent ``(g, "observation")`` and ``(g, "info")`
 ``VmasEnv`` writes them. Worlds that end are reset with VMAS's ``reset_at``, one world at a time (VMAS's
 scenarios reset a single index).
 
+``pairwise="vectorised"`` replaces VMAS's three passes over pairs of entities in Python (collision forces, lidars,
+discovery's collision penalty; :mod:`~torchrl_hgat.envs.vmas_pairwise`) by tensor ops over neighbour lists, with
+VMAS's values up to float rounding: without it a discovery step at 1,000 agents takes minutes. ``"auto"`` (the
+default) does so where a world has more than 2^18 agents × entities and its colliding entities are spheres without
+joints (discovery, simple_tag, navigation, ...), ``"vmas"`` never.
+
 ``masks="none"`` (for thousands of agents) emits no masks: the networks rebuild their neighbour lists from the states
 with :meth:`VmasEntityEnv.neighbour_rule`, the same rule; discovery without respawning targets then writes
 ``("target","alive")`` ``[B, n_targets]`` (False once covered), which the rule reads. ``"auto"`` (the default) is
@@ -65,6 +71,7 @@ from torchrl.data import Binary, Categorical, Composite, Unbounded
 from torchrl.envs.libs.vmas import VmasEnv
 
 from . import _common as C
+from . import vmas_pairwise
 from .neighbours import RangeNeighbours, resolve_masks
 
 METRICS = {"discovery": ("covered",), "simple_tag": ("catches",)}
@@ -122,13 +129,14 @@ class VmasEntityEnv(VmasEnv):
         obs_range, comm_range: ranges of the masks; None -> the scenario's (module docstring).
         max_steps: episode length (truncation).
         masks: ``"dense"`` (emit the masks), ``"none"`` (states only; :meth:`neighbour_rule`) or ``"auto"``.
+        pairwise: ``"vmas"`` (VMAS's own pairwise passes), ``"vectorised"`` (ours; module docstring) or ``"auto"``.
         device, seed: VMAS's device and seed (None: drawn from torch's global RNG).
         **scenario_kwargs: passed to the VMAS scenario (e.g. ``n_agents``, ``n_targets``, ``num_adversaries``).
     """
 
     def __init__(self, scenario: str, num_envs: int = 32, obs_range: float | None = None,
-                 comm_range: float | None = None, max_steps: int = 100, masks: str = "auto", device="cpu",
-                 seed: int | None = None, **scenario_kwargs):
+                 comm_range: float | None = None, max_steps: int = 100, masks: str = "auto", pairwise: str = "auto",
+                 device="cpu", seed: int | None = None, **scenario_kwargs):
         if scenario not in scenario_names():
             raise ValueError(f"scenario must be one of {scenario_names()}, got {scenario!r}")
         num_envs = C.check_int("num_envs", num_envs, 1)
@@ -136,11 +144,32 @@ class VmasEntityEnv(VmasEnv):
         self._ranges = {"obs_range": None if obs_range is None else C.check_positive("obs_range", obs_range),
                         "comm_range": None if comm_range is None else C.check_positive("comm_range", comm_range)}
         self._masks_arg = masks  # resolved in _make_specs, once the world's sizes are known
+        if pairwise not in vmas_pairwise.PAIRWISE_MODES:
+            raise ValueError(f"pairwise must be one of {vmas_pairwise.PAIRWISE_MODES}, got {pairwise!r}")
+        self._pairwise_arg = pairwise
         if seed is None:
             seed = int(torch.randint(0, 2**31 - 1, (1,)).item())
         super().__init__(scenario, num_envs=num_envs, continuous_actions=False, categorical_actions=True,
                          max_steps=None, seed=seed, device=C.check_device(device), **scenario_kwargs)
         self._count = torch.zeros(num_envs, device=self.device)  # coverings / catches so far in the episode
+
+    def _build_env(self, scenario: str, **kwargs):
+        """VMAS's env of ``scenario``, its pairwise passes replaced (``pairwise``) before its first reset."""
+        loaded = importlib.import_module("vmas.scenarios").load(f"{scenario}.py").Scenario()
+        make_world = loaded.make_world
+
+        def make_world_and_install(batch_dim, device, **scenario_kwargs):
+            world = make_world(batch_dim, device, **scenario_kwargs)
+            entries = len(world.agents) * len(world.entities)
+            self.pairwise = vmas_pairwise.resolve_pairwise(self._pairwise_arg, world, entries)
+            if self.pairwise == "vectorised":
+                vmas_pairwise.install(world, loaded, scenario)
+            return world
+
+        loaded.make_world = make_world_and_install
+        env = super()._build_env(loaded, **kwargs)
+        self.scenario_name = scenario
+        return env
 
     # ------------------------------------------------------------------------------------------ specs
     def _get_default_group_map(self, agent_names: list[str]) -> dict[str, list[str]]:

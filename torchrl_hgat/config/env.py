@@ -131,6 +131,11 @@ class VmasConfig:
     masks: str = option("auto", "dense: emit the obs/comm masks; none: emit none (the networks rebuild neighbour "
                                 "lists from the states; thousands of agents); auto: dense while agents*entities "
                                 "<= 2^18", choices=("auto", "dense", "none"))
+    pairwise: str = option("auto", "VMAS's passes over pairs of entities (collision forces, lidars, discovery's "
+                                   "collision penalty): vmas: VMAS's own Python loops; vectorised: tensor ops over "
+                                   "neighbour lists, VMAS's values up to float rounding (worlds of colliding "
+                                   "spheres without joints; thousands of agents); auto: vectorised above "
+                                   "2^18 agents*entities where supported", choices=("auto", "vmas", "vectorised"))
 
     def scenario_kwargs(self) -> dict:
         """The VMAS scenario's kwargs: those of the fields for this scenario, then ``kwargs`` parsed."""
@@ -164,7 +169,7 @@ class VmasConfig:
         env_class = _resolve("torchrl_hgat.envs:VmasEntityEnv")
         return env_class(self.scenario, num_envs=num_envs or self.num_envs, obs_range=self.obs_range or None,
                          comm_range=self.comm_range or None, max_steps=self.max_steps, masks=self.masks,
-                         device=device, seed=seed, **self.scenario_kwargs())
+                         pairwise=self.pairwise, device=device, seed=seed, **self.scenario_kwargs())
 
 ENVS = {"uav_recon": UAVReconConfig, "uav_recon_drgn": UAVReconDRGNConfig, "predator_prey": PredatorPreyConfig,
         "vmas": VmasConfig}
