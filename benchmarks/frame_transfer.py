@@ -1,16 +1,20 @@
-"""Transfer at constant density, by frame (issue 22): UAV recon policies trained at N = 20, several seeds per label
-(e.g. the absolute and the egocentric frame), evaluated at larger N next to the greedy heuristic and random.
+"""Transfer at constant density, by frame (issue 22): policies trained small, several seeds per label (e.g. the
+absolute and the egocentric frame), evaluated at larger N next to the baselines.
 
-Each size keeps the paper's density (6 PoIs per UAV, area 200·sqrt(N/20)); each case is one
+``--task uav_recon`` (the default): UAV recon policies trained at N = 20, the paper's density at every size (6 PoIs
+per UAV, area 200·sqrt(N/20)), metric coverage, next to the greedy heuristic and random. ``--task vmas_discovery``:
+VMAS discovery policies trained at 5 agents, VMAS's density at every size (1.4 N targets that do not respawn, half
+side sqrt(N/5); ``env.pairwise=auto`` vectorises VMAS's pairwise passes at 1,000), metric ``covered`` (the fraction
+of targets found), next to random. Each case is one
 ``torchrl-hgat evaluate`` subprocess (``--chunk`` worlds at a time) whose JSON lands in ``OUT/evals/`` and is
 skipped when it exists, so a stopped run resumes. Episodes fall with N (``--episodes`` at N = 20, then
 ``max(1, E·40/N)``: 64, 25, 2, 1 at 20, 100, 1,000, 10,000). A label's cell is the mean over its checkpoints
-(seeds) of each one's mean coverage, with the spread over seeds; ``kept`` is that mean over the label's own
-N = 20 mean at the same epsilon. Every case runs with ``env.masks=auto``: dense masks at small N, neighbour lists
+(seeds) of each one's mean metric, with the spread over seeds; ``kept`` is that mean over the label's own
+mean at the smallest N at the same epsilon. Every case runs with ``env.masks=auto``: dense masks at small N, neighbour lists
 from the states above (the networks and the greedy heuristic act the same on both).
 
 ``python benchmarks/frame_transfer.py --checkpoint absolute=A0.pt absolute=A1.pt egocentric=E0.pt egocentric=E1.pt
-[--sizes 20 100 1000 10000] [--epsilons 0 0.3] [--episodes 64] [--workers 2] [--out DIR]`` writes
+[--task uav_recon] [--sizes 20 100 1000 10000] [--epsilons 0 0.3] [--episodes 64] [--workers 2] [--out DIR]`` writes
 ``DIR/transfer.json``, ``transfer.md`` and ``transfer.png``.
 """
 from __future__ import annotations
@@ -20,16 +24,43 @@ import json
 import os
 import statistics
 import sys
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
-from scaling import world  # the paper's density at N (benchmarks/ is on the path of a script run from there)
+import vmas_scaling  # VMAS discovery's density at N (benchmarks/ is on the path of a script run from there)
+from scaling import world  # the paper's density at N
 from torchrl_hgat.bookkeeping import cpu_model, versions
 from torchrl_hgat.experiments.launch import CLI, run_pool, run_python
 
 
-def episodes_at(n_uavs: int, episodes_at_20: int) -> int:
-    """Episodes of a case at ``n_uavs`` UAVs: ``episodes_at_20`` at 20, fewer at larger N (at least one)."""
-    return max(1, min(episodes_at_20, episodes_at_20 * 40 // n_uavs))
+@dataclass(frozen=True)
+class Task:
+    """What a transfer table evaluates: the env overrides at N, the metric, the baselines, the plot's labels, and
+    the env's name that a baseline names (a checkpoint has its own)."""
+
+    world: Callable[[int], list[str]]
+    metric: str
+    baselines: tuple[str, ...]
+    axis: str
+    title: str
+    env: tuple[str, ...] = ()
+
+
+def vmas_world(n: int) -> list[str]:
+    """VMAS discovery at ``n`` agents and VMAS's density (the worlds at once are ``--chunk``'s)."""
+    return [o for o in vmas_scaling.overrides(n) if not o.startswith(("env=", "env.num_envs="))]
+
+
+TASKS = {"uav_recon": Task(world, "coverage", ("random", "greedy"), "N (UAVs; 6N PoIs, constant density)",
+                           "Policies trained at N = 20, run at N"),
+         "vmas_discovery": Task(vmas_world, "covered", ("random",), "N (agents; 1.4N targets, constant density)",
+                                "Policies trained at N = 5, run at N", ("env=vmas",))}
+
+
+def episodes_at(n: int, episodes_at_20: int) -> int:
+    """Episodes of a case at ``n`` agents: ``episodes_at_20`` up to 40, fewer at larger N (at least one)."""
+    return max(1, min(episodes_at_20, episodes_at_20 * 40 // n))
 
 
 def parse_checkpoints(items: list[str]) -> dict[str, list[Path]]:
@@ -43,9 +74,10 @@ def parse_checkpoints(items: list[str]) -> dict[str, list[Path]]:
     return labels
 
 
-def cases(labels: dict[str, list[Path]], sizes, epsilons, episodes_at_20: int, evals: Path) -> list:
-    """Every case ``(name, policy args, epsilon, n_uavs, episodes, json path)``: each checkpoint at each size and
-    epsilon; random and greedy at each size, at epsilon 0."""
+def cases(labels: dict[str, list[Path]], sizes, epsilons, episodes_at_20: int, evals: Path,
+          baselines=TASKS["uav_recon"].baselines) -> list:
+    """Every case ``(name, policy args, epsilon, n, episodes, json path)``: each checkpoint at each size and
+    epsilon; each of ``baselines`` at each size, at epsilon 0."""
     out = []
     for n in sizes:
         k = episodes_at(n, episodes_at_20)
@@ -54,18 +86,19 @@ def cases(labels: dict[str, list[Path]], sizes, epsilons, episodes_at_20: int, e
                 for eps in epsilons:
                     name = f"{label}_{seed}_n{n}_eps{eps:g}"
                     out.append((name, ["--checkpoint", str(path)], eps, n, k, evals / f"{name}.json"))
-        for baseline in ("random", "greedy"):
+        for baseline in baselines:
             name = f"{baseline}_n{n}_eps0"
             out.append((name, ["--baseline", baseline], 0.0, n, k, evals / f"{name}.json"))
     return out
 
 
-def evaluate(all_cases: list, workers: int, seed: int) -> dict[str, str]:
+def evaluate(all_cases: list, workers: int, seed: int, task: Task = TASKS["uav_recon"]) -> dict[str, str]:
     """Run the cases whose JSON is missing, ``workers`` subprocesses at a time (0: one after the other)."""
     def job(case):
         name, policy, eps, n, k, path = case
+        env = task.env if policy[0] == "--baseline" else ()
         argv = [*CLI, "evaluate", *policy, "--episodes", str(k), "--epsilon", str(eps), "--seed", str(seed),
-                "--chunk", str(max(1, 1000 // n)), "--out", str(path), *world(n), "env.masks=auto"]
+                "--chunk", str(max(1, 1000 // n)), "--out", str(path), *env, *task.world(n), "env.masks=auto"]
         return name, f" ({k} episodes)", lambda: run_python(argv, path.with_suffix(".log"))
 
     pending = [case for case in all_cases if not case[-1].exists()]
@@ -73,12 +106,14 @@ def evaluate(all_cases: list, workers: int, seed: int) -> dict[str, str]:
     return run_pool([job(case) for case in pending], workers, "evaluating")
 
 
-def table(labels: dict[str, list[Path]], all_cases: list, sizes, epsilons) -> list[dict]:
-    """One row per (policy, epsilon, N): the mean over seeds of the cases' mean coverage, the spread over seeds
-    (std; 0 with one seed), the mean episode std, and ``kept`` (over the policy's own N = 20 mean)."""
+def table(labels: dict[str, list[Path]], all_cases: list, sizes, epsilons, task: Task = TASKS["uav_recon"]
+          ) -> list[dict]:
+    """One row per (policy, epsilon, N): the mean over seeds of the cases' mean ``task.metric`` (``value``), the
+    spread over seeds (std; 0 with one seed), the mean episode std, and ``kept`` (over the policy's own mean at the
+    smallest N)."""
     read = {case[0]: json.loads(case[-1].read_text()) for case in all_cases if case[-1].exists()}
     rows = []
-    policies = [(label, len(paths)) for label, paths in labels.items()] + [("greedy", 1), ("random", 1)]
+    policies = [(label, len(paths)) for label, paths in labels.items()] + [(b, 1) for b in reversed(task.baselines)]
     for label, n_seeds in policies:
         for eps in (epsilons if label in labels else (0.0,)):
             base = None
@@ -88,39 +123,39 @@ def table(labels: dict[str, list[Path]], all_cases: list, sizes, epsilons) -> li
                 found = [read[name]["metrics"] for name in names if name in read]
                 if not found:
                     continue
-                means = [m["coverage"]["mean"] for m in found]
-                row = {"policy": label, "epsilon": eps, "n_uavs": n, "seeds": len(found),
+                means = [m[task.metric]["mean"] for m in found]
+                row = {"policy": label, "epsilon": eps, "n": n, "seeds": len(found),
                        "episodes": read[names[0]]["episodes"] if names[0] in read else None,
-                       "coverage": statistics.fmean(means), "seed_spread": statistics.pstdev(means),
-                       "episode_std": statistics.fmean(m["coverage"]["std"] for m in found),
+                       "value": statistics.fmean(means), "seed_spread": statistics.pstdev(means),
+                       "episode_std": statistics.fmean(m[task.metric]["std"] for m in found),
                        "per_seed": means}
-                base = row["coverage"] if n == min(sizes) else base
-                row["kept"] = row["coverage"] / base if base else None
+                base = row["value"] if n == min(sizes) else base
+                row["kept"] = row["value"] / base if base else None
                 rows.append(row)
     return rows
 
 
-def markdown(rows: list[dict], sizes, command: str) -> str:
+def markdown(rows: list[dict], sizes, command: str, metric: str = "coverage") -> str:
     lines = ["# Transfer at constant density, by frame", "", f"Command: `{command}`", "",
-             "Coverage: mean over seeds of each policy's mean over seeded episodes (± spread over seeds); in "
-             "brackets the share of the policy's own N = 20 coverage at the same epsilon.", "",
+             f"{metric.capitalize()}: mean over seeds of each policy's mean over seeded episodes (± spread over seeds);"
+             f" in brackets the share of the policy's own {metric} at N = {sizes[0]:,} at the same epsilon.", "",
              "| policy | ε | " + " | ".join(f"N = {n:,}" for n in sizes) + " |",
              "| --- | --- | " + " | ".join("---" for _ in sizes) + " |"]
     keys = list(dict.fromkeys((r["policy"], r["epsilon"]) for r in rows))
     for policy, eps in keys:
         cells = []
         for n in sizes:
-            r = next((r for r in rows if (r["policy"], r["epsilon"], r["n_uavs"]) == (policy, eps, n)), None)
-            cells.append("not run" if r is None else f"{r['coverage']:.3f} ± {r['seed_spread']:.3f}"
+            r = next((r for r in rows if (r["policy"], r["epsilon"], r["n"]) == (policy, eps, n)), None)
+            cells.append("not run" if r is None else f"{r['value']:.3f} ± {r['seed_spread']:.3f}"
                          + (f" ({100 * r['kept']:.0f}%)" if n != sizes[0] and r["kept"] else ""))
         lines.append(f"| {policy} | {eps:g} | " + " | ".join(cells) + " |")
     lines.append("")
-    lines.append("Episodes per case: " + ", ".join(f"{next(r['episodes'] for r in rows if r['n_uavs'] == n)} at N = "
-                                                   f"{n:,}" for n in sizes if any(r["n_uavs"] == n for r in rows)))
+    lines.append("Episodes per case: " + ", ".join(f"{next(r['episodes'] for r in rows if r['n'] == n)} at N = "
+                                                   f"{n:,}" for n in sizes if any(r["n"] == n for r in rows)))
     return "\n".join(lines) + "\n"
 
 
-def plot(rows: list[dict], path: Path) -> None:
+def plot(rows: list[dict], path: Path, task: Task = TASKS["uav_recon"]) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -131,17 +166,17 @@ def plot(rows: list[dict], path: Path) -> None:
     keys = list(dict.fromkeys((r["policy"], r["epsilon"]) for r in rows))
     for policy, eps in keys:
         sel = [r for r in rows if (r["policy"], r["epsilon"]) == (policy, eps)]
-        style = "--" if policy in ("greedy", "random") else ("-" if eps == 0 else ":")
-        ax.errorbar([r["n_uavs"] for r in sel], [r["coverage"] for r in sel], [r["seed_spread"] for r in sel],
+        style = "--" if policy in task.baselines else ("-" if eps == 0 else ":")
+        ax.errorbar([r["n"] for r in sel], [r["value"] for r in sel], [r["seed_spread"] for r in sel],
                     fmt="o" + style, capsize=3, label=f"{policy}, ε = {eps:g}")
-    sizes = sorted({r["n_uavs"] for r in rows})
+    sizes = sorted({r["n"] for r in rows})
     ax.set_xscale("log")
     ax.set_xticks(sizes)
     ax.xaxis.set_major_formatter(ScalarFormatter())
     ax.xaxis.set_minor_formatter(NullFormatter())
-    ax.set_xlabel("N (UAVs; 6N PoIs, constant density)")
-    ax.set_ylabel("coverage")
-    ax.set_title("Policies trained at N = 20, run at N")
+    ax.set_xlabel(task.axis)
+    ax.set_ylabel(task.metric)
+    ax.set_title(task.title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.tight_layout()
@@ -151,10 +186,12 @@ def plot(rows: list[dict], path: Path) -> None:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--checkpoint", nargs="+", required=True, metavar="LABEL=PATH",
-                   help="policies trained at N = 20; a label given more than once holds its seeds")
+                   help="policies trained small (N = 20; 5 on VMAS discovery); a label given more than once holds "
+                        "its seeds")
+    p.add_argument("--task", choices=sorted(TASKS), default="uav_recon", help="the env, metric and baselines")
     p.add_argument("--sizes", type=int, nargs="+", default=[20, 100, 1000, 10000])
     p.add_argument("--epsilons", type=float, nargs="+", default=[0.0, 0.3])
-    p.add_argument("--episodes", type=int, default=64, help="episodes at N = 20 (fewer at larger N)")
+    p.add_argument("--episodes", type=int, default=64, help="episodes at N <= 40 (fewer at larger N)")
     p.add_argument("--seed", type=int, default=1000, help="seed of the evaluation worlds")
     p.add_argument("--workers", type=int, default=2, help="evaluations at once (one thread each)")
     p.add_argument("--out", default="benchmarks/results/egocentric/transfer")
@@ -166,18 +203,19 @@ def main(argv=None) -> int:
         raise SystemExit(f"--checkpoint: no such file {', '.join(missing)}")
     out = Path(args.out)
     load = os.getloadavg()[0]
-    all_cases = cases(labels, sizes, args.epsilons, args.episodes, out / "evals")
-    failed = evaluate(all_cases, args.workers, args.seed)
-    rows = table(labels, all_cases, sizes, args.epsilons)
+    task = TASKS[args.task]
+    all_cases = cases(labels, sizes, args.epsilons, args.episodes, out / "evals", task.baselines)
+    failed = evaluate(all_cases, args.workers, args.seed, task)
+    rows = table(labels, all_cases, sizes, args.epsilons, task)
     command = "python benchmarks/frame_transfer.py " + " ".join(sys.argv[1:] if argv is None else argv)
     result = {"command": command, "machine": {"cpu": cpu_model(), "cores": os.cpu_count(),
                                               "load_at_start_and_end": [load, os.getloadavg()[0]]},
-              "versions": versions(), "checkpoints": {k: [str(p) for p in v] for k, v in labels.items()},
+              "versions": versions(), "task": args.task, "metric": task.metric, "checkpoints": {k: [str(p) for p in v] for k, v in labels.items()},
               "rows": rows, "failed": failed}
     out.mkdir(parents=True, exist_ok=True)
     (out / "transfer.json").write_text(json.dumps(result, indent=2))
-    (out / "transfer.md").write_text(markdown(rows, sizes, command))
-    plot(rows, out / "transfer.png")
+    (out / "transfer.md").write_text(markdown(rows, sizes, command, task.metric))
+    plot(rows, out / "transfer.png", task)
     print((out / "transfer.md").read_text())
     for name, failure in failed.items():
         print(f"FAILED {name}: {failure}", file=sys.stderr)

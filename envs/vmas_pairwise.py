@@ -232,8 +232,8 @@ def install(world, scenario, scenario_name: str) -> None:
         scenario.reward = lambda agent: discovery_reward(scenario, agent)
 
 
-#: agents × entities of a world above which ``pairwise="auto"`` vectorises (where ``masks="auto"`` stops masks).
-AUTO_VECTORISED_MIN = 2**18
+#: agents × entities of a world above which ``pairwise="auto"`` vectorises (below: VMAS's usual sizes, its own passes).
+AUTO_VECTORISED_MIN = 2**12
 PAIRWISE_MODES = ("auto", "vmas", "vectorised")
 
 

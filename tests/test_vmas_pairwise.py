@@ -114,12 +114,12 @@ def test_the_env_follows_vmas_over_steps():
 def test_auto_vectorises_large_worlds_only():
     assert crowded(pairwise="auto", steps=0).pairwise == "vmas"  # 12 × 22 entries
     world = crowded(steps=0)._env.world
-    assert resolve_pairwise("auto", world, 2**18) == "vmas"
-    assert resolve_pairwise("auto", world, 2**18 + 1) == "vectorised"
-    n = 340  # 340 × (340 + 476) entries > 2^18
+    assert resolve_pairwise("auto", world, 2**12) == "vmas"
+    assert resolve_pairwise("auto", world, 2**12 + 1) == "vectorised"
+    n = 42  # 42 × (42 + 59) entries > 2^12
     env = VmasEntityEnv("discovery", num_envs=1, seed=0, n_agents=n, n_targets=round(1.4 * n), targets_respawn=False,
                         x_semidim=math.sqrt(n / 5), y_semidim=math.sqrt(n / 5))
-    assert env.pairwise == "vectorised" and env.masks == "none"
+    assert env.pairwise == "vectorised" and env.masks == "dense"
     out = env.step(env.rand_action(env.reset()))
     assert out.get(("next", "agent", "state")).shape == (1, n, 4)
 

@@ -1,5 +1,5 @@
-"""benchmarks/vmas_scaling.py on a tiny world: it records the raw VMAS step, its pairwise collision checks and
-the wrapped step's parts."""
+"""benchmarks/vmas_scaling.py on a tiny world: it records VMAS's own step and its pairwise collision checks, the
+wrapped step's parts in both pairwise modes and the per-agent update cost."""
 import json
 import sys
 from pathlib import Path
@@ -17,7 +17,10 @@ def test_overrides_keep_vmas_density():
 
 
 def test_a_tiny_run_writes_its_rows(tmp_path):
-    assert vmas_scaling.main(["--sizes", "3", "--steps", "1", "--out", str(tmp_path / "v")]) == 0
-    (row,) = json.loads((tmp_path / "v.json").read_text())["rows"]
-    assert row["n_agents"] == 3 and row["n_targets"] == 4 and row["collides_calls_per_step"] > 0
-    assert row["raw_step_ms"] > 0 and row["policy_forward_ms"] > 0 and row["masks"] == "dense"
+    assert vmas_scaling.main(["--sizes", "3", "4", "--steps", "1", "--vmas-max", "3", "--out", str(tmp_path / "v")]) == 0
+    small, large = json.loads((tmp_path / "v.json").read_text())["rows"]
+    assert small["n_agents"] == 3 and small["n_targets"] == 4 and small["collides_calls_per_step"] > 0
+    assert [a["pairwise"] for a in small["acting"]] == ["vmas", "vectorised"]
+    assert [a["pairwise"] for a in large["acting"]] == ["vectorised"] and "vmas_step_ms" not in large
+    assert small["acting"][0]["masks"] == "dense" and small["update_us_per_agent_sample"] > 0
+    assert (tmp_path / "v.md").read_text().count("| vectorised |") == 2

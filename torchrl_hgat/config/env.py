@@ -135,7 +135,7 @@ class VmasConfig:
                                    "collision penalty): vmas: VMAS's own Python loops; vectorised: tensor ops over "
                                    "neighbour lists, VMAS's values up to float rounding (worlds of colliding "
                                    "spheres without joints; thousands of agents); auto: vectorised above "
-                                   "2^18 agents*entities where supported", choices=("auto", "vmas", "vectorised"))
+                                   "2^12 agents*entities where supported", choices=("auto", "vmas", "vectorised"))
 
     def scenario_kwargs(self) -> dict:
         """The VMAS scenario's kwargs: those of the fields for this scenario, then ``kwargs`` parsed."""
