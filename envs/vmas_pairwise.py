@@ -15,8 +15,8 @@ VMAS 1.5.2 steps a world with three passes that loop in Python over pairs of ent
   and angles and the filtered entities are spheres;
 - discovery's reward: VMAS's rules with the per-agent loops replaced by tensors.
 
-Each gives VMAS's values up to float rounding (sums in another order); tests/test_vmas.py compares them with VMAS's
-own passes over steps of small worlds. The lidar rows are computed when the first agent measures (VMAS's env
+Each gives VMAS's values up to float rounding (sums in another order); tests/test_vmas_pairwise.py compares each with
+VMAS's own pass on the same world states. The lidar rows are computed when the first agent measures (VMAS's env
 observes its agents in order, as the scenario's reward assumes of its first agent).
 """
 from __future__ import annotations
