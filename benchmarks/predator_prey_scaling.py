@@ -80,6 +80,23 @@ def against_flee(checkpoint: str, overrides: list[str], seed: int = 0):
     return cfg, algorithm, nets, algorithm.make_env(nets, seed=seed), policy
 
 
+def update_seconds(algorithm, loss, data, group: str, batch: int, updates: int, warmup: int = 2) -> list[float]:
+    """CPU seconds of each of ``updates`` gradient updates of ``loss`` (forwards, backward, the algorithm's optimizer)
+    on ``batch`` transitions drawn from ``data`` (seeded), after ``warmup`` untimed ones."""
+    optimizer = algorithm.make_optimizer(algorithm.train_parameters(loss))
+    gen, times = torch.Generator().manual_seed(0), []
+    for i in range(updates + warmup):
+        sample = algorithm.process_batch(data[torch.randint(0, data.shape[0], (batch,), generator=gen)], [group])
+        start = time.process_time()
+        total = sum(v for k, v in loss(sample).items() if k.startswith("loss_"))
+        optimizer.zero_grad()
+        total.backward()
+        optimizer.step()
+        if i >= warmup:
+            times.append(time.process_time() - start)
+    return times
+
+
 def cost(checkpoint: str, n: int, steps: int = 16, updates: int = 10) -> dict:
     """Per-agent acting and update times of ``checkpoint``'s predators against flee-nearest prey at n v n."""
     seed_everything(0)
@@ -94,18 +111,8 @@ def cost(checkpoint: str, n: int, steps: int = 16, updates: int = 10) -> dict:
                 times.append(time.process_time() - start)
         data = env.rollout(4, policy, break_when_any_done=False).reshape(-1)
     batch = max(1, 1280 // n)
-    loss = algorithm.make_loss("predator", nets["predator"])
-    optimizer = algorithm.make_optimizer(algorithm.train_parameters(loss))
-    gen, update_times = torch.Generator().manual_seed(0), []
-    for i in range(updates + 2):
-        sample = algorithm.process_batch(data[torch.randint(0, data.shape[0], (batch,), generator=gen)], ["predator"])
-        start = time.process_time()
-        total = sum(v for k, v in loss(sample).items() if k.startswith("loss_"))
-        optimizer.zero_grad()
-        total.backward()
-        optimizer.step()
-        if i >= 2:
-            update_times.append(time.process_time() - start)
+    update_times = update_seconds(algorithm, algorithm.make_loss("predator", nets["predator"]), data, "predator",
+                                  batch, updates)
     return {"worlds": worlds, "minibatch": batch, "decision_us_per_agent": statistics.median(times) / (worlds * 2 * n) * 1e6,
             "update_us_per_agent_sample": statistics.median(update_times) / (batch * n) * 1e6}
 

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import torch
 
+from predator_prey_scaling import update_seconds  # benchmarks/ is on the path of a script run from there
 from torchrl_hgat.bookkeeping import cpu_model, seed_everything, versions
 
 
@@ -104,18 +105,8 @@ def update(n: int, updates: int = 6) -> dict:
     with torch.no_grad():
         data = env.rollout(4, algorithm.policy(nets, 0.3), break_when_any_done=False).reshape(-1)
     batch = max(1, 1280 // n)
-    loss = algorithm.make_loss("agent", nets["agent"])
-    optimizer = algorithm.make_optimizer(algorithm.train_parameters(loss))
-    gen, times = torch.Generator().manual_seed(0), []
-    for i in range(updates + 1):
-        sample = algorithm.process_batch(data[torch.randint(0, data.shape[0], (batch,), generator=gen)], ["agent"])
-        start = time.process_time()
-        total = sum(v for k, v in loss(sample).items() if k.startswith("loss_"))
-        optimizer.zero_grad()
-        total.backward()
-        optimizer.step()
-        if i:
-            times.append(time.process_time() - start)
+    times = update_seconds(algorithm, algorithm.make_loss("agent", nets["agent"]), data, "agent", batch, updates,
+                           warmup=1)
     return {"minibatch": batch, "update_us_per_agent_sample": 1e6 * statistics.median(times) / (batch * n)}
 
 
