@@ -50,7 +50,7 @@ scenarios reset a single index).
 ``pairwise="vectorised"`` replaces VMAS's three passes over pairs of entities in Python (collision forces, lidars,
 discovery's collision penalty; :mod:`~torchrl_hgat.envs.vmas_pairwise`) by tensor ops over neighbour lists, with
 VMAS's values up to float rounding: without it a discovery step at 1,000 agents takes minutes. ``"auto"`` (the
-default) does so where a world has more than 2^12 agents × entities (discovery from 42 agents: at 100 a step is 16×
+default) does so where a world has more than 2^12 agents × entities (discovery from 42 agents: at 100 a step is 14×
 faster, at 1,000 it takes 0.7 s) and its colliding entities are spheres without joints (discovery, simple_tag,
 navigation, ...); smaller worlds, VMAS's usual sizes, keep VMAS's own passes, bit for bit. ``"vmas"`` never.
 
