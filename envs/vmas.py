@@ -145,9 +145,7 @@ class VmasEntityEnv(VmasEnv):
         self._ranges = {"obs_range": None if obs_range is None else C.check_positive("obs_range", obs_range),
                         "comm_range": None if comm_range is None else C.check_positive("comm_range", comm_range)}
         self._masks_arg = masks  # resolved in _make_specs, once the world's sizes are known
-        if pairwise not in vmas_pairwise.PAIRWISE_MODES:
-            raise ValueError(f"pairwise must be one of {vmas_pairwise.PAIRWISE_MODES}, got {pairwise!r}")
-        self._pairwise_arg = pairwise
+        self._pairwise_arg = pairwise  # resolved (and checked) once the world is made, in _build_env
         if seed is None:
             seed = int(torch.randint(0, 2**31 - 1, (1,)).item())
         super().__init__(scenario, num_envs=num_envs, continuous_actions=False, categorical_actions=True,

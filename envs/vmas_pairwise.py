@@ -118,7 +118,7 @@ class Lidars:
         from vmas.simulator.core import Sphere
         from vmas.simulator.sensors import Lidar
 
-        sensors = [agent.sensors[slot] if len(agent.sensors) > slot else None for agent in world.agents]
+        sensors = [agent.sensors[slot] for agent in world.agents]
         first = sensors[0]
         if not all(type(s) is Lidar for s in sensors):
             return False
@@ -158,51 +158,57 @@ class Lidars:
         return torch.minimum(rows, dist.amin(-2))
 
 
-def discovery_reward(scenario, agent) -> torch.Tensor:
+class DiscoveryReward:
     """VMAS discovery's ``Scenario.reward`` with its per-agent loops as tensor ops; the same state updates."""
-    world = scenario.world
-    agents = world.agents
-    if agent is agents[0]:
-        scenario.time_rew = torch.full((world.batch_dim,), scenario.time_penalty, device=world.device)
-        scenario.agents_pos = torch.stack([a.state.pos for a in agents], dim=1)
-        scenario.targets_pos = torch.stack([t.state.pos for t in scenario._targets], dim=1)
-        scenario.agents_targets_dists = torch.cdist(scenario.agents_pos, scenario.targets_pos)
-        within = scenario.agents_targets_dists < scenario._covering_range  # [B, N, T]
-        scenario.agents_per_target = within.int().sum(1)
-        scenario.covered_targets = scenario.agents_per_target >= scenario._agents_per_target
-        covering = (within * scenario.covered_targets.unsqueeze(1)).sum(-1) * scenario.covering_rew_coeff  # [B, N]
-        shared = covering.sum(-1).to(scenario.shared_covering_rew.dtype)
-        shared[shared != 0] /= 2
-        scenario.shared_covering_rew[:] = shared
-        # VMAS: agent.collision_rew += penalty for each other agent closer (surface to surface) than the minimum
-        radius = torch.tensor([a.shape.radius for a in agents], device=world.device)
-        reach = 2 * float(radius.max()) + scenario.min_collision_distance
-        edges = radius_edges(scenario.agents_pos, scenario.agents_pos, reach * (1 + 1e-5))
-        edges = edges.keep(edges.recv != edges.send)
-        w, i, j = edges
-        gap = torch.linalg.vector_norm(scenario.agents_pos[w, j] - scenario.agents_pos[w, i], dim=-1)
-        gap = gap - radius[j] - radius[i]
-        close = torch.zeros(world.batch_dim, len(agents), device=world.device)
-        close.index_put_((w, i), (gap < scenario.min_collision_distance).float(), accumulate=True)
-        collision = close * scenario.agent_collision_penalty
-        for n, a in enumerate(agents):
-            a.covering_reward[:] = covering[:, n]
-            a.collision_rew[:] = collision[:, n]
-    if agent is agents[-1]:
-        if scenario.targets_respawn:  # VMAS's own (a loop over the targets)
-            occupied_agents = [scenario.agents_pos]
-            for i, target in enumerate(scenario._targets):
-                occupied = torch.cat(occupied_agents + [o.state.pos.unsqueeze(1) for o in scenario._targets
-                                                        if o is not target], dim=1)
-                pos = _find_random_pos(scenario, occupied)
-                target.state.pos[scenario.covered_targets[:, i]] = pos[scenario.covered_targets[:, i]].squeeze(1)
-        else:
-            scenario.all_time_covered_targets += scenario.covered_targets
-            for i, target in enumerate(scenario._targets):
-                target.state.pos[scenario.covered_targets[:, i]] = scenario.get_outside_pos(None)[
-                    scenario.covered_targets[:, i]]
-    covering_rew = agent.covering_reward if not scenario.shared_reward else scenario.shared_covering_rew
-    return agent.collision_rew + covering_rew + scenario.time_rew
+
+    def __init__(self, scenario, world):
+        self.scenario = scenario
+        self.radius = torch.tensor([a.shape.radius for a in world.agents], device=world.device)
+
+    def __call__(self, agent) -> torch.Tensor:
+        scenario, radius = self.scenario, self.radius
+        world = scenario.world
+        agents = world.agents
+        if agent is agents[0]:
+            scenario.time_rew = torch.full((world.batch_dim,), scenario.time_penalty, device=world.device)
+            scenario.agents_pos = torch.stack([a.state.pos for a in agents], dim=1)
+            scenario.targets_pos = torch.stack([t.state.pos for t in scenario._targets], dim=1)
+            scenario.agents_targets_dists = torch.cdist(scenario.agents_pos, scenario.targets_pos)
+            within = scenario.agents_targets_dists < scenario._covering_range  # [B, N, T]
+            scenario.agents_per_target = within.int().sum(1)
+            scenario.covered_targets = scenario.agents_per_target >= scenario._agents_per_target
+            covering = (within * scenario.covered_targets.unsqueeze(1)).sum(-1) * scenario.covering_rew_coeff  # [B, N]
+            shared = covering.sum(-1).to(scenario.shared_covering_rew.dtype)
+            shared[shared != 0] /= 2
+            scenario.shared_covering_rew[:] = shared
+            # VMAS: agent.collision_rew += penalty for each other agent closer (surface to surface) than the minimum
+            reach = 2 * float(radius.max()) + scenario.min_collision_distance
+            edges = radius_edges(scenario.agents_pos, scenario.agents_pos, reach * (1 + 1e-5))
+            edges = edges.keep(edges.recv != edges.send)
+            w, i, j = edges
+            gap = torch.linalg.vector_norm(scenario.agents_pos[w, j] - scenario.agents_pos[w, i], dim=-1)
+            gap = gap - radius[j] - radius[i]
+            close = torch.zeros(world.batch_dim, len(agents), device=world.device)
+            close.index_put_((w, i), (gap < scenario.min_collision_distance).float(), accumulate=True)
+            collision = close * scenario.agent_collision_penalty
+            for n, a in enumerate(agents):
+                a.covering_reward[:] = covering[:, n]
+                a.collision_rew[:] = collision[:, n]
+        if agent is agents[-1]:
+            if scenario.targets_respawn:  # VMAS's own (a loop over the targets)
+                occupied_agents = [scenario.agents_pos]
+                for i, target in enumerate(scenario._targets):
+                    occupied = torch.cat(occupied_agents + [o.state.pos.unsqueeze(1) for o in scenario._targets
+                                                            if o is not target], dim=1)
+                    pos = _find_random_pos(scenario, occupied)
+                    target.state.pos[scenario.covered_targets[:, i]] = pos[scenario.covered_targets[:, i]].squeeze(1)
+            else:
+                scenario.all_time_covered_targets += scenario.covered_targets
+                for i, target in enumerate(scenario._targets):
+                    target.state.pos[scenario.covered_targets[:, i]] = scenario.get_outside_pos(None)[
+                        scenario.covered_targets[:, i]]
+        covering_rew = agent.covering_reward if not scenario.shared_reward else scenario.shared_covering_rew
+        return agent.collision_rew + covering_rew + scenario.time_rew
 
 
 def _find_random_pos(scenario, occupied: torch.Tensor) -> torch.Tensor:
@@ -229,7 +235,7 @@ def install(world, scenario, scenario_name: str) -> None:
         if Lidars.supported(world, slot):
             Lidars(world, slot)
     if scenario_name == "discovery":
-        scenario.reward = lambda agent: discovery_reward(scenario, agent)
+        scenario.reward = DiscoveryReward(scenario, world)
 
 
 #: agents × entities of a world above which ``pairwise="auto"`` vectorises (below: VMAS's usual sizes, its own passes).
