@@ -1,4 +1,4 @@
-"""VMAS's pairwise passes as tensor ops over neighbour lists, for worlds of thousands of entities (issue 22).
+"""VMAS's pairwise passes as tensor ops over neighbour lists, for worlds of thousands of entities.
 
 VMAS 1.5.2 steps a world with three passes that loop in Python over pairs of entities: the collision forces
 (``World._apply_vectorized_enviornment_force`` checks every pair, ``E²/2`` calls per substep), each lidar

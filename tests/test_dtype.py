@@ -28,7 +28,7 @@ def test_auto_follows_the_measured_ratio_and_the_threshold(capsys):
 
 
 def test_probe_is_cached_and_leaves_the_global_rng_alone():
-    """Measured once per thread count (its speed is a benchmark: benchmarks/dtype_probe.py)."""
+    """Measured once per thread count (the dtypes' speeds are benchmarks/model_throughput.py's)."""
     _bf16_speedup.cache_clear()
     torch.manual_seed(0)
     expected = torch.rand(3)

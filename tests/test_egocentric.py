@@ -1,4 +1,4 @@
-"""Egocentric inputs (model.frame=egocentric, issue #22): equivariance, dense = sparse, border features, bf16,
+"""Egocentric inputs (model.frame=egocentric): equivariance, dense = sparse, border features, bf16,
 training and transfer, old checkpoints."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""What a user meets on a bad path, a bad value, a busy machine or an interrupted run (issue 23): one line and
+"""What a user meets on a bad path, a bad value, a busy machine or an interrupted run: one line and
 exit code 2 before any work, a stop with a checkpoint, counters that match an uninterrupted run, timers."""
 import json
 import os

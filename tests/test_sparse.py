@@ -1,4 +1,4 @@
-"""The sparse path: neighbour lists from a cell list, edge attention, envs without masks (issue #12)."""
+"""The sparse path: neighbour lists from a cell list, edge attention, envs without masks."""
 import subprocess
 import sys
 import textwrap

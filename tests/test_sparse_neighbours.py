@@ -1,4 +1,4 @@
-"""env.masks for predator–prey and VMAS entity envs: neighbour lists rebuilt from the states (issue 22)."""
+"""env.masks for predator–prey and VMAS entity envs: neighbour lists rebuilt from the states."""
 import importlib.util
 import re
 

@@ -69,8 +69,8 @@ def choose_threads(requested: int) -> tuple[int, str]:
 
     ``requested > 0`` is used as given. ``0`` (auto): torch's default (one per core), except that on a machine
     whose cores other processes keep busy it is the number of idle cores, at least 1: threads on taken cores
-    wait on each other at every parallel op, which is many times slower than one thread (issue 23;
-    ``benchmarks/thread_contention.py`` measures it).
+    wait on each other at every parallel op, which is many times slower than one thread
+    (``benchmarks/thread_contention.py`` measures it).
     """
     if requested > 0:
         return requested, f"training.threads={requested}"

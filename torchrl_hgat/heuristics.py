@@ -280,7 +280,7 @@ class GreedyCoveragePolicy(TensorDictModuleBase):
 class TeamMemoryGreedyPolicy(GreedyCoveragePolicy):
     """The greedy coverage controller with a team memory of the PoIs seen so far in the episode: the partial-
     observation reference (what a policy that carries every observation in its memory and shares it with the
-    whole team could do with the greedy rule; issue 20).
+    whole team could do with the greedy rule).
 
     Memory ``seen [B, n]``: every PoI some UAV of the world has observed since the episode began (a world whose PoI
     states change has started a new episode and forgets). A UAV that observes no unclaimed PoI flies to the

@@ -7,7 +7,7 @@ parameters. It says whether it trains from a replay buffer (off-policy) or from 
 (``on_policy``); the loop honours that and never asks for the algorithm's name or type.
 
 Its config is a dataclass (one per algorithm, in the algorithm's file) with a ``name`` field; the algorithm
-and its config are registered together with :func:`register`. See README "Add an algorithm".
+and its config are registered together with :func:`register`. See docs/training.md, "Add an algorithm".
 """
 from __future__ import annotations
 
