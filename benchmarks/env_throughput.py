@@ -14,24 +14,23 @@ CPU second of this process) of at least ``--min-time`` seconds; the entries
 of one num_envs are timed in turn in every round, so that they meet the same machine load (the
 machine may be shared; the load average is recorded). Writes ``results/env_throughput/env_throughput.json``
 and ``results/env_throughput/env_throughput.png`` (``--name`` changes the stem, ``--out`` the folder).
-Run: ``python benchmarks/env_throughput.py``.
+Run: ``python -m benchmarks.env_throughput``.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 from pathlib import Path
 
 import torch
 
+from benchmarks.common import RESULTS, at_end, command, interleaved, machine, write_json
 from torchrl_hgat.envs import ACTION_DIRECTIONS, N_ACTIONS, PredatorPreyEnv, UAVReconEnv, squared_distance
 
 SIZES = (1, 64, 1024, 4096)
-RESULTS = Path(__file__).parent / "results"
 
 
 class RawUAVRecon:
@@ -143,33 +142,6 @@ def check_raw_matches_env(num_envs: int = 16, steps: int = 100) -> dict:
     return err
 
 
-def timed_run(step, min_time: float) -> dict:
-    """Call ``step()`` for at least ``min_time`` wall seconds and 3 calls; calls per wall second and
-    per CPU second of this process (``time.process_time``)."""
-    n, t0, c0 = 0, time.perf_counter(), time.process_time()
-    while True:
-        step()
-        n += 1
-        dt = time.perf_counter() - t0
-        if n >= 3 and dt >= min_time:
-            cpu = time.process_time() - c0
-            return {"steps": n, "seconds": dt, "cpu_seconds": cpu,
-                    "steps_per_s": n / dt, "steps_per_cpu_s": n / cpu}
-
-
-def interleaved_best(steppers: dict, min_time: float, reps: int, warmup: int = 3) -> dict:
-    """Best calls/s of each stepper over ``reps`` rounds; every round times each stepper once, in
-    turn, so that they share the machine's load (it may be shared) alike."""
-    for step in steppers.values():
-        for _ in range(warmup):
-            step()
-    runs = {name: [] for name in steppers}
-    for _ in range(reps):
-        for name, step in steppers.items():
-            runs[name].append(timed_run(step, min_time))
-    return runs
-
-
 def torchrl_stepper(env):
     """A closure doing one collector-style step of ``env`` with random actions."""
     state = {"td": env.reset()}
@@ -248,14 +220,14 @@ def main() -> None:
         torch.set_num_threads(args.threads)
 
     start = time.perf_counter()
-    load_start = os.getloadavg()
+    block = machine(() if args.no_vmas else ("vmas",))
     check = check_raw_matches_env()
     print(f"raw step matches UAVReconEnv over one episode (max abs errors {check})")
     names = ["uav_recon", "raw_uav", "predator_prey"] + ([] if args.no_vmas else ["vmas_discovery", "vmas_simple_tag"])
     results = []
     for num_envs in args.sizes:
         made = {name: make(name, num_envs) for name in names}
-        runs = interleaved_best({name: m[0] for name, m in made.items()}, args.min_time, args.reps)
+        runs = interleaved({name: m[0] for name, m in made.items()}, args.min_time, args.reps)
         for name in names:
             key = "steps_per_s" if args.clock == "wall" else "steps_per_cpu_s"
             rate = max(r[key] for r in runs[name])
@@ -289,28 +261,17 @@ def main() -> None:
         if not args.no_vmas:
             targets["uav_1024_over_discovery_agent_steps>=5"] = r["uav_over_discovery_agent_steps"] >= 5
 
-    import tensordict
-    import torchrl
-    versions = {"python": platform.python_version(), "torch": torch.__version__,
-                "torchrl": torchrl.__version__, "tensordict": tensordict.__version__}
-    if not args.no_vmas:
-        import vmas
-        versions["vmas"] = vmas.__version__
     report = {
-        "command": " ".join([Path(sys.executable).name, *sys.argv]),
-        "cores": os.cpu_count(), "torch_threads": torch.get_num_threads(), "clock": args.clock,
-        "platform": platform.platform(), "processor": platform.processor() or platform.machine(),
-        "versions": versions, "device": "cpu",
+        "command": command("env_throughput", sys.argv[1:]), "machine": at_end(block), "clock": args.clock,
+        "device": "cpu",
         "method": f"random actions; TorchRL envs: rand_action + step_and_maybe_reset; per num_envs, "
                   f"{args.reps} rounds timing every entry in turn for >= {args.min_time} s each (after 3 "
                   f"warm-up steps), best run kept",
-        "load_average_start": load_start, "load_average_end": os.getloadavg(),
         "raw_vs_env_max_abs_error": check,
         "results": results, "ratios": ratios, "targets": targets,
         "total_seconds": time.perf_counter() - start,
     }
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / f"{args.name}.json").write_text(json.dumps(report, indent=2))
+    write_json(args.out / f"{args.name}.json", report)
     plot(results, args.out / f"{args.name}.png", args.clock)
     print(json.dumps({"ratios": ratios, "targets": targets}, indent=2))
     print(f"wrote {args.out / args.name}.json and .png in {report['total_seconds']:.0f} s")

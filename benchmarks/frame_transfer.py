@@ -1,4 +1,4 @@
-"""Transfer at constant density, by frame (issue 22): policies trained small, several seeds per label (e.g. the
+"""Transfer at constant density, by frame: policies trained small, several seeds per label (e.g. the
 absolute and the egocentric frame), evaluated at larger N next to the baselines.
 
 ``--task uav_recon`` (the default): UAV recon policies trained at N = 20, the paper's density at every size (6 PoIs
@@ -13,7 +13,7 @@ skipped when it exists, so a stopped run resumes. Episodes fall with N (``--epis
 mean at the smallest N at the same epsilon. Every case runs with ``env.masks=auto``: dense masks at small N, neighbour lists
 from the states above (the networks and the greedy heuristic act the same on both).
 
-``python benchmarks/frame_transfer.py --checkpoint absolute=A0.pt absolute=A1.pt egocentric=E0.pt egocentric=E1.pt
+``python -m benchmarks.frame_transfer --checkpoint absolute=A0.pt absolute=A1.pt egocentric=E0.pt egocentric=E1.pt
 [--task uav_recon] [--sizes 20 100 1000 10000] [--epsilons 0 0.3] [--episodes 64] [--workers 2] [--out DIR]`` writes
 ``DIR/transfer.json``, ``transfer.md`` and ``transfer.png``.
 """
@@ -21,16 +21,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-import vmas_scaling  # VMAS discovery's density at N (benchmarks/ is on the path of a script run from there)
-from scaling import world  # the paper's density at N
-from torchrl_hgat.bookkeeping import cpu_model, versions
+from benchmarks.common import at_end, command, machine, uav_world, vmas_discovery_world, write_json
 from torchrl_hgat.experiments.launch import CLI, run_pool, run_python
 
 
@@ -49,10 +46,10 @@ class Task:
 
 def vmas_world(n: int) -> list[str]:
     """VMAS discovery at ``n`` agents and VMAS's density (the worlds at once are ``--chunk``'s)."""
-    return [o for o in vmas_scaling.overrides(n) if not o.startswith(("env=", "env.num_envs="))]
+    return [o for o in vmas_discovery_world(n) if not o.startswith(("env=", "env.num_envs="))]
 
 
-TASKS = {"uav_recon": Task(world, "coverage", ("random", "greedy"), "N (UAVs; 6N PoIs, constant density)",
+TASKS = {"uav_recon": Task(uav_world, "coverage", ("random", "greedy"), "N (UAVs; 6N PoIs, constant density)",
                            "Policies trained at N = 20, run at N"),
          "vmas_discovery": Task(vmas_world, "covered", ("random",), "N (agents; 1.4N targets, constant density)",
                                 "Policies trained at N = 5, run at N", ("env=vmas",))}
@@ -135,8 +132,8 @@ def table(labels: dict[str, list[Path]], all_cases: list, sizes, epsilons, task:
     return rows
 
 
-def markdown(rows: list[dict], sizes, command: str, metric: str = "coverage") -> str:
-    lines = ["# Transfer at constant density, by frame", "", f"Command: `{command}`", "",
+def markdown(rows: list[dict], sizes, cmd: str, metric: str = "coverage") -> str:
+    lines = ["# Transfer at constant density, by frame", "", f"Command: `{cmd}`", "",
              f"{metric.capitalize()}: mean over seeds of each policy's mean over seeded episodes (± spread over seeds);"
              f" in brackets the share of the policy's own {metric} at N = {sizes[0]:,} at the same epsilon.", "",
              "| policy | ε | " + " | ".join(f"N = {n:,}" for n in sizes) + " |",
@@ -202,19 +199,16 @@ def main(argv=None) -> int:
     if missing:
         raise SystemExit(f"--checkpoint: no such file {', '.join(missing)}")
     out = Path(args.out)
-    load = os.getloadavg()[0]
+    block = machine()
     task = TASKS[args.task]
     all_cases = cases(labels, sizes, args.epsilons, args.episodes, out / "evals", task.baselines)
     failed = evaluate(all_cases, args.workers, args.seed, task)
     rows = table(labels, all_cases, sizes, args.epsilons, task)
-    command = "python benchmarks/frame_transfer.py " + " ".join(sys.argv[1:] if argv is None else argv)
-    result = {"command": command, "machine": {"cpu": cpu_model(), "cores": os.cpu_count(),
-                                              "load_at_start_and_end": [load, os.getloadavg()[0]]},
-              "versions": versions(), "task": args.task, "metric": task.metric, "checkpoints": {k: [str(p) for p in v] for k, v in labels.items()},
+    cmd = command("frame_transfer", sys.argv[1:] if argv is None else argv)
+    result = {"command": cmd, "machine": at_end(block), "task": args.task, "metric": task.metric, "checkpoints": {k: [str(p) for p in v] for k, v in labels.items()},
               "rows": rows, "failed": failed}
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "transfer.json").write_text(json.dumps(result, indent=2))
-    (out / "transfer.md").write_text(markdown(rows, sizes, command, task.metric))
+    write_json(out / "transfer.json", result)
+    (out / "transfer.md").write_text(markdown(rows, sizes, cmd, task.metric))
     plot(rows, out / "transfer.png", task)
     print((out / "transfer.md").read_text())
     for name, failure in failed.items():

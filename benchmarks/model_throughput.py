@@ -13,24 +13,23 @@ weights):
 
 Timings are the median over repeated calls. The machine may be shared: each run records the load
 average, and ``--threads 1`` gives figures that stay stable while another process holds a core.
-``python benchmarks/model_throughput.py [--quick] [--threads 1 2]
+``python -m benchmarks.model_throughput [--quick] [--threads 1 2]
 [--out benchmarks/results/model_throughput/model_throughput.json]``
 """
 from __future__ import annotations
 
 import argparse
 import copy
-import json
 import os
-import platform
 import statistics
+import sys
 import time
-from pathlib import Path
 
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from benchmarks.common import RESULTS, command, machine, write_json
 from torchrl_hgat.envs import UAVReconEnv
 from torchrl_hgat.modules import HGATQNet, egreedy_policy
 
@@ -232,29 +231,24 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="fewer and shorter repetitions")
     parser.add_argument("--threads", type=int, nargs="+", default=[torch.get_num_threads()],
                         help="torch intra-op thread counts to measure (default: torch's)")
-    parser.add_argument("--out", default=str(Path(__file__).parent / "results" / "model_throughput"
-                                             / "model_throughput.json"))
+    parser.add_argument("--out", default=str(RESULTS / "model_throughput" / "model_throughput.json"))
     args = parser.parse_args()
     args.calls, args.seconds = (3, 0.5) if args.quick else (7, 2.0)
     other_load = os.getloadavg()[0]
+    block = machine()
     runs = []
     for threads in args.threads:
         torch.set_num_threads(threads)
         runs.append(run(args, other_load))
     result = {
-        "machine": {"platform": platform.platform(), "processor": platform.processor(),
-                    "torch": torch.__version__, "cpu_count": os.cpu_count(),
-                    "load_average_of_others_at_start": other_load},
+        "command": command("model_throughput", sys.argv[1:]), "machine": block,
         "settings": {"n_pois": N_POIS, "minibatch_worlds": MINIBATCH, "update_n_uavs": 20, "gamma": GAMMA,
                      "heads": 4, "n_hops": 1, "quick": args.quick, "timing": "median seconds per call",
                      "attn_impl_auto_rule": "manual for bf16 on CPU when gradients flow, sdpa otherwise"},
         "runs": runs,
         "precision_bf16_vs_fp32": bench_precision(),
     }
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2))
-    print(f"wrote {out}")
+    print(f"wrote {write_json(args.out, result)}")
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""Scaling of HGAT-VB to thousands of UAVs: dense masks against the sparse path (issue #12).
+"""Scaling of HGAT-VB to thousands of UAVs: dense masks against the sparse path.
 
 For N in --sizes at the paper's density (area 200·sqrt(N/20), 6 PoIs per UAV, as Table 1 at N = 20), each cell
 (N, path) runs in its own process and measures:
@@ -17,16 +17,14 @@ Then the quality of transfer at scale: coverage (eps = 0.3 and 0) of an N = 20 H
 next to random and the greedy heuristic (on neighbour lists above the dense-mask size, as the networks); fewer episodes at
 larger N (64 at N = 20, one at N = 10,000, where an episode is a million agent-decisions).
 
-``python benchmarks/scaling.py [--sizes 20 100 300 1000 3000 10000] [--threads 1] [--checkpoint PT]
-[--out benchmarks/results/scaling/scaling]`` writes OUT.json and OUT.png.
+``python -m benchmarks.scaling [--sizes 20 100 300 1000 3000 10000] [--threads 1] [--checkpoint PT]
+[--out benchmarks/results/scaling/scaling]`` writes OUT.json and OUT.png (``--checkpoint``: the shipped N = 20
+policy by default).
 """
 from __future__ import annotations
 
 import argparse
 import json
-import math
-import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -34,13 +32,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from benchmarks.common import ROOT, at_end, command, machine, uav_world, write_json
+
 SIZES = (20, 100, 300, 1000, 3000, 10000)
 HIDDEN = 128  # the headline recipe's width
-
-
-def world(n_uavs: int) -> list[str]:
-    """Config overrides of the paper's density at ``n_uavs`` UAVs."""
-    return [f"env.n_uavs={n_uavs}", f"env.n_pois={6 * n_uavs}", f"env.area_size={200.0 * math.sqrt(n_uavs / 20):.4f}"]
 
 
 def cell(n_uavs: int, path: str, threads: int, steps: int) -> dict:
@@ -57,7 +52,7 @@ def cell(n_uavs: int, path: str, threads: int, steps: int) -> dict:
     seed_everything(0)
     worlds = max(1, 1000 // n_uavs)
     masks = "dense" if path == "dense" else "none"
-    cfg = parse_overrides([*world(n_uavs), f"env.masks={masks}", f"env.num_envs={worlds}", f"model.hidden={HIDDEN}",
+    cfg = parse_overrides([*uav_world(n_uavs), f"env.masks={masks}", f"env.num_envs={worlds}", f"model.hidden={HIDDEN}",
                            "model.dtype=fp32", "model.frame=absolute", "algo.n_steps=1"])
     algorithm = get_algorithm(cfg)
     nets = algorithm.build_networks(cfg.env.make(num_envs=1))
@@ -122,7 +117,7 @@ def quality(checkpoint: str, sizes, episodes_at_20: int, threads: int) -> list[d
         for name, policy, eps in runs:
             out = Path(tmp) / f"quality_{n_uavs}_{name.split()[0]}_{eps}.json"
             cmd = [sys.executable, "-m", "torchrl_hgat", "evaluate", *policy, "--episodes", str(episodes),
-                   "--epsilon", eps, "--chunk", str(max(1, 1000 // n_uavs)), "--out", str(out), *world(n_uavs), "env.masks=auto"]
+                   "--epsilon", eps, "--chunk", str(max(1, 1000 // n_uavs)), "--out", str(out), *uav_world(n_uavs), "env.masks=auto"]
             start = time.perf_counter()
             subprocess.run(cmd, check=True, capture_output=True, text=True,
                            env={"OMP_NUM_THREADS": str(threads), "PATH": "/usr/bin:/bin"})
@@ -183,7 +178,7 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--steps", type=int, default=10, help="timed acting steps per cell")
     p.add_argument("--dense-max-gb", type=float, default=1.0)
-    p.add_argument("--checkpoint", default="benchmarks/results/headline/hgat_vb_uav_n20.pt")
+    p.add_argument("--checkpoint", default="policies/uav_recon_n20.pt")
     p.add_argument("--quality-sizes", type=int, nargs="*", default=[20, 100, 300, 1000, 10000])
     p.add_argument("--quality-episodes", type=int, default=64, help="episodes at N = 20 (fewer at larger N)")
     p.add_argument("--out", default="benchmarks/results/scaling/scaling")
@@ -193,9 +188,10 @@ def main() -> None:
         print(json.dumps(cell(int(args.cell[0]), args.cell[1], args.threads, args.steps)))
         return
 
-    from torchrl_hgat.bookkeeping import versions
+    import torch
 
-    load_start = os.getloadavg()
+    torch.set_num_threads(args.threads)
+    block = machine()
     cells = []
     for n_uavs in args.sizes:
         for path in ("dense", "sparse"):
@@ -204,8 +200,9 @@ def main() -> None:
                               "skipped": f"dense masks need {dense_mask_gb(n_uavs):.1f} GB per world"})
                 print(f"N={n_uavs:>5} {path:<6} skipped: {cells[-1]['skipped']}", flush=True)
                 continue
-            out = subprocess.run([sys.executable, __file__, "--cell", str(n_uavs), path, "--threads", str(args.threads),
-                                  "--steps", str(args.steps)], check=True, capture_output=True, text=True)
+            out = subprocess.run([sys.executable, "-m", "benchmarks.scaling", "--cell", str(n_uavs), path,
+                                  "--threads", str(args.threads), "--steps", str(args.steps)],
+                                 check=True, capture_output=True, text=True, cwd=ROOT)
             cells.append(json.loads(out.stdout.strip().splitlines()[-1]))
             r = cells[-1]
             print(f"N={n_uavs:>5} {path:<6} decision {r['decision_us_per_agent']:8.1f} µs/agent  update "
@@ -226,15 +223,12 @@ def main() -> None:
                for n, limit in ((3000, 2.0), (10000, 3.0)) if n in sparse}
     for name, t in targets.items():
         print(f"target {name}: {t['ratio']:.2f} ({'met' if t['met'] else 'missed'})")
-    result = {"command": "python " + " ".join(sys.argv), "machine": platform.processor() or platform.machine(),
-              "cores": os.cpu_count(), "load_average_at_start_and_end": [load_start[0], os.getloadavg()[0]],
-              "versions": versions(), "hidden": HIDDEN, "baseline": f"{auto} at N={smallest}", "targets": targets,
-              "cells": cells,
-              "quality": quality(args.checkpoint, args.quality_sizes, args.quality_episodes, args.threads)
-              if args.quality_sizes else []}
+    quality_rows = (quality(args.checkpoint, args.quality_sizes, args.quality_episodes, args.threads)
+                    if args.quality_sizes else [])
+    result = {"command": command("scaling", sys.argv[1:]), "machine": at_end(block), "hidden": HIDDEN, "baseline": f"{auto} at N={smallest}", "targets": targets,
+              "cells": cells, "quality": quality_rows}
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".json").write_text(json.dumps(result, indent=2))
+    write_json(out.with_suffix(".json"), result)
     plot(result, out.with_suffix(".png"))
     print(f"wrote {out.with_suffix('.json')} and {out.with_suffix('.png')}")
 

@@ -1,6 +1,6 @@
-"""Training frames/s of every registered algorithm at the reproduction's recipe, against a base commit (issue 24).
+"""Training frames/s of every registered algorithm at the reproduction's recipe, against a base commit.
 
-    python benchmarks/training_throughput.py [--base c8a36e9] [--frames 16000] [--dtypes fp32 auto] \
+    python -m benchmarks.training_throughput [--base c8a36e9] [--frames 16000] [--dtypes fp32 auto] \
         [--algos hgat_vb hgat_ac dqn] [--out benchmarks/results/training_throughput]
 
 Each case trains UAV recon at N = 20 with ``torchrl_hgat.reproduce.overrides`` (hidden 128, 32 worlds,
@@ -10,20 +10,20 @@ in the machine's load hits both. frames/s counts the batches that update (the fi
 out), from the history's cumulative ``seconds``; the breakdown (collection: policy, env, the rest; update:
 sampling, forward, backward, optimiser) comes from this tree's timers (``time/*`` of each history row).
 Writes ``training_throughput.json`` and ``training_throughput.png`` (frames/s per algorithm, both trees, with
-the breakdown) to ``--out``, with the command, the machine (``lscpu`` model, flags, cores, load) and versions.
+the breakdown) to ``--out``, with the command and the machine block (:func:`benchmarks.common.machine`).
 """
 from __future__ import annotations
 
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from benchmarks.common import ROOT, at_end, command, machine, write_json
+
 TIMERS = ("collect_policy", "collect_env", "collect_other", "store", "update_snapshot", "update_sample", "update_forward",
           "update_backward", "update_optim")
 
@@ -57,17 +57,6 @@ for item in sys.argv[2:]:
 json.dump(dropped, open("dropped.json", "w"))
 train(parse_overrides(kept))
 """
-
-
-def lscpu() -> dict:
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-    except (OSError, subprocess.CalledProcessError):
-        return {"model": platform.processor()}
-    fields = dict(line.split(":", 1) for line in out.splitlines() if ":" in line)
-    flags = fields.get("Flags", "").split()
-    return {"model": fields.get("Model name", "").strip(),
-            "flags": [f for f in flags if f.startswith(("avx", "amx", "fma"))]}
 
 
 def run_case(tree: Path, algo: str, dtype: str, frames: int) -> dict:
@@ -143,7 +132,7 @@ def main() -> None:
     if bad:
         parser.error(f"--algos takes registered algorithms {sorted(ALGORITHMS)}, got {bad}")
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    block = machine()
     base_commit = subprocess.run(["git", "rev-parse", args.base], cwd=ROOT, capture_output=True, text=True,
                                  check=True).stdout.strip()
     this_commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True,
@@ -170,13 +159,10 @@ def main() -> None:
                           f"x{case.get('speedup', float('nan')):.2f}", flush=True)
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(worktree)], cwd=ROOT, capture_output=True)
-    import torch
-
-    record = {"command": "python " + " ".join(sys.argv), "base_commit": base_commit, "this_commit": this_commit,
+    record = {"command": command("training_throughput", sys.argv[1:]), "base_commit": base_commit, "this_commit": this_commit,
               "this_tree_has_uncommitted_changes": dirty, "frames": args.frames, "results": results,
-              "machine": {**lscpu(), "cores": os.cpu_count(), "load_average_at_end": os.getloadavg()},
-              "versions": {"torch": torch.__version__, "python": platform.python_version()}}
-    (out / "training_throughput.json").write_text(json.dumps(record, indent=2))
+              "machine": at_end(block)}
+    write_json(out / "training_throughput.json", record)
     plot(record, out / "training_throughput.png")
     print(f"wrote {out / 'training_throughput.json'} and training_throughput.png")
 

@@ -1,16 +1,26 @@
 """benchmarks/frame_transfer.py: the cases it plans, the table it aggregates (hand-made evaluations), and one
 tiny end-to-end run that resumes."""
 import json
-import sys
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
-import frame_transfer  # noqa: E402
+from benchmarks import frame_transfer
+from torchrl_hgat.config import parse_overrides
+from torchrl_hgat.train import train
 
-EGO = ROOT / "benchmarks" / "results" / "egocentric" / "hgat_vb_uav_n20_egocentric_160k_s0.pt"
+TINY = ["env.num_envs=2", "env.n_uavs=4", "env.n_pois=24", "env.area_size=89.4427", "env.episode_length=10",
+        "model.hidden=16", "model.dtype=fp32", "model.frame=egocentric", "training.frames_per_batch=20",
+        "training.batch_size=4", "training.warmup_frames=20", "training.updates_per_batch=1",
+        "training.total_frames=40", "training.checkpoint_every=0", "training.eval_episodes=0",
+        "training.logger=none", "training.progress=false"]
+
+
+@pytest.fixture(scope="module")
+def ego(tmp_path_factory):
+    """A tiny egocentric HGAT-VB checkpoint trained at N = 4."""
+    out = tmp_path_factory.mktemp("ego")
+    return Path(train(parse_overrides([*TINY, f"training.out_dir={out}"]))["checkpoint"])
 
 
 def test_episodes_fall_with_n_and_labels_collect_their_seeds():
@@ -41,8 +51,8 @@ def test_cases_and_table_by_hand(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_tiny_run_writes_its_table_and_resumes(tmp_path, capsys):
-    args = ["--checkpoint", f"ego={EGO}", f"ego={EGO}", "--sizes", "4", "8", "--epsilons", "0", "--episodes", "2",
+def test_a_tiny_run_writes_its_table_and_resumes(tmp_path, capsys, ego):
+    args = ["--checkpoint", f"ego={ego}", f"ego={ego}", "--sizes", "4", "8", "--epsilons", "0", "--episodes", "2",
             "--workers", "0", "--out", str(tmp_path)]
     assert frame_transfer.main(args) == 0
     result = json.loads((tmp_path / "transfer.json").read_text())

@@ -1,15 +1,11 @@
 """benchmarks/training_throughput.py: its runner trains a tree with the overrides that tree knows and names the rest."""
-import importlib.util
 import json
 import os
 import subprocess
 import sys
 from pathlib import Path
 
-SPEC = importlib.util.spec_from_file_location("training_throughput",
-                                              Path(__file__).parents[1] / "benchmarks" / "training_throughput.py")
-tt = importlib.util.module_from_spec(SPEC)
-SPEC.loader.exec_module(tt)
+from benchmarks import training_throughput as tt
 
 TINY = ["env.num_envs=4", "env.n_uavs=3", "env.n_pois=10", "env.area_size=60", "env.episode_length=20",
         "model.hidden=16", "model.dtype=fp32", "training.frames_per_batch=80", "training.batch_size=16",
