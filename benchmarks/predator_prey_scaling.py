@@ -1,4 +1,4 @@
-"""Predator–prey from 5 v 5 to 1,000 v 1,000 at constant density: transfer quality and per-agent cost (issue #22).
+"""Predator–prey from 5 v 5 to 1,000 v 1,000 at constant density: transfer quality and per-agent cost.
 
 For n in --sizes (agents per side) the world is ``n`` predators and ``n`` prey in a square of side
 ``100·sqrt(n / 5)`` (the paper's 5 v 5 in 100 × 100; ranges, speeds and episode length as Table 2). Above
@@ -15,17 +15,14 @@ the neighbours from the states.
   the per-agent-sample time of one update of its predator loss (online and target forwards, backward, Adam) on
   a minibatch of ``max(1, 1280 // n)`` transitions, from the checkpoint's algorithm.
 
-``python benchmarks/predator_prey_scaling.py --checkpoint absolute=A.pt egocentric=B.pt [--sizes 5 100 1000]
+``python -m benchmarks.predator_prey_scaling --checkpoint absolute=A.pt egocentric=B.pt [--sizes 5 100 1000]
 [--episodes 64] [--out benchmarks/results/predator_prey_scaling/predator_prey_scaling]`` writes OUT.json, OUT.md
-and OUT.png, with the command, the machine (lscpu model, cores, load) and the versions.
+and OUT.png, with the command and the machine block.
 """
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import os
-import platform
 import statistics
 import sys
 import time
@@ -34,23 +31,15 @@ from pathlib import Path
 import torch
 from tensordict.nn import TensorDictSequential
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # run as a script from anywhere
-    sys.path.insert(0, str(ROOT))
-
-from torchrl_hgat.algorithms import get_algorithm  # noqa: E402
-from torchrl_hgat.bookkeeping import cpu_model, seed_everything, versions  # noqa: E402
-from torchrl_hgat.checkpoint import checkpoint_config, load_checkpoint, load_networks  # noqa: E402
-from torchrl_hgat.config import parse_overrides  # noqa: E402
-from torchrl_hgat.heuristics import predator_prey_heuristic  # noqa: E402
-from torchrl_hgat.tournament import tournament  # noqa: E402
+from benchmarks.common import command, machine, predator_prey_world as world, update_seconds, write_json
+from torchrl_hgat.algorithms import get_algorithm
+from torchrl_hgat.bookkeeping import seed_everything
+from torchrl_hgat.checkpoint import checkpoint_config, load_checkpoint, load_networks
+from torchrl_hgat.config import parse_overrides
+from torchrl_hgat.heuristics import predator_prey_heuristic
+from torchrl_hgat.tournament import tournament
 
 SIZES = (5, 100, 1000)
-
-
-def world(n: int) -> list[str]:
-    """The env overrides of n v n at the paper's density."""
-    return [f"env.n_predators={n}", f"env.n_prey={n}", f"env.area_size={100.0 * math.sqrt(n / 5):.1f}"]
 
 
 def episodes_at(n: int, episodes_at_5: int) -> int:
@@ -80,23 +69,6 @@ def against_flee(checkpoint: str, overrides: list[str], seed: int = 0):
     return cfg, algorithm, nets, algorithm.make_env(nets, seed=seed), policy
 
 
-def update_seconds(algorithm, loss, data, group: str, batch: int, updates: int, warmup: int = 2) -> list[float]:
-    """CPU seconds of each of ``updates`` gradient updates of ``loss`` (forwards, backward, the algorithm's optimizer)
-    on ``batch`` transitions drawn from ``data`` (seeded), after ``warmup`` untimed ones."""
-    optimizer = algorithm.make_optimizer(algorithm.train_parameters(loss))
-    gen, times = torch.Generator().manual_seed(0), []
-    for i in range(updates + warmup):
-        sample = algorithm.process_batch(data[torch.randint(0, data.shape[0], (batch,), generator=gen)], [group])
-        start = time.process_time()
-        total = sum(v for k, v in loss(sample).items() if k.startswith("loss_"))
-        optimizer.zero_grad()
-        total.backward()
-        optimizer.step()
-        if i >= warmup:
-            times.append(time.process_time() - start)
-    return times
-
-
 def cost(checkpoint: str, n: int, steps: int = 16, updates: int = 10) -> dict:
     """Per-agent acting and update times of ``checkpoint``'s predators against flee-nearest prey at n v n."""
     seed_everything(0)
@@ -115,11 +87,6 @@ def cost(checkpoint: str, n: int, steps: int = 16, updates: int = 10) -> dict:
                                   batch, updates)
     return {"worlds": worlds, "minibatch": batch, "decision_us_per_agent": statistics.median(times) / (worlds * 2 * n) * 1e6,
             "update_us_per_agent_sample": statistics.median(update_times) / (batch * n) * 1e6}
-
-
-def machine() -> dict:
-    return {"lscpu_model": cpu_model(), "cpus": os.cpu_count(), "load_average": os.getloadavg(),
-            "python": platform.python_version()}
 
 
 def markdown(result: dict) -> str:
@@ -185,6 +152,7 @@ def main() -> None:
     if any(n < 1 for n in args.sizes):
         p.error(f"--sizes must be >= 1, got {args.sizes}")
     torch.set_num_threads(args.threads)
+    block = machine()
     rows = []
     for n in args.sizes:
         start = time.time()
@@ -195,11 +163,10 @@ def main() -> None:
         print(f"{n} v {n} ({episodes} episodes, masks {row['masks']}, {time.time() - start:.0f} s): "
               + ", ".join(f"{k} {v['mean']:.3f} (caught {row['caught'][k]['mean']:.3f})"
                           for k, v in row["score"].items()), flush=True)
-    result = {"command": "python benchmarks/predator_prey_scaling.py " + " ".join(sys.argv[1:]), "threads": args.threads,
-              "checkpoints": checkpoints, "sizes": rows, "machine": machine(), "versions": versions()}
+    result = {"command": command("predator_prey_scaling", sys.argv[1:]), "threads": args.threads,
+              "checkpoints": checkpoints, "sizes": rows, "machine": block}
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".json").write_text(json.dumps(result, indent=2))
+    write_json(out.with_suffix(".json"), result)
     out.with_suffix(".md").write_text(markdown(result))
     plot(result, out.with_suffix(".png"))
     print(markdown(result))

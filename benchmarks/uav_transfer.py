@@ -1,7 +1,7 @@
 """Transfer of learned policies across team sizes on UAV recon (paper Figure 6), next to random and greedy.
 
-    python benchmarks/uav_transfer.py --checkpoint benchmarks/results/headline/hgat_vb_uav_n20.pt \
-        --sizes 10 20 30 40 --episodes 200 --out benchmarks/results/headline/uav_transfer_headline
+    python -m benchmarks.uav_transfer --checkpoint policies/uav_recon_n20.pt \
+        --sizes 10 20 30 40 --episodes 200 --out outputs/uav_transfer
     # several policies side by side ([LABEL=]PATH; the label defaults to the algorithm's name):
         --checkpoint HGAT-VB=vb.pt HGAT-AC=ac.pt
     # optionally, policies trained at other sizes to compare with the (first) transferred one:
@@ -11,14 +11,12 @@ Evaluates every policy over ``--episodes`` episodes at each N: each checkpoint u
 (epsilon = 0.3) and with no random actions (epsilon = 0: greedy for HGAT-VB; for HGAT-AC, actions sampled
 from pi), ``--trained-at`` checkpoints at their own N, the random policy and the greedy coverage heuristic
 (as it is, and under the same epsilon = 0.3 as the learned policies). Seeded: a rerun gives the same figures.
-Writes ``OUT.json`` (means, stds, command, machine, versions) and ``OUT.png`` (coverage, fairness and energy
+Writes ``OUT.json`` (means, stds, command, the machine block) and ``OUT.png`` (coverage, fairness and energy
 against N).
 """
 from __future__ import annotations
 
 import argparse
-import json
-import shlex
 import sys
 import time
 from pathlib import Path
@@ -27,8 +25,8 @@ import torch
 from matplotlib.figure import Figure
 from tensordict.nn import TensorDictSequential
 
+from benchmarks.common import command, machine, write_json
 from torchrl_hgat.algorithms import get_algorithm
-from torchrl_hgat.bookkeeping import versions
 from torchrl_hgat.checkpoint import checkpoint_config, load_checkpoint, load_networks
 from torchrl_hgat.config import parse_overrides
 from torchrl_hgat.evaluation import evaluate
@@ -76,7 +74,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--seed", type=int, default=1000)
     parser.add_argument("--trained-at", nargs="*", default=[], help="N=PATH of policies trained at N")
-    parser.add_argument("--out", default="outputs/uav_transfer")
+    parser.add_argument("--out", default="outputs/uav_transfer", help="stem of OUT.json and OUT.png")
     args = parser.parse_args()
     checkpoints = {}
     for item in args.checkpoint:
@@ -105,11 +103,10 @@ def main() -> None:
                                       f"E {r[n]['energy']['mean']:.3f}" for name, r in results.items() if n in r))
 
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    payload = {"command": "python " + " ".join(shlex.quote(a) for a in sys.argv), "episodes": args.episodes,
+    payload = {"command": command("uav_transfer", sys.argv[1:]), "episodes": args.episodes,
                "checkpoints": checkpoints, "trained_at": trained_at, "seconds": time.time() - start,
-               "versions": versions(), "results": {k: {str(n): v for n, v in r.items()} for k, r in results.items()}}
-    out.with_suffix(".json").write_text(json.dumps(payload, indent=2))
+               "machine": machine(), "results": {k: {str(n): v for n, v in r.items()} for k, r in results.items()}}
+    write_json(out.with_suffix(".json"), payload)
 
     fig = Figure(figsize=(13, 3.6))
     axes = fig.subplots(1, 3)

@@ -1,4 +1,4 @@
-"""VMAS discovery at growing N: where an acting step's time goes, and per-agent decision and update costs (issue 22).
+"""VMAS discovery at growing N: where an acting step's time goes, and per-agent decision and update costs.
 
 For each N (agents; 1.4 N targets; the world's half side sqrt(N/5), VMAS's density at its defaults of 5 agents and
 7 targets in [-1, 1]²), one world, one thread, CPU time of this process (``time.process_time``, so waiting for a core
@@ -13,9 +13,9 @@ on a loaded machine does not count), medians over ``--steps`` steps after one wa
 - per agent-sample, one update of the HGAT-VB loss (online and target forwards, backward, Adam) on a minibatch of
   ``max(1, 1280 // N)`` transitions from a 4-step rollout (``pairwise=vectorised``; the update does not depend on it).
 
-``python benchmarks/vmas_scaling.py [--sizes 5 20 100 1000] [--steps 3] [--vmas-max 100]
+``python -m benchmarks.vmas_scaling [--sizes 5 20 100 1000] [--steps 3] [--vmas-max 100]
 [--out benchmarks/results/vmas_scaling/vmas_scaling]`` writes OUT.json and OUT.md (the table) with the command,
-the machine (lscpu model, cores, load) and the versions.
+and the machine block.
 """
 from __future__ import annotations
 
@@ -23,7 +23,6 @@ import argparse
 import cProfile
 import json
 import math
-import os
 import pstats
 import statistics
 import sys
@@ -32,15 +31,8 @@ from pathlib import Path
 
 import torch
 
-from predator_prey_scaling import update_seconds  # benchmarks/ is on the path of a script run from there
-from torchrl_hgat.bookkeeping import cpu_model, seed_everything, versions
-
-
-def overrides(n: int) -> list[str]:
-    """``env=vmas`` discovery at ``n`` agents and VMAS's default density."""
-    semi = math.sqrt(n / 5)
-    return ["env=vmas", "env.scenario=discovery", f"env.n_agents={n}", f"env.n_targets={round(7 * n / 5)}",
-            "env.num_envs=1", f"env.kwargs=x_semidim={semi:.4f},y_semidim={semi:.4f}"]
+from benchmarks.common import at_end, command, machine, update_seconds, vmas_discovery_world, write_json
+from torchrl_hgat.bookkeeping import seed_everything
 
 
 def vmas_step(n: int, steps: int) -> dict:
@@ -72,7 +64,7 @@ def build(n: int, pairwise: str):
     from torchrl_hgat.train import check_config
 
     seed_everything(0)
-    cfg = parse_overrides([*overrides(n), f"env.pairwise={pairwise}", "algo=hgat_vb", "model.hidden=128",
+    cfg = parse_overrides([*vmas_discovery_world(n), f"env.pairwise={pairwise}", "algo=hgat_vb", "model.hidden=128",
                            "model.dtype=fp32", "model.frame=egocentric"])
     algorithm = check_config(cfg)
     nets = algorithm.build_networks(cfg.env.make(num_envs=1))
@@ -113,7 +105,7 @@ def update(n: int, updates: int = 6) -> dict:
 def markdown(result: dict) -> str:
     """The table of ``result``'s rows."""
     lines = [f"`{result['command']}`; {result['machine']['cpu']}, {result['machine']['cores']} cores, load "
-             f"{result['machine']['load_at_start_and_end'][0]:.1f} / {result['machine']['load_at_start_and_end'][1]:.1f}"
+             f"{result['machine']['load_average'][0]:.1f} / {result['machine']['load_average_end'][0]:.1f}"
              " at start / end; one thread, CPU ms of this process.", "",
              "| N agents | targets | VMAS step | VMAS `collides` calls | env.pairwise | HGAT-VB forward | wrapped env step "
              "| decision µs / agent | update µs / agent-sample | masks |", "|---|---|---|---|---|---|---|---|---|---|"]
@@ -135,7 +127,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", default="benchmarks/results/vmas_scaling/vmas_scaling")
     args = p.parse_args(argv)
     torch.set_num_threads(1)
-    load = os.getloadavg()[0]
+    block = machine(("vmas",))
     rows = []
     for n in args.sizes:
         row = {"n_agents": n, "n_targets": round(7 * n / 5)}
@@ -146,12 +138,10 @@ def main(argv=None) -> int:
         row.update(update(n))
         rows.append(row)
         print(json.dumps(row), flush=True)
-    result = {"command": "python benchmarks/vmas_scaling.py " + " ".join(sys.argv[1:] if argv is None else argv),
-              "machine": {"cpu": cpu_model(), "cores": os.cpu_count(), "load_at_start_and_end": [load, os.getloadavg()[0]]},
-              "versions": versions(), "threads": 1, "clock": "process_time", "rows": rows}
+    result = {"command": command("vmas_scaling", sys.argv[1:] if argv is None else argv), "machine": at_end(block),
+              "threads": 1, "clock": "process_time", "rows": rows}
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".json").write_text(json.dumps(result, indent=2))
+    write_json(out.with_suffix(".json"), result)
     out.with_suffix(".md").write_text(markdown(result))
     print(markdown(result))
     print(f"wrote {out.with_suffix('.json')} and .md")

@@ -1,15 +1,8 @@
 """benchmarks/predator_prey_scaling.py: the worlds at constant density, the episode counts, the report."""
-import importlib.util
-from pathlib import Path
-
 import pytest
 
+from benchmarks import predator_prey_scaling as pps
 from torchrl_hgat.config import parse_overrides
-
-SPEC = importlib.util.spec_from_file_location("predator_prey_scaling",
-                                              Path(__file__).parents[1] / "benchmarks" / "predator_prey_scaling.py")
-pps = importlib.util.module_from_spec(SPEC)
-SPEC.loader.exec_module(pps)
 
 
 @pytest.mark.parametrize("n, area, masks", [(5, 100.0, "dense"), (100, 447.2, "dense"), (1000, 1414.2, "none")])
@@ -28,7 +21,7 @@ def test_fewer_episodes_in_larger_worlds():
 def test_markdown_lists_every_size_and_policy():
     score = {"mean": 0.5, "std": 0.1, "n": 4}
     cost = {"decision_us_per_agent": 12.0, "update_us_per_agent_sample": 34.0}
-    result = {"threads": 1, "command": "python benchmarks/predator_prey_scaling.py", "checkpoints": {"vb": "vb.pt"},
+    result = {"threads": 1, "command": "python -m benchmarks.predator_prey_scaling", "checkpoints": {"vb": "vb.pt"},
               "sizes": [{"n": n, "episodes": 4, "masks": "dense", "score": {"vb": score, "heuristic": score},
                          "cost": {"vb": cost}} for n in (5, 100)]}
     lines = pps.markdown(result).splitlines()

@@ -1,18 +1,17 @@
 """benchmarks/vmas_scaling.py on a tiny world: it records VMAS's own step and its pairwise collision checks, the
 wrapped step's parts in both pairwise modes and the per-agent update cost."""
 import json
-import sys
-from pathlib import Path
 
 import pytest
 
+from benchmarks.common import vmas_discovery_world
+
 pytest.importorskip("vmas")
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-import vmas_scaling  # noqa: E402
+from benchmarks import vmas_scaling  # noqa: E402
 
 
 def test_overrides_keep_vmas_density():
-    assert vmas_scaling.overrides(20)[2:6] == ["env.n_agents=20", "env.n_targets=28", "env.num_envs=1",
+    assert vmas_discovery_world(20)[2:6] == ["env.n_agents=20", "env.n_targets=28", "env.num_envs=1",
                                                "env.kwargs=x_semidim=2.0000,y_semidim=2.0000"]
 
 
