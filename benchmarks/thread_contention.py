@@ -25,8 +25,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from torchrl_hgat.algorithms.hgat_vb import FIRST_RECIPE
-
+# HGAT-VB at lr 1e-3, 32 updates per batch and a target copy every 5 updates: the settings of the committed result
+FIRST_RECIPE = ("training.lr=1e-3", "training.updates_per_batch=32", "algo.target_update_interval=5")
 RECIPE = ["env.num_envs=32", "model.hidden=64", "model.dtype=fp32", "model.frame=absolute", "training.seed=0",
           *FIRST_RECIPE, "training.frames_per_batch=3200", "training.warmup_frames=3200",
           "algo.eps_decay_frames=100000", "training.checkpoint_every=0", "training.eval_episodes=0",

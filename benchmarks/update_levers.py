@@ -40,11 +40,12 @@ from pathlib import Path
 
 import torch
 
-from torchrl_hgat.algorithms.hgat_vb import FIRST_RECIPE
 from torchrl_hgat.bookkeeping import versions
 from torchrl_hgat.config import parse_overrides
 from torchrl_hgat.train import build_learners, check_config, make_collector
 
+# HGAT-VB at lr 1e-3, 32 updates per batch and a target copy every 5 updates: the settings of the committed result
+FIRST_RECIPE = ("training.lr=1e-3", "training.updates_per_batch=32", "algo.target_update_interval=5")
 RECIPE = ["env=uav_recon", "env.n_uavs=20", "algo=hgat_vb", *FIRST_RECIPE, "model.hidden=128", "model.dtype=fp32",
           "model.frame=absolute", "env.num_envs=32", "training.frames_per_batch=3200", "training.batch_size=128",
           "training.seed=0", "training.threads=1", "training.logger=none"]

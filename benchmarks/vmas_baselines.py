@@ -90,7 +90,6 @@ if str(ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(ROOT))
 
 from torchrl_hgat.algorithms import ALGORITHMS  # noqa: E402
-from torchrl_hgat.algorithms.hgat_vb import first_recipe  # noqa: E402
 from torchrl_hgat.config import parse_overrides  # noqa: E402
 from torchrl_hgat.experiments import Case, Run, evaluate_cases, train_runs  # noqa: E402
 from torchrl_hgat.experiments.launch import read_json  # noqa: E402
@@ -157,6 +156,13 @@ def env_items(task_name: str, extra) -> list[str]:
 
     fields = ENVS[TASKS[task_name].env[0].split("=", 1)[1]].__dataclass_fields__
     return [o for o in extra if o.startswith("env.") and o.split("=", 1)[0][4:] in fields]
+
+
+def first_recipe(algo: str) -> tuple[str, ...]:
+    """Every method's training settings in the committed report: lr 1e-3, 32 updates per batch, and HGAT-VB's target
+    copy every 5 updates (the other methods keep their own intervals, or have no target)."""
+    return ("training.lr=1e-3", "training.updates_per_batch=32", *(["algo.target_update_interval=5"]
+                                                                   if algo == "hgat_vb" else []))
 
 
 def recipe(task_name: str, method: str, seed: int, frames: int, dtype: str = "fp32", extra=(),

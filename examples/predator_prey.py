@@ -2,9 +2,9 @@
 
     python examples/predator_prey.py [--frames 64000] [--out outputs/predator_prey]
 
-Trains an HGAT-VB run and an HGAT-AC run for ``--frames`` frames each (predators and prey learning at
-once, each side with its own networks and optimiser; fp32 and a fixed seed, so the result does not depend on
-the machine), then plays every predator policy against every prey
+Trains an HGAT-VB run and an HGAT-AC run for ``--frames`` frames each, each algorithm at its defaults (predators
+and prey learning at once, each side with its own networks and optimiser; fp32 and a fixed seed, so the result does
+not depend on the machine), then plays every predator policy against every prey
 policy (both runs, the heuristics, random) and writes ``table.json``, ``table.md`` and ``table.png``.
 """
 from __future__ import annotations
@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from torchrl_hgat.algorithms.hgat_vb import first_recipe
 from torchrl_hgat.config import parse_overrides
 from torchrl_hgat.tournament import markdown, tournament, write
 from torchrl_hgat.train import train
@@ -29,9 +28,8 @@ def main() -> None:
     for algo in ("hgat_vb", "hgat_ac"):
         cfg = parse_overrides([
             "env=predator_prey", f"algo={algo}", "env.num_envs=32", "model.hidden=64", "model.dtype=fp32",
-            "training.frames_per_batch=3200", *first_recipe(algo),  # the settings before issue 20's recipe
-            f"training.total_frames={args.frames}", "algo.eps_decay_frames=50000", "training.eval_episodes=0",
-            f"training.out_dir={out / algo}", "training.checkpoint_every=0"])
+            "training.frames_per_batch=3200", f"training.total_frames={args.frames}", "algo.eps_decay_frames=50000",
+            "training.eval_episodes=0", f"training.out_dir={out / algo}", "training.checkpoint_every=0"])
         print(f"training {algo} on predator-prey for {args.frames} frames ...")
         checkpoints[algo] = train(cfg)["checkpoint"]
     sides = [f"{algo}={path}" for algo, path in checkpoints.items()]

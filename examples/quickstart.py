@@ -27,7 +27,6 @@ from pathlib import Path
 import torch
 
 from torchrl_hgat.algorithms import get_algorithm
-from torchrl_hgat.algorithms.hgat_vb import FIRST_RECIPE
 from torchrl_hgat.bookkeeping import busy_cores, versions
 from torchrl_hgat.checkpoint import load_checkpoint, load_networks
 from torchrl_hgat.config import parse_overrides
@@ -58,12 +57,10 @@ def main() -> None:
     if args.resume and not checkpoint.is_file():
         parser.error(f"--resume: there is no checkpoint to resume at {checkpoint}")
 
-    # 32 worlds x 100 timeslots per batch, 32 updates per batch at lr 1e-3, a target copy every 5 updates (HGAT-VB's
-    # settings before issue 20's recipe, whose 128 updates per batch take about 4x as long); epsilon 0.9 -> 0.3 over
-    # the first 100K frames.
+    # 32 worlds x 100 timeslots per batch at HGAT-VB's recipe; epsilon 0.9 -> 0.3 over the first 100K frames.
     cfg = parse_overrides([
         "env.num_envs=32", "model.hidden=64", "model.dtype=fp32", "training.seed=0", "training.threads=1",
-        *FIRST_RECIPE, "training.frames_per_batch=3200", f"training.total_frames={args.frames}",
+        "training.frames_per_batch=3200", f"training.total_frames={args.frames}",
         "training.warmup_frames=3200", "algo.eps_decay_frames=100000",
         f"training.out_dir={out / 'run'}", "training.checkpoint_every=1", "training.eval_episodes=0",
     ])

@@ -3,8 +3,9 @@
     python examples/vmas_discovery.py [--frames 64000] [--out outputs/vmas_discovery]
 
 VMAS's ``discovery`` scenario (5 agents find 7 targets; a covered target leaves) in the project's entity layout
-(``env=vmas``, :class:`~torchrl_hgat.envs.VmasEntityEnv`). Both methods train for ``--frames`` frames with the
-same schedule and seed; each checkpoint is then evaluated over seeded episodes with 5 and with 10 agents.
+(``env=vmas``, :class:`~torchrl_hgat.envs.VmasEntityEnv`). Both methods train for ``--frames`` frames at their
+own defaults with the same batches and seed; each checkpoint is then evaluated over seeded episodes with 5 and with
+10 agents.
 HGAT's networks do not depend on the number of agents, so its policy runs at 10 unchanged; MAPPO's centralised
 critic reads every agent's observation, so its checkpoint is refused at another size, with the reason.
 """
@@ -14,7 +15,6 @@ import argparse
 import json
 from pathlib import Path
 
-from torchrl_hgat.algorithms.hgat_vb import first_recipe
 from torchrl_hgat.cli import main as cli
 from torchrl_hgat.config import parse_overrides
 from torchrl_hgat.train import train
@@ -32,9 +32,8 @@ def main() -> None:
         cfg = parse_overrides([
             "env=vmas", "env.scenario=discovery", "env.n_agents=5", "env.n_targets=7", f"algo={algo}",
             "env.num_envs=32", "model.hidden=64", "model.dtype=fp32", "training.frames_per_batch=3200",
-            *first_recipe(algo), f"training.total_frames={args.frames}",  # the settings before issue 20's recipe
-            "training.eval_episodes=0", "training.threads=2", f"training.out_dir={out / algo}",
-            "training.checkpoint_every=0"])
+            f"training.total_frames={args.frames}", "training.eval_episodes=0", "training.threads=2",
+            f"training.out_dir={out / algo}", "training.checkpoint_every=0"])
         print(f"training {algo} on VMAS discovery for {args.frames} frames ...")
         checkpoint = train(cfg)["checkpoint"]
         for n_agents in (5, 10):

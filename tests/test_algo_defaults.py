@@ -6,7 +6,7 @@ import pytest
 
 from torchrl_hgat.algorithms import register
 from torchrl_hgat.config import option
-from torchrl_hgat.algorithms.hgat_vb import FIRST_RECIPE, HGATVB, HGATVBConfig, first_recipe
+from torchrl_hgat.algorithms.hgat_vb import HGATVB, HGATVBConfig
 from torchrl_hgat.config import Config, describe, parse_overrides, training_defaults
 from torchrl_hgat.config.training import TrainingConfig
 
@@ -49,20 +49,9 @@ def test_config_of_another_algorithm_gets_its_own_defaults_and_a_stored_training
     assert (loaded.training.lr, loaded.training.updates_per_batch, loaded.algo.target_update_interval) == (1e-3, 32, 5)
 
 
-def test_first_recipe_gives_hgat_vb_its_settings_before_the_recipe():
-    cfg = parse_overrides(list(FIRST_RECIPE))
-    assert (cfg.training.lr, cfg.training.updates_per_batch, cfg.algo.target_update_interval) == (1e-3, 32, 5)
+def test_only_hgat_vb_sets_training_defaults_of_its_own():
     assert training_defaults(HGATVBConfig) == {"lr": 3e-3, "updates_per_batch": 128}
     assert training_defaults(type(parse_overrides(["algo=dqn"]).algo)) == {}
-
-
-@pytest.mark.parametrize("algo", ["hgat_vb", "dqn", "iql", "hgat_ac", "mappo"])
-def test_first_recipe_of_any_algorithm_is_lr_1e3_and_32_updates_and_hgat_vb_copies_every_5(algo):
-    cfg = parse_overrides([f"algo={algo}", *first_recipe(algo)])
-    assert (cfg.training.lr, cfg.training.updates_per_batch) == (1e-3, 32)
-    default = parse_overrides([f"algo={algo}"]).algo
-    expected = 5 if algo == "hgat_vb" else getattr(default, "target_update_interval", None)
-    assert getattr(cfg.algo, "target_update_interval", None) == expected
 
 
 def test_help_names_the_algorithms_training_defaults():

@@ -26,36 +26,6 @@ def test_every_plan_builds_and_checks_every_config_it_would_train(name):
         assert {cfg.training.time_limit_minutes for cfg in configs.values()} == {plan.seconds / 60}
 
 
-def test_algo_sets_go_before_the_plans_items_in_the_points_of_their_algorithm_only():
-    plan = Plan("p", sets=("training.updates_per_batch=2",), grid=("algo=hgat_vb,hgat_ac",),
-                algo_sets={"hgat_vb": ("training.lr=1e-3", "training.updates_per_batch=32",
-                                       "algo.target_update_interval=5")})
-    runs, configs = plan_runs(plan)
-    vb, ac = configs["algo-hgat_vb"], configs["algo-hgat_ac"]
-    assert (vb.training.lr, vb.training.updates_per_batch, vb.algo.target_update_interval) == (1e-3, 2, 5)
-    assert (ac.training.lr, ac.training.updates_per_batch) == (1e-3, 2)
-    assert runs[0].overrides == ("training.lr=1e-3", "training.updates_per_batch=32", "algo.target_update_interval=5",
-                                 "training.updates_per_batch=2", "algo=hgat_vb")
-
-
-@pytest.mark.parametrize("name", [n for n, p in PLANS.items() if p.algo_sets])
-def test_plans_of_results_from_before_the_recipe_train_hgat_vb_at_its_first_settings(name):
-    from torchrl_hgat.experiments.plan import override_key
-
-    plan = PLANS[name]
-    runs, configs = plan_runs(plan)
-    for run in runs:
-        cfg = configs[run.point]
-        if cfg.algo.name != "hgat_vb":
-            continue
-        own = {override_key(o) for o in run.overrides[len(plan.algo_sets["hgat_vb"]):]}
-        expected = {"training.lr": 1e-3, "training.updates_per_batch": 32, "algo.target_update_interval": 5}
-        for key, value in expected.items():
-            if key not in own:
-                section, field = key.split(".")
-                assert getattr(getattr(cfg, section), field) == value, (run.name, key)
-
-
 def test_the_command_lines_options_replace_the_plans():
     plan = Plan("p", sets=("model.hidden=16", "training.lr=1e-3"), grid=("env.n_uavs=3,4", "model.heads=2,4"),
                 seeds=3, seconds=60.0, episodes=8)

@@ -36,16 +36,13 @@ def test_the_runs_are_experiments_runs_with_the_recipe_and_their_evaluation_case
     ac, no_h, pp = runs[1], runs[-1], runs[2]
     assert isinstance(ac, Run) and (ac.point, ac.seed, ac.method, ac.env, ac.n) == ("uav_n20_hgat_ac", 1, "hgat_ac",
                                                                                    "uav_recon", 20)
-    recipe_ = ("model.hidden=128", "model.dtype=fp32", "model.frame=absolute", "env.num_envs=32",
-               "training.frames_per_batch=3200", "training.warmup_frames=3200", "algo.eps_decay_frames=16000",
-               "training.total_frames=32000", "training.eval_episodes=0", "training.checkpoint_every=10",
-               "training.logger=none", "model.hidden=64")  # env.n_prey=3 applies to predator-prey only
-    first = ("training.lr=1e-3", "training.updates_per_batch=32")  # every method's settings before issue 20's recipe
-    assert ac.overrides == ("env=uav_recon", "env.n_uavs=20", "algo=hgat_ac", *first, *recipe_)
-    # HGAT-VB also at its target copy before the recipe, as DQN's and DGN's
-    assert no_h.overrides == ("env=uav_recon", "env.n_uavs=20", "algo=hgat_vb", "model.obs_hgat=false", *first,
-                              "algo.target_update_interval=5", *recipe_)
-    assert pp.overrides == ("env=predator_prey", "algo=hgat_ac", *first, *recipe_, "env.n_prey=3")
+    recipe_ = ("model.hidden=128", "model.dtype=fp32", "env.num_envs=32", "training.frames_per_batch=3200",
+               "training.warmup_frames=3200", "algo.eps_decay_frames=16000", "training.total_frames=32000",
+               "training.eval_episodes=0", "training.checkpoint_every=10", "training.logger=none",
+               "model.hidden=64")  # env.n_prey=3 applies to predator-prey only
+    assert ac.overrides == ("env=uav_recon", "env.n_uavs=20", "algo=hgat_ac", *recipe_)
+    assert no_h.overrides == ("env=uav_recon", "env.n_uavs=20", "algo=hgat_vb", "model.obs_hgat=false", *recipe_)
+    assert pp.overrides == ("env=predator_prey", "algo=hgat_ac", *recipe_, "env.n_prey=3")
     out = Path("DIR")
     assert eval_cases(ac, out) == [
         Case(out / "runs" / "uav_n20_hgat_ac_s1" / "checkpoint.pt", eps,
@@ -56,16 +53,18 @@ def test_the_runs_are_experiments_runs_with_the_recipe_and_their_evaluation_case
     assert eval_cases(pp, out) == []  # the cross-play plays those
 
 
-@pytest.mark.parametrize("method", ["hgat_vb", "hgat_vb_no_c", "dqn"])
-def test_every_q_learning_method_runs_at_one_recipe_hgat_vb_at_its_settings_before_its_own(method):
+@pytest.mark.parametrize("method, expected", [("hgat_vb", (3e-3, 128, 200, "auto")),
+                                              ("hgat_vb_no_c", (3e-3, 128, 200, "auto")), ("dqn", (1e-3, 32, 5, "auto"))])
+def test_every_method_trains_at_its_own_defaults(method, expected):
     from torchrl_hgat.config import parse_overrides
 
     cfg = parse_overrides(recipe(method, "uav_recon", 20, 0, 32000))
-    assert (cfg.training.lr, cfg.training.updates_per_batch, cfg.algo.target_update_interval) == (1e-3, 32, 5)
+    assert (cfg.training.lr, cfg.training.updates_per_batch, cfg.algo.target_update_interval,
+            cfg.model.frame) == expected
 
 
 def test_seconds_add_a_time_limit_to_the_recipe_and_are_checked():
-    assert recipe("dqn", "uav_recon", 20, 0, 32000, seconds=90)[12:15] == [
+    assert recipe("dqn", "uav_recon", 20, 0, 32000, seconds=90)[9:12] == [
         "training.total_frames=32000", "training.time_limit_minutes=1.5", "training.seed=0"]
     assert not any("time_limit" in o for o in recipe("dqn", "uav_recon", 20, 0, 32000))
     with pytest.raises(ConfigError, match=r"^--seconds must be > 0, got 0$"):

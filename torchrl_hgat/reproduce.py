@@ -31,9 +31,9 @@ The runs (``uav`` = UAV recon, Table 1 rules; seeds ``0..S-1`` at N = 20, seed 0
   (``model.comm=false``) at N = 20; and HGAT-VB in the authors' earlier setting (``env=uav_recon_drgn``);
 - Table 3: every method on predator–prey, both sides learning, then every predator against every prey.
 
-Every run uses the same recipe (:func:`recipe`): hidden 128, 32 worlds, 3,200 frames and 32 updates per batch, lr
-1e-3 (and HGAT-VB's target copy every 5 updates, as DQN's and DGN's: HGAT-VB's own defaults are issue 20's recipe),
-epsilon 0.9 -> 0.3 over ``min(200K, F/2)`` frames, the paper's absolute frame, ``--dtype`` (fp32 by default, so
+Every run trains its method at the method's own defaults (its learning rate, updates per batch, target copy and
+input frame: HGAT-VB at its recipe, the HGAT networks egocentric) within one budget (:func:`recipe`): hidden 128, 32
+worlds, 3,200 frames per batch, epsilon 0.9 -> 0.3 over ``min(200K, F/2)`` frames, ``--dtype`` (fp32 by default, so
 figures do not depend on the CPU); ``--set`` overrides any of it for every run (e.g. ``--set model.hidden=64``; an
 ``env.*`` item applies to the runs whose env has that field) but what the launcher sets (the seed, the folder, one
 thread).
@@ -45,7 +45,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import experiments
-from .algorithms.hgat_vb import first_recipe
 from .bookkeeping import versions
 from .experiments import Case, Run, evaluate_cases
 from .experiments.launch import CLI, read_json, run_python
@@ -114,8 +113,7 @@ def recipe(method: str, env: str, n: int, seed: int, frames: int, dtype: str = "
         extra = [o for o in extra if not o.startswith("env.") or o.split("=", 1)[0][4:] in fields]
     limit = time_limit(seconds, extra)
     return [f"env={env}", *([f"env.n_uavs={n}"] if env != "predator_prey" else []), f"algo={algo_of(method)}",
-            *ABLATIONS.get(method, []), *first_recipe(algo_of(method)),
-            "model.hidden=128", f"model.dtype={dtype}", "model.frame=absolute", "env.num_envs=32",
+            *ABLATIONS.get(method, []), "model.hidden=128", f"model.dtype={dtype}", "env.num_envs=32",
             "training.frames_per_batch=3200", "training.warmup_frames=3200",
             f"algo.eps_decay_frames={eps_decay(frames)}", f"training.total_frames={frames}", *limit,
             f"training.seed={seed}", "training.threads=1", "training.progress=false", "training.eval_episodes=0",

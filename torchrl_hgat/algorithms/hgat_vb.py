@@ -1,9 +1,8 @@
 """HGAT-VB (paper Sec. 5.2): a recurrent HGAT Q-network per agent group, DQN targets (eq. 12–13), a hard
 target copy every few updates, epsilon-greedy exploration (eq. 11).
 
-Its defaults are issue 20's recipe (docs/results.md, "HGAT-VB's recipe"): the paper's replay ratio (128 updates per
-3,200-frame batch, 4 per 100 timeslots), lr 3e-3 and a target copy every 200 updates. :data:`FIRST_RECIPE` holds
-the settings it had before, which the results committed before the recipe were trained with."""
+Its defaults are its recipe (docs/results.md): the paper's replay ratio (128 updates per 3,200-frame batch, 4 per 100
+timeslots), lr 3e-3 and a target copy every 200 updates."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -23,17 +22,6 @@ class HGATVBConfig(QLearningConfig):
     name: str = option("hgat_vb", "algorithm name (set with algo=NAME)")
     target_update_interval: int = option(200, "copy the online network to the target every this many updates "
                                               "(paper: 5)")
-
-
-#: HGAT-VB's settings before the recipe: the paper's lr and target copy, 32 updates per 3,200-frame batch (a quarter
-#: of the paper's replay ratio); what rebuilds a figure committed before the recipe, set before that run's own items
-FIRST_RECIPE = ("training.lr=1e-3", "training.updates_per_batch=32", "algo.target_update_interval=5")
-
-
-def first_recipe(algo: str) -> tuple[str, ...]:
-    """:data:`FIRST_RECIPE` for a run of ``algo`` among other algorithms' at the same settings: its training items,
-    and its target copy where ``algo`` is ``hgat_vb`` (the others have their own intervals, or no target)."""
-    return tuple(o for o in FIRST_RECIPE if o.startswith("training.") or algo == "hgat_vb")
 
 
 @register

@@ -83,14 +83,13 @@ def parse_grid(items: list[str]) -> dict[str, list[str]]:
     return grid
 
 
-def sweep_plan(grid: list[str], sets: list[str], seeds: int, one_at_a_time: bool = False,
-               algo_sets: dict[str, tuple[str, ...]] | None = None) -> tuple[list[Run], dict[str, Config]]:
+def sweep_plan(grid: list[str], sets: list[str], seeds: int, one_at_a_time: bool = False
+               ) -> tuple[list[Run], dict[str, Config]]:
     """The runs of a sweep: every point of the Cartesian product of ``grid`` (``KEY=V1,V2,...`` items) after
     the ``sets`` overrides, each at seeds ``0..seeds-1``; with the parsed config of each point. With
     ``one_at_a_time`` the points are the base (``sets`` alone, named ``base``) and one point per grid value,
     the other keys left at the base's values (a screen of many knobs at the cost of one run per value); there a
-    ``sets`` item may set a grid key, the base's value of it. ``algo_sets`` (``{algo name: items}``) go before
-    ``sets`` in the points that train that algorithm.
+    ``sets`` item may set a grid key, the base's value of it.
 
     Everything is checked before it is returned: each ``--set`` item, each grid value (with the ``--set`` items),
     then each point's whole config, once (:func:`torchrl_hgat.train.check_config`). A failure raises one :class:`ConfigError`
@@ -128,10 +127,6 @@ def sweep_plan(grid: list[str], sets: list[str], seeds: int, one_at_a_time: bool
         try:
             items = [*sets, *point]
             config = parse_overrides(items)
-            first = (algo_sets or {}).get(config.algo.name, ())
-            if first:
-                items = [*first, *items]
-                config = parse_overrides(items)
             check_config(config)
             configs[name] = config
         except ValueError as err:
