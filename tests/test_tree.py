@@ -1,6 +1,6 @@
-"""The tracked tree (issue 19): no absolute path of the machine it was made on, in any text file; every committed
-result a committed file names is in the tree; the import
-structure (the CLI is a leaf, config and modules import no algorithm or env, benchmarks use public names)."""
+"""The tracked tree: no absolute path of the machine it was made on, in any text file; every committed result a
+committed file names is in the tree; the import structure (the CLI is a leaf, config and modules import no algorithm
+or env, benchmarks use public names)."""
 import ast
 import fnmatch
 import re

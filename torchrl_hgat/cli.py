@@ -1,4 +1,4 @@
-"""Command line: ``torchrl-hgat train|evaluate|tournament|export`` (also ``python -m torchrl_hgat``).
+"""Command line: ``torchrl-hgat train|evaluate|tournament|export|reproduce|sweep|docs`` (also ``python -m torchrl_hgat``).
 
     torchrl-hgat train [key=value ...]            e.g. env.n_uavs=10 algo=NAME model.dtype=bf16
     torchrl-hgat train resume=runs/x/checkpoint.pt training.total_frames=800000
@@ -9,6 +9,7 @@
     torchrl-hgat export CHECKPOINT OUT.pt        the policy alone (what evaluate and tournament need)
     torchrl-hgat reproduce --frames F --seeds S --out DIR [--only METHOD ...]   every method, one report
     torchrl-hgat sweep --grid KEY=V1,V2 ... --seeds S --set key=value ... --episodes K --epsilons E ... --out DIR
+    torchrl-hgat docs [--out docs]              the generated reference pages (config.md, cli.md)
 
 ``resume=PATH`` and ``logger=NAME`` are short for ``training.resume`` and ``training.logger``. Results are
 printed; ``--out`` also writes them. Errors end in one line naming the problem, with exit code 2.
@@ -224,13 +225,20 @@ def _sweep(args) -> int:
     return 0
 
 
+def _docs(args) -> int:
+    from .config.reference import write
+
+    print("wrote " + ", ".join(str(p) for p in write(args.out)))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .config import describe
 
     parser = argparse.ArgumentParser(prog="torchrl-hgat", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True,
-                                metavar="{train,evaluate,tournament,export,reproduce,sweep}")
+                                metavar="{train,evaluate,tournament,export,reproduce,sweep,docs}")
     train = sub.add_parser("train", help="train an algorithm on a scenario (every config field: train --help)",
                            epilog=describe(), formatter_class=argparse.RawDescriptionHelpFormatter)
     train.add_argument("overrides", nargs="*", help="config overrides key=value (see below)")
@@ -310,6 +318,10 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--rank", help="evaluation metric that ranks the points (default coverage)")
     sw.add_argument("--ascending", action="store_true", help="rank lowest first (e.g. --rank energy)")
     sw.set_defaults(func=_sweep, usage_error=sw.error)
+
+    docs = sub.add_parser("docs", help="write the reference pages generated from the code (config.md, cli.md)")
+    docs.add_argument("--out", default="docs", help="folder of the pages")
+    docs.set_defaults(func=_docs)
     return parser
 
 
