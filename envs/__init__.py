@@ -1,7 +1,7 @@
 """The environments of torchrl_hgat: vectorised TorchRL ``EnvBase`` classes emitting the layout of docs/contract.md §2.
 
 Also the rules both share that policies and benchmarks need: the action table and the distance helper.
-The interop envs (VMAS scenarios, PettingZoo ``ParallelEnv``s) import their optional package on first use.
+The interop envs (VMAS scenarios, PettingZoo ``ParallelEnv`` classes) import their optional package on first use.
 """
 from importlib import import_module
 

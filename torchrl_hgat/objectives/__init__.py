@@ -1,4 +1,4 @@
-"""TorchRL ``LossModule``s: HGAT-VB and DQN (:class:`RecurrentDQNLoss`), DGN (:class:`DGNLoss`), HGAT-AC
+"""TorchRL ``LossModule`` classes: HGAT-VB and DQN (:class:`RecurrentDQNLoss`), DGN (:class:`DGNLoss`), HGAT-AC
 (:class:`HGATActorCriticLoss`), MADDPG and HAMA (:class:`MADDPGLoss`); per-agent n-step returns."""
 from .actor_critic import HGATActorCriticLoss
 from .dgn import DGNLoss

@@ -57,7 +57,7 @@ class HGATActorCriticLoss(GroupLoss):
 
     Returns a TensorDict with ``loss_actor``, ``loss_critic``, ``loss_entropy`` and the detached diagnostics
     ``entropy`` (mean entropy of pi), ``policy_gap`` (mean ``max_a Q − b``: 0 when pi is greedy on Q),
-    ``q_value`` (mean chosen Q) and ``td_error`` (mean |y − Q|), all means over the live agents.
+    ``q_value`` (mean chosen Q) and ``td_error`` (mean ``|y − Q|``), all means over the live agents.
     """
 
     @dataclass

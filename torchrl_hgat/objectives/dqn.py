@@ -34,7 +34,7 @@ class RecurrentDQNLoss(GroupLoss):
         loss_function: ``"l2"`` (paper), ``"l1"`` or ``"smooth_l1"``.
 
     Returns a TensorDict with ``loss_qvalue`` and the detached diagnostics ``q_value`` (mean chosen Q)
-    and ``td_error`` (mean |y − Q|).
+    and ``td_error`` (mean ``|y − Q|``).
     """
 
     @dataclass
