@@ -57,10 +57,12 @@ def command(name: str, argv: list[str]) -> str:
 
 
 def write_json(path: Path, data: dict) -> Path:
-    """Write ``data`` to ``path`` (its folder made), indented; returns ``path``."""
+    """Write ``data`` to ``path`` (its folder made), indented; a set as a sorted list, any other value JSON cannot
+    hold as its ``str``; returns ``path``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=2) + "\n")
+    path.write_text(json.dumps(data, indent=2, default=lambda x: sorted(x) if isinstance(x, (set, frozenset)) else str(x))
+                    + "\n")
     return path
 
 

@@ -7,31 +7,27 @@ worker before each batch, as in training; no gradient updates run (the networks 
 so the figures are what collection alone costs. The first ``--warmup`` batches are not timed; Ray's start-up
 (``ray.init`` and the workers' construction) is reported apart. Settings: ``local`` (one ``Collector`` in this
 process, ``--threads`` torch threads) and ``ray`` with each of ``--workers`` local workers (``--threads``
-threads each). Writes ``results/ray_collection/ray_collection.json`` (``--out``) with the command, the machine
-and versions.
+threads each). Writes ``results/ray_collection/ray_collection.json`` (``--out``) with the command and the
+machine block.
 
-Run: ``python benchmarks/ray_collection.py`` (needs ``pip install -e ".[ray]"``).
+Run: ``python -m benchmarks.ray_collection`` (needs ``pip install -e ".[ray]"``).
 """
 from __future__ import annotations
 
 import argparse
 import dataclasses
 import functools
-import importlib.metadata
-import json
-import os
 import sys
 import time
 from pathlib import Path
 
 import torch
 
+from benchmarks.common import RESULTS, at_end, command, machine, write_json
 from torchrl_hgat.algorithms import get_algorithm
-from torchrl_hgat.bookkeeping import quiet_torchrl, seed_everything, versions
+from torchrl_hgat.bookkeeping import quiet_torchrl, seed_everything
 from torchrl_hgat.config import parse_overrides
 from torchrl_hgat.train import make_collector
-
-RESULTS = Path(__file__).parent / "results"
 
 
 def measure(cfg, env_fn, policy, batches: int, warmup: int) -> dict:
@@ -68,6 +64,7 @@ def main(argv=None) -> None:
             f"training.frames_per_batch={args.frames_per_batch}",
             f"collector.worker_threads={args.threads}", *args.overrides]
     torch.set_num_threads(args.threads)
+    block = machine(("ray",))
     seed_everything(0)
     cfg = parse_overrides(base)
     algorithm = get_algorithm(cfg)
@@ -87,16 +84,13 @@ def main(argv=None) -> None:
             print(f"{backend:5s} workers={row['workers']}  {row['frames_per_second']:10.1f} frames/s  "
                   f"x{row['ratio_to_local']:.2f} of local  (start-up {row['startup_seconds']:.1f} s)", flush=True)
 
-    out = {"command": "python " + " ".join([sys.argv[0], *(argv if argv is not None else sys.argv[1:])]),
+    out = {"command": command("ray_collection", argv if argv is not None else sys.argv[1:]),
            "what": "collection only: policy acting + env steps (+ the weight sync before each Ray batch), "
                    "no gradient updates; start-up not timed",
            "config": {"env": dataclasses.asdict(cfg.env), "model": dataclasses.asdict(cfg.model), "frames_per_batch": args.frames_per_batch,
                       "batches": args.batches, "warmup": args.warmup, "threads": args.threads},
-           "machine": {"cores": os.cpu_count(), "load_average": os.getloadavg()},
-           "versions": {**versions(), "ray": importlib.metadata.version("ray")}, "results": results}
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(out, indent=2, default=str))
-    print(f"wrote {args.out}")
+           "machine": at_end(block), "results": results}
+    print(f"wrote {write_json(args.out, out)}")
 
 
 if __name__ == "__main__":

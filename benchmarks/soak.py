@@ -1,6 +1,6 @@
 """Soak test of both environments: many random world-steps at odd sizes, counting every broken invariant.
 
-    python benchmarks/soak.py --threads 1
+    python -m benchmarks.soak --threads 1
 
 Steps ``UAVReconEnv`` and ``PredatorPreyEnv`` for ``--world-steps`` (10^6) world-steps each, split evenly over
 the configurations below (num_envs 37 and 129, odd agent and PoI counts, areas, ranges, speeds and episode
@@ -27,16 +27,12 @@ must be 0:
   ``(info) prey_eliminated`` counts the eliminations.
 
 Vectorised over worlds and agents (a Python loop over steps only). Writes ``--out`` (``results/soak/soak.json``) with
-the command, versions, cores, wall-clock and the counts, and prints a table.
+the command, the machine block, wall-clock and the counts, and prints a table.
 """
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import os
-import platform
-import shlex
 import sys
 import time
 from collections import Counter
@@ -44,6 +40,7 @@ from pathlib import Path
 
 import torch
 
+from benchmarks.common import RESULTS, at_end, command, machine, write_json
 from torchrl_hgat.envs import N_ACTIONS, PredatorPreyEnv, UAVReconEnv, squared_distance
 
 SPEED_RTOL = 1e-5
@@ -233,28 +230,20 @@ def main() -> None:
     parser.add_argument("--world-steps", type=int, default=10 ** 6, help="world-steps per environment")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
-    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "soak" / "soak.json")
+    parser.add_argument("--out", type=Path, default=RESULTS / "soak" / "soak.json")
     args = parser.parse_args()
     if args.threads is not None:
         torch.set_num_threads(args.threads)
-    start = time.perf_counter()
+    start, block = time.perf_counter(), machine()
     results = {"UAVReconEnv": soak(UAVReconEnv, check_uav, UAV_CONFIGS, args.world_steps, args.seed),
                "PredatorPreyEnv": soak(PredatorPreyEnv, check_pp, PP_CONFIGS, args.world_steps, args.seed)}
-    import tensordict
-    import torchrl
-
     report = {
-        "command": "python " + " ".join(shlex.quote(a) for a in sys.argv),
-        "versions": {"python": platform.python_version(), "torch": torch.__version__, "torchrl": torchrl.__version__,
-                     "tensordict": tensordict.__version__},
-        "cores": os.cpu_count(), "torch_threads": torch.get_num_threads(), "platform": platform.platform(),
-        "load_average_end": os.getloadavg(), "wall_seconds": time.perf_counter() - start,
+        "command": command("soak", sys.argv[1:]), "machine": at_end(block), "wall_seconds": time.perf_counter() - start,
         "tolerances": {"speed_rtol": SPEED_RTOL, "metric_tol": METRIC_TOL, "boundary_rtol": BOUNDARY_RTOL},
         "all_zero": all(v == 0 for r in results.values() for k, v in r["counts"].items() if not k.startswith("(info)")),
         "results": results,
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=2))
+    write_json(args.out, report)
     for env_name, r in results.items():
         print(f"\n{env_name}: " + ", ".join(f"{k} {v:,}" for k, v in r["totals"].items()))
         for name, value in r["counts"].items():

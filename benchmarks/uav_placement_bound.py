@@ -1,9 +1,9 @@
 """An omniscient reference for UAV recon: fly to a greedy static placement and hold it, at epsilon 0 and 0.3.
 
-    python benchmarks/uav_placement_bound.py --episodes 200 \
+    python -m benchmarks.uav_placement_bound --episodes 200 \
         --out benchmarks/results/uav_placement_bound/uav_placement_bound
-    python benchmarks/uav_placement_bound.py env.poi_distribution=clustered env.max_speed=4 env.acc=2   # any env.*
-    python benchmarks/uav_placement_bound.py --grid --episodes 64 \
+    python -m benchmarks.uav_placement_bound env.poi_distribution=clustered env.max_speed=4 env.acc=2   # any env.*
+    python -m benchmarks.uav_placement_bound --grid --episodes 64 \
         --out benchmarks/results/uav_placement_bound/uav_placement_bound_grid
 
 Per world, at the first step of the episode, the controller reads every PoI (not only the observed ones),
@@ -16,13 +16,11 @@ placement's own coverage (``placement_coverage``), and fairness by the share of 
 ``--grid`` runs the table over PoI layout (uniform, clustered) x (max speed, acc) in {(10, 5), (10, 2.5),
 (4, 4), (4, 2)} x epsilon, the settings that tell the literal Table 1 rules (uniform, 10, 5) from the
 authors' earlier public setting (clustered, 4, 2: ``env=uav_recon_drgn``). Writes ``OUT.json`` (means,
-stds, command, machine, versions) and, with ``--grid``, ``OUT.md`` (the table).
+stds, command, the machine block) and, with ``--grid``, ``OUT.md`` (the table).
 """
 from __future__ import annotations
 
 import argparse
-import json
-import shlex
 import sys
 import time
 from pathlib import Path
@@ -31,11 +29,11 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 
+from benchmarks.common import command, machine, write_json
 from torchrl_hgat.config import parse_overrides
 from torchrl_hgat.evaluation import evaluate
 from torchrl_hgat.heuristics import choose_action
 from torchrl_hgat.modules import random_actions
-from torchrl_hgat.bookkeeping import versions
 
 GRID = [(layout, speed, acc) for layout in ("uniform", "clustered") for speed, acc in ((10, 5), (10, 2.5), (4, 4), (4, 2))]
 
@@ -137,10 +135,9 @@ def main() -> None:
                 rows.append((n, " ".join(o.split("=", 1)[1] for o in overrides[-3:]) if args.grid else "", eps, metrics))
                 print(f"{name}: " + "  ".join(f"{k} {v['mean']:.3f} ± {v['std']:.3f}" for k, v in metrics.items()))
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".json").write_text(json.dumps({
-        "command": "python " + " ".join(shlex.quote(a) for a in sys.argv), "episodes": args.episodes,
-        "seconds": time.time() - start, "versions": versions(), "results": results}, indent=2))
+    write_json(out.with_suffix(".json"), {
+        "command": command("uav_placement_bound", sys.argv[1:]), "episodes": args.episodes,
+        "seconds": time.time() - start, "machine": machine(), "results": results})
     if args.grid:
         lines = ["| N | PoIs, max speed, acc | eps | coverage | fairness | energy | placement covers |", "|---" * 7 + "|"]
         lines += [f"| {n} | {setting} | {eps:g} | " + " | ".join(f"{m[k]['mean']:.3f}" for k in

@@ -1,7 +1,7 @@
 """HGAT-VB, HGAT-AC and HGAT-MAPPO (``algo=mappo model=hgat``) against TorchRL's multi-agent baselines (MAPPO, IPPO,
-IQL, QMIX) on VMAS discovery, VMAS simple_tag and UAV recon (N = 20), at equal frame budgets (issues #11, #19).
+IQL, QMIX) on VMAS discovery, VMAS simple_tag and UAV recon (N = 20), at equal frame budgets.
 
-    python benchmarks/vmas_baselines.py --frames F [--seconds T] [--seeds 3] [--episodes 64] [--out DIR]
+    python -m benchmarks.vmas_baselines --frames F [--seconds T] [--seeds 3] [--episodes 64] [--out DIR]
         [--workers 2] [--tasks discovery simple_tag uav_recon] [--methods hgat_vb ... qmix] [--epsilon 0]
         [--set key=value ...]
 
@@ -24,7 +24,7 @@ continues it); the report's first line gives the budget in seconds and the JSON 
 
 Writes ``DIR/vmas_baselines.json`` (command, machine, versions, frames, every run's wall-clock and frames, every
 evaluation, the aggregated table and the targets), ``DIR/vmas_baselines.md`` (the table, ready to paste into
-benchmarks/README.md), ``DIR/curves_frames.png`` and ``DIR/curves_seconds.png`` (per task, one column: the
+a results page), ``DIR/curves_frames.png`` and ``DIR/curves_seconds.png`` (per task, one column: the
 learning group's episode return and the task metric during training, mean ± std over seeds, from each run's
 ``history.jsonl``: ``episode/<group>_return`` and ``episode/<metric>`` of the collector batches, at the
 training epsilon).
@@ -64,7 +64,7 @@ Beside the methods, a ``random`` row: ``torchrl-hgat evaluate --baseline random`
 uniform action at every step; simple_tag's good agent flees as in training) in the same seeded episodes at N and
 2N (:func:`evaluate_random`, ``DIR/evals/TASK_random_atN.json``, reused when it exists).
 
-Targets of the issue, computed and printed, not asserted: (1) an HGAT method has the best return on UAV recon;
+Targets, computed and printed, not asserted: (1) an HGAT method has the best return on UAV recon;
 (2) on discovery the best HGAT return is within the best baseline's 95% confidence interval or above it (t
 interval over seeds; one seed: normal interval over episodes); (3) every HGAT method keeps >= 80% of its
 per-agent return at 2x agents (return at 2N / return at N).
@@ -74,9 +74,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import platform
-import shlex
 import sys
 import time
 from dataclasses import dataclass
@@ -85,15 +82,12 @@ from pathlib import Path
 import torch
 from tensordict import TensorDictBase
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # run as a script from anywhere
-    sys.path.insert(0, str(ROOT))
-
-from torchrl_hgat.algorithms import ALGORITHMS  # noqa: E402
-from torchrl_hgat.config import parse_overrides  # noqa: E402
-from torchrl_hgat.experiments import Case, Run, evaluate_cases, train_runs  # noqa: E402
-from torchrl_hgat.experiments.launch import read_json  # noqa: E402
-from torchrl_hgat.experiments.plan import RESERVED, check_reserved, override_key, time_limit  # noqa: E402
+from benchmarks.common import command, machine, write_json
+from torchrl_hgat.algorithms import ALGORITHMS
+from torchrl_hgat.config import parse_overrides
+from torchrl_hgat.experiments import Case, Run, evaluate_cases, train_runs
+from torchrl_hgat.experiments.launch import read_json
+from torchrl_hgat.experiments.plan import RESERVED, check_reserved, override_key, time_limit
 
 METHODS = ("hgat_vb", "hgat_ac", "hgat_mappo", "mappo", "ippo", "iql", "qmix")
 HGAT = ("hgat_vb", "hgat_ac", "hgat_mappo")
@@ -158,8 +152,8 @@ def env_items(task_name: str, extra) -> list[str]:
     return [o for o in extra if o.startswith("env.") and o.split("=", 1)[0][4:] in fields]
 
 
-def first_recipe(algo: str) -> tuple[str, ...]:
-    """Every method's training settings in the committed report: lr 1e-3, 32 updates per batch, and HGAT-VB's target
+def training_settings(algo: str) -> tuple[str, ...]:
+    """Every method's training settings in the comparison: lr 1e-3, 32 updates per batch, and HGAT-VB's target
     copy every 5 updates (the other methods keep their own intervals, or have no target)."""
     return ("training.lr=1e-3", "training.updates_per_batch=32", *(["algo.target_update_interval=5"]
                                                                    if algo == "hgat_vb" else []))
@@ -181,7 +175,7 @@ def recipe(task_name: str, method: str, seed: int, frames: int, dtype: str = "fp
     limit = time_limit(seconds, extra)
     return [*task.env, f"env.{task.n_field}={task.n}", f"algo={algo_of(method)}", *model, "model.hidden=128",
             f"model.dtype={dtype}", "model.frame=absolute", *fixed, "env.num_envs=32", f"training.frames_per_batch={batch}",
-            *first_recipe(algo_of(method)), f"training.warmup_frames={batch}", *eps,
+            *training_settings(algo_of(method)), f"training.warmup_frames={batch}", *eps,
             f"training.total_frames={frames}",
             *limit, f"training.seed={seed}", "training.threads=1", "training.progress=false",
             "training.eval_episodes=0", "training.checkpoint_every=10", "training.logger=none", *extra]
@@ -333,7 +327,7 @@ def run_evaluations(runs: list[TaskRun], episodes: int, epsilon: float, out: Pat
     subprocesses of this file at a time, 0: in this process); returns ``{case: failure}``."""
     cases = [case for run in runs for case in eval_cases(run, out, epsilon)]
     return evaluate_cases(cases, episodes, EVAL_SEED, workers, what="run/N", evaluator=evaluate_checkpoint,
-                          command=(str(Path(__file__).resolve()), "_evaluate"))
+                          command=("-m", "benchmarks.vmas_baselines", "_evaluate"))
 
 
 # ------------------------------------------------------------------------------------- aggregation, targets
@@ -555,18 +549,7 @@ def markdown(table: dict, goals: dict, meta: dict, seconds: dict | None = None) 
     return "\n".join(lines) + "\n"
 
 
-def machine() -> dict:
-    cpu = platform.processor() or platform.machine()
-    try:
-        cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    return {"cores": os.cpu_count(), "cpu": cpu, "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None}
-
-
 def report(runs: list[TaskRun], args, out: Path, failed: dict[str, str]) -> dict:
-    from torchrl_hgat.bookkeeping import versions
-
     evals = {}
     for run in runs:
         for k in (TASKS[run.task].n, 2 * TASKS[run.task].n):
@@ -591,7 +574,7 @@ def report(runs: list[TaskRun], args, out: Path, failed: dict[str, str]) -> dict
                                  "train_seconds": s["counters"]["train_seconds"],
                                  "command": "torchrl-hgat train " + " ".join(command)}
     meta = {"command": args.command, "frames": args.frames, "seconds": args.seconds, "seeds": args.seeds,
-            "episodes": args.episodes, "epsilon": args.epsilon, "machine": machine(), "versions": versions(),
+            "episodes": args.episodes, "epsilon": args.epsilon, "machine": machine(("vmas",)),
             "wall_clock_hours": sum(r["train_seconds"] for r in per_run.values()) / 3600}
     by_method: dict = {}
     for r in per_run.values():
@@ -602,7 +585,7 @@ def report(runs: list[TaskRun], args, out: Path, failed: dict[str, str]) -> dict
     (out / "vmas_baselines.md").write_text(md)
     result = {**meta, "tasks": {k: vars(v) for k, v in TASKS.items()}, "runs": per_run, "table": table,
               "targets": goals, "evaluations": {"|".join(map(str, k)): v for k, v in evals.items()}, "failed": failed}
-    (out / "vmas_baselines.json").write_text(json.dumps(result, indent=2, default=list))
+    write_json(out / "vmas_baselines.json", result)
     for x in ("frames", "seconds"):
         curves(runs, out, x)
     print(md)
@@ -612,7 +595,7 @@ def report(runs: list[TaskRun], args, out: Path, failed: dict[str, str]) -> dict
 def _evaluate(argv: list[str]) -> int:
     """``_evaluate --checkpoint C --episodes K --epsilon E --seed S --out PATH [env.k=v ...]``: one case of the
     evaluation grid in a subprocess, :func:`evaluate_checkpoint`'s JSON written to PATH."""
-    p = argparse.ArgumentParser(prog="vmas_baselines.py _evaluate")
+    p = argparse.ArgumentParser(prog="python -m benchmarks.vmas_baselines _evaluate")
     p.add_argument("--checkpoint", required=True)
     p.add_argument("--episodes", type=int, required=True)
     p.add_argument("--epsilon", type=float, required=True)
@@ -622,8 +605,7 @@ def _evaluate(argv: list[str]) -> int:
     args = p.parse_args(argv)
     torch.set_num_threads(1)
     result = evaluate_checkpoint(args.checkpoint, args.episodes, args.epsilon, args.seed, args.overrides)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2))
+    write_json(args.out, result)
     return 0
 
 
@@ -659,7 +641,7 @@ def main(argv=None) -> int:
         configs = {run.point: parse_overrides(list(run.overrides)) for run in runs}
     except ValueError as err:
         p.error(str(err))
-    args.command = "python benchmarks/vmas_baselines.py " + shlex.join(argv)
+    args.command = command("vmas_baselines", argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     # a run trained (further) now loses its evaluations; a later sitting keeps each run's epsilon schedule

@@ -1,21 +1,16 @@
-"""benchmarks/vmas_baselines.py: the table and the issue's targets on hand-set evaluations, the fixed good-agent
+"""benchmarks/vmas_baselines.py: the table and the targets on hand-set evaluations, the fixed good-agent
 policy of simple_tag on hand-set states, its simple_tag recipe (``training.fixed_groups``: networks for the
 adversaries only), its runs and evaluation cases as torchrl_hgat.experiments plans them, and a tiny run trained
 to a ``--seconds`` budget over sittings."""
-import importlib.util
 import json
 import math
-import sys
 from pathlib import Path
 
 import pytest
 import torch
 from tensordict import TensorDict
 
-ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("vmas_baselines", ROOT / "benchmarks" / "vmas_baselines.py")
-vb = sys.modules["vmas_baselines"] = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(vb)
+from benchmarks import vmas_baselines as vb
 
 
 def _eval(ret_key, ret, **metrics):
@@ -161,7 +156,7 @@ def test_hgat_mappo_runs_as_mappo_with_the_hgat_model_on_every_task():
 
 
 @pytest.mark.parametrize("method", ["hgat_vb", "iql"])
-def test_the_q_learning_methods_share_one_recipe_hgat_vb_at_its_settings_before_its_own(method):
+def test_the_q_learning_methods_share_one_recipe(method):
     from torchrl_hgat.config import parse_overrides
 
     cfg = parse_overrides(vb.recipe("uav_recon", method, 0, 6400))
