@@ -17,7 +17,7 @@ from torchrl_hgat.config import CRITIC_MODELS, MODELS, ConfigError, from_dict, p
 from torchrl_hgat.evaluation import evaluate_checkpoint
 from torchrl_hgat.train import check_config
 
-RESULTS = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
+POLICIES = Path(__file__).resolve().parents[1] / "policies"
 TINY = ["env.n_uavs=3", "env.n_pois=10", "env.area_size=60", "env.episode_length=20", "env.num_envs=4",
         "model.hidden=16", "model.dtype=fp32", "training.frames_per_batch=80", "training.batch_size=32",
         "training.updates_per_batch=2", "training.total_frames=160", "training.warmup_frames=80",
@@ -160,9 +160,10 @@ def test_model_auto_is_the_algorithm_own_network(name, same):
         assert set(hgat) != set(auto)
 
 
-def test_a_committed_checkpoint_without_model_name_loads_as_auto():
-    state = load_checkpoint(RESULTS / "drgn" / "drgn_vb_uav_n20_s0.pt")
-    assert "name" not in state["config"]["model"]
+def test_a_checkpoint_without_model_name_loads_as_auto():
+    """Checkpoints written before ``model.name`` existed: a shipped policy with the field taken out."""
+    state = load_checkpoint(POLICIES / "uav_recon_drgn_n20.pt")
+    state["config"]["model"] = {k: v for k, v in state["config"]["model"].items() if k != "name"}
     cfg = checkpoint_config(state)
     assert cfg.model.name == "auto"
     nets = load_networks(state, cfg.env.make(num_envs=1))  # strict: the same keys and shapes as when trained

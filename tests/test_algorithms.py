@@ -1,5 +1,5 @@
 """The algorithm plug-in interface: registry, a new algorithm through every entry point, on-policy batches,
-committed checkpoints that still load, and an HGAT-AC that learns on a tiny world."""
+the shipped policies' figures, and an HGAT-AC that learns on a tiny world."""
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,7 +17,7 @@ from torchrl_hgat.evaluation import evaluate, run_episodes, summarize
 from torchrl_hgat.heuristics import RandomPolicy
 from torchrl_hgat.train import train
 
-RESULTS = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
+POLICIES = Path(__file__).resolve().parents[1] / "policies"
 TINY = ["env.num_envs=8", "env.n_uavs=3", "env.n_pois=10", "env.area_size=60", "env.episode_length=20",
         "model.hidden=32", "model.dtype=fp32", "training.frames_per_batch=160", "training.batch_size=64",
         "training.warmup_frames=160", "training.progress=false", "training.checkpoint_every=0",
@@ -103,8 +103,8 @@ def test_on_policy_buffer_holds_only_the_last_batch(on_policy_algorithm, tmp_pat
 
 
 def _greedy_figures(name: str, num_envs: int = 8, seed: int = 123) -> dict:
-    """Greedy figures of the committed policy ``name`` (a path under benchmarks/results)."""
-    state = load_checkpoint(RESULTS / name)
+    """Greedy figures of the shipped policy ``name`` (a path under policies/)."""
+    state = load_checkpoint(POLICIES / name)
     cfg = checkpoint_config(state)
     algo = get_algorithm(cfg)
     nets = load_networks(state, cfg.env.make(num_envs=1))
@@ -115,16 +115,15 @@ def _greedy_figures(name: str, num_envs: int = 8, seed: int = 123) -> dict:
 @pytest.mark.slow
 def test_committed_checkpoints_evaluate_to_the_same_figures_twice_in_one_process():
     """Exact on every machine: the same seed gives the same figures within a process."""
-    assert _greedy_figures("headline/hgat_vb_uav_n20.pt") == _greedy_figures("headline/hgat_vb_uav_n20.pt")
+    assert _greedy_figures("uav_recon_n20.pt") == _greedy_figures("uav_recon_n20.pt")
 
 
-# The committed checkpoints' figures (8 seeded worlds, epsilon = 0), computed with the code before the algorithm
-# interface (commit b9d41ef) on an Intel Xeon (AVX512, no AMX). Another CPU kind rounds some fp32 sums differently,
-# a greedy argmax at a near-tie flips, and the trajectory after it differs: on an AMD EPYC (AVX2) hgat_vb_uav_n20
-# covered 0.37089 against 0.36992. The tolerance, 0.01, is ten times that observed spread and a fifth of the
-# smallest gap between two methods that the reports rank (0.05), so a changed network, env or loader still fails.
-COMMITTED_FIGURES = {"headline/hgat_vb_uav_n20.pt": {"coverage": 0.3699166774749756,
-                                                     "fairness": 0.39373284578323364, "energy": 0.5361461043357849}}
+# The shipped policy's figures (8 seeded worlds, epsilon = 0), computed on an AMD EPYC (AVX2). Another CPU kind
+# rounds some fp32 sums differently, a greedy argmax at a near-tie flips, and the trajectory after it differs by up
+# to about a thousandth. The tolerance, 0.01, is ten times that spread and a fifth of the smallest gap between two
+# methods that the reports rank (0.05), so a changed network, env or loader still fails.
+COMMITTED_FIGURES = {"uav_recon_n20.pt": {"coverage": 0.3787708580493927, "fairness": 0.3954475224018097,
+                                          "energy": 0.534923791885376}}
 ACROSS_CPU_KINDS = 0.01
 
 
@@ -135,21 +134,21 @@ def test_committed_checkpoints_evaluate_to_their_figures_on_this_machine(name):
         assert figures[metric] == pytest.approx(expected, abs=ACROSS_CPU_KINDS), metric
 
 
-def test_committed_actor_critic_outputs_on_a_fixed_state():
-    """Network outputs, no trajectory: they differ across CPU kinds only by the order of fp32 sums. A sum of
-    K = 256 terms in another order moves by up to about K * 2**-24 of its terms' magnitude (1.5e-5); through a
-    few layers, rtol 1e-4 with atol 1e-3 (the logits are ~100) covers it."""
-    state = load_checkpoint(RESULTS / "budget10" / "budget10_ac_uav_n20.pt")
-    cfg = checkpoint_config(state)
-    nets = load_networks(state, cfg.env.make(num_envs=1))
+def test_seeded_actor_critic_outputs_on_a_fixed_state():
+    """Network outputs, no trajectory: a seeded HGAT-AC's, which differ across CPU kinds only by the order of fp32
+    sums (a sum of K = 256 terms in another order moves by up to about K * 2**-24 of its terms' magnitude)."""
+    torch.manual_seed(0)
+    cfg = parse_overrides(["algo=hgat_ac", "model.dtype=fp32"])
+    nets = get_algorithm(cfg).build_networks(cfg.env.make(num_envs=1))
     td = cfg.env.make(num_envs=2, seed=5).reset()
     with torch.no_grad():
         logits = nets["uav"].actor(td.clone())["uav", "logits"]
         q = nets["uav"].critic(td.clone())["uav", "action_value"]
-    torch.testing.assert_close(logits[0, 0], torch.tensor([-4.038015365600586, -17.42388916015625, -115.46527099609375,
-                                                           121.82974243164062, -34.76919174194336]), rtol=1e-4, atol=1e-3)
-    torch.testing.assert_close(q[1, :3].sum(-1), torch.tensor([52.90367889404297, 31.196544647216797, 29.191144943237305]),
-                               rtol=1e-4, atol=1e-3)
+    torch.testing.assert_close(logits[0, 0], torch.tensor([-0.07334792613983154, 0.02488810382783413,
+                                                           -0.07661110162734985, 0.03522244840860367,
+                                                           0.019711071625351906]), rtol=1e-4, atol=1e-6)
+    torch.testing.assert_close(q[1, :3].sum(-1), torch.tensor([-0.1109088659286499, -0.1563194990158081,
+                                                               -0.13344208896160126]), rtol=1e-4, atol=1e-6)
 
 
 @pytest.mark.slow

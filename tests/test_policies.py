@@ -35,7 +35,6 @@ def test_a_shipped_policy_is_exported_small_and_without_training_state(path):
     assert path.stat().st_size < 4 * 2 ** 20
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("path", FILES, ids=lambda p: p.name)
 def test_a_shipped_policy_evaluates_in_its_env(path):
     env = load_checkpoint(path)["config"]["env"]["name"]

@@ -9,7 +9,7 @@ ROOT = Path(__file__).parents[1]
 SPEC = importlib.util.spec_from_file_location("profile_predator_step", ROOT / "benchmarks" / "profile_predator_step.py")
 pps = importlib.util.module_from_spec(SPEC)
 SPEC.loader.exec_module(pps)
-CHECKPOINT = ROOT / "benchmarks/results/predator_prey_scaling/vs_flee/hgat_vb_pp5_vs_flee_egocentric_192k_s1.pt"
+CHECKPOINT = ROOT / "policies/predator_prey_n5_predators.pt"
 
 
 @pytest.mark.parametrize("edge_impl", ["auto", "gather"])
