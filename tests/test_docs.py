@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from torchrl_hgat.cli import build_parser
-from torchrl_hgat.config.reference import PAGES, cli_markdown, config_markdown
+from torchrl_hgat.config.reference import cli_markdown, config_markdown, pages
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -28,11 +28,11 @@ def test_the_committed_config_reference_is_current():
 
 
 def test_the_committed_cli_reference_is_current():
-    assert (DOCS / "cli.md").read_text() == cli_markdown(), "docs/cli.md is " + REGENERATE
+    assert (DOCS / "cli.md").read_text() == cli_markdown(build_parser()), "docs/cli.md is " + REGENERATE
 
 
 def test_the_generator_writes_both_pages():
-    assert sorted(PAGES) == ["cli.md", "config.md"]
+    assert sorted(pages(build_parser())) == ["cli.md", "config.md"]
 
 
 def test_the_cli_reference_has_a_section_per_command_listing_every_option():
@@ -80,7 +80,7 @@ def test_the_docs_command_writes_the_pages(tmp_path, capsys):
     assert main(["docs", "--out", str(tmp_path)]) == 0
     assert capsys.readouterr().out.startswith("wrote ")
     assert (tmp_path / "config.md").read_text() == config_markdown()
-    assert (tmp_path / "cli.md").read_text() == cli_markdown()
+    assert (tmp_path / "cli.md").read_text() == cli_markdown(build_parser())
 
 
 def test_no_tracked_file_speaks_of_sessions_or_issues():

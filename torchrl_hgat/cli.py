@@ -1,4 +1,4 @@
-"""Command line: ``torchrl-hgat train|evaluate|tournament|export|reproduce|sweep|docs`` (also ``python -m torchrl_hgat``).
+"""Command line: ``torchrl-hgat COMMAND`` (also ``python -m torchrl_hgat COMMAND``), one of:
 
     torchrl-hgat train [key=value ...]            e.g. env.n_uavs=10 algo=NAME model.dtype=bf16
     torchrl-hgat train resume=runs/x/checkpoint.pt training.total_frames=800000
@@ -228,7 +228,7 @@ def _sweep(args) -> int:
 def _docs(args) -> int:
     from .config.reference import write
 
-    print("wrote " + ", ".join(str(p) for p in write(args.out)))
+    print("wrote " + ", ".join(str(p) for p in write(build_parser(), args.out)))
     return 0
 
 
