@@ -79,7 +79,8 @@ class RepositoryLinks(SphinxTransform):
                 anchor = node.get("reftargetid") or ""
             else:  # a file MyST would copy as a download, or a path it cannot resolve (a folder)
                 target, _, anchor = node["reftarget"].partition("#")
-                path = (page_dir / target).resolve()
+                # relative to the file the link is written in: the page, or a file it includes (../CHANGELOG.md)
+                path = (Path(node.source).parent if node.source else page_dir).joinpath(target).resolve()
                 if path.is_relative_to(srcdir) and path != srcdir:
                     continue  # inside docs/: MyST's own handling (and its warning where broken)
             if not path.is_relative_to(ROOT):
