@@ -1,7 +1,7 @@
 """BenchMARL's own runner: MAPPO and IQL x {MLP, GNN, HGAT} on VMAS discovery, VMAS navigation and UAV recon
-(N = 20), at equal frames, evaluated at N and 2N (issue #21).
+(N = 20), at equal frames, evaluated at N and 2N.
 
-    python benchmarks/benchmarl_baselines.py --frames F [TASK=F ...] [--seeds 3] [--episodes 64] [--workers 2] [--out DIR]
+    python -m benchmarks.benchmarl_baselines --frames F [TASK=F ...] [--seeds 3] [--episodes 64] [--workers 2] [--out DIR]
         [--tasks discovery navigation uav_recon] [--algorithms mappo iql] [--models mlp gnn hgat]
         [--set SECTION.FIELD=VALUE ...] [--results KEEP] [--references FILE]
 
@@ -52,11 +52,11 @@ of MLP and GNN on UAV recon is sized for N) the 2N entry records "cannot run" wi
 the per-agent episode return (undiscounted sum of the group's reward, mean over its agents) and the metric at
 the end of the episode, mean and std over the episodes.
 
-Writes ``DIR/benchmarl_baselines.json`` (command, machine, versions, settings, every run's frames, seconds,
+Writes ``DIR/benchmarl_baselines.json`` (command, the machine block, settings, every run's frames, seconds,
 evaluations and history; the table: mean +- std over seeds of each run's mean, one seed: +- std over its
 episodes), ``DIR/benchmarl_baselines.md`` (the table) and ``DIR/curves_frames.png`` (training return of the
 episodes ended in each batch against frames, mean over seeds, per task). ``--references FILE``
-(``benchmarl_references.py``'s ``references.json``, evaluated with the same episodes) adds to each task's table
+(``python -m benchmarks.benchmarl_references``'s ``references.json``, evaluated with the same episodes) adds to each task's table
 the random policy and the best constant action (by the return at N) in the same evaluation worlds, and the runs
 that evaluate to a constant action.
 """
@@ -78,14 +78,9 @@ from pathlib import Path
 import torch
 import yaml
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:  # run as a script from anywhere
-    sys.path.insert(0, str(ROOT))
-
-from torchrl_hgat.benchmarl import HgatConfig, TorchrlHgatTask, VmasEntityTask  # noqa: E402  (first: BenchMARL's aliases)
-from torchrl_hgat.bookkeeping import cpu_model  # noqa: E402
-from torchrl_hgat.bookkeeping import versions as base_versions  # noqa: E402
-from torchrl_hgat.plots import save_figure  # noqa: E402
+from benchmarks.common import ROOT, at_end, command, machine, write_json
+from torchrl_hgat.benchmarl import HgatConfig, TorchrlHgatTask, VmasEntityTask  # first: BenchMARL's aliases
+from torchrl_hgat.plots import save_figure
 
 from benchmarl.algorithms import IqlConfig, MappoConfig  # noqa: E402
 from benchmarl.experiment import Experiment, ExperimentConfig  # noqa: E402
@@ -422,7 +417,7 @@ def train_runs(runs: list[Run], args, out: Path, argv: list[str]) -> None:
         print(f"  [{i}/{len(pending)}] start {run.name}{resumed}; elapsed {_elapsed(start)}", flush=True)
         env = {**os.environ, "OMP_NUM_THREADS": "1",
                "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
-        cmd = [sys.executable, str(Path(__file__).resolve()), "_run", run.task, run.algorithm, run.model,
+        cmd = [sys.executable, "-m", "benchmarks.benchmarl_baselines", "_run", run.task, run.algorithm, run.model,
                str(run.seed), *argv]
         t0 = time.time()
         with open(log, "a") as f:
@@ -475,7 +470,7 @@ def aggregate(results: list[dict]) -> dict:
 
 def reference_rows(refs: dict, task: str) -> dict | None:
     """``{"random": {"n", "2n"}, "constant": {"name", "n", "2n"}, "matches"}`` of ``task`` from
-    ``benchmarl_references.py``'s JSON ``refs`` (each ``n``/``2n`` an evaluation: mean and std over its episodes); the
+    ``benchmarks.benchmarl_references``' JSON ``refs`` (each ``n``/``2n`` an evaluation: mean and std over its episodes); the
     constant action is the one of the highest return at N; None where ``refs`` has no entry for ``task``."""
     entry = refs["tasks"].get(task)
     if entry is None:
@@ -501,7 +496,7 @@ def markdown(table: dict, meta: dict) -> str:
                   (("on_policy_n_minibatch_iters", "passes over the batch in minibatches", "on_policy_minibatch_size"),
                    ("off_policy_n_optimizer_steps", "steps", "off_policy_train_batch_size"))]
     hgat = ", ".join(f"{k} {v}" for k, v in meta["overrides"]["hgat"].items())
-    lines = [f"BenchMARL {meta['versions']['benchmarl']}'s `Experiment`, MAPPO and IQL (their yaml) x MLP, GNN "
+    lines = [f"BenchMARL {meta['machine']['benchmarl']}'s `Experiment`, MAPPO and IQL (their yaml) x MLP, GNN "
              f"(`GraphConv`, full graph, then the MLP) and HGAT (`HgatConfig`: {hgat}): "
              f"frames per run: {frames_text(s['frames'])} (whole batches of "
              f"{e['on_policy_collected_frames_per_batch']:,}), "
@@ -537,7 +532,7 @@ def markdown(table: dict, meta: dict) -> str:
                           f"for N (e.g. \"{reason}\"; every reason in the JSON)."]
         if ref is not None:
             same = ", ".join(f"{m['run']} ({m['action']}{', at N only' if m['at_2n'] is False else ''})" for m in ref["matches"])
-            lines += ["", "Reference rows (`benchmarl_references.py`, the same evaluation worlds; ± std over episodes): "
+            lines += ["", "Reference rows (`benchmarks.benchmarl_references`, the same evaluation worlds; ± std over episodes): "
                           "random, a uniform action per agent and step; constant, the action of the highest return at "
                           "N given to every agent at every step. Runs that evaluate to a constant action's figures at N: "
                           + (same or "none") + "."]
@@ -577,22 +572,8 @@ def curves(results: list[dict], out: Path) -> Path:
     return save_figure(fig, out / "curves_frames.png")
 
 
-def machine() -> dict:
-    """lscpu's model name, the core count and the load average."""
-    return {"cpu": cpu_model(), "cores": os.cpu_count(), "load_start": [round(x, 2) for x in os.getloadavg()]}
-
-
-def versions() -> dict:
-    """This package's version record plus BenchMARL's, torch_geometric's and VMAS's."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    out = base_versions()
-    for name in ("benchmarl", "torch_geometric", "vmas"):
-        try:
-            out[name] = version(name)
-        except PackageNotFoundError:
-            out[name] = None
-    return out
+#: the packages whose versions the machine block records beside torch's
+PACKAGES = ("benchmarl", "torch_geometric", "vmas")
 
 
 def report(runs: list[Run], args, out: Path, meta: dict) -> dict:
@@ -604,8 +585,7 @@ def report(runs: list[Run], args, out: Path, meta: dict) -> dict:
     hgat = {**{f.name: getattr(defaults, f.name) for f in fields(HgatConfig) if f.name not in TASK_LAYOUT}, **HGAT,
             **sets["hgat"]}
     meta = {**meta, "settings": {"frames": args.frames, "episodes": args.episodes, "set": list(args.set)},
-            "seeds": args.seeds, "machine": {**meta["machine"],
-            "load_end": [round(x, 2) for x in os.getloadavg()]}, "versions": versions(),
+            "seeds": args.seeds, "machine": at_end(meta["machine"]),
             "train_hours": sum(r["train_seconds"] for r in results) / 3600,
             "run_load": [min((x for r in results for x in r["load_average"]), default=0.0),
                          max((x for r in results for x in r["load_average"]), default=0.0)],
@@ -622,7 +602,7 @@ def report(runs: list[Run], args, out: Path, meta: dict) -> dict:
                                               "history")}
                 for r in results}
     data = {**meta, "runs": runs_out, "table": table}
-    (out / "benchmarl_baselines.json").write_text(json.dumps(data, indent=2, default=str))
+    write_json(out / "benchmarl_baselines.json", data)
     if results:
         curves(results, out)
     print(md)
@@ -644,7 +624,7 @@ def parser() -> argparse.ArgumentParser:
                    help="folder that also receives every finished run's result (KEEP/NAME.json; commit it to "
                         "keep the runs across machines); a result there with the same settings counts as done")
     p.add_argument("--references", default=None, metavar="FILE",
-                   help="benchmarl_references.py's references.json (same --episodes): random and the best constant "
+                   help="the references.json of benchmarks.benchmarl_references (same --episodes): random and the best constant "
                         "action beside each task's table")
     p.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
     p.add_argument("--algorithms", nargs="+", default=list(ALGORITHMS), choices=list(ALGORITHMS))
@@ -674,7 +654,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     if args.references is not None:
         refs = _read(Path(args.references))
         if refs is None or "tasks" not in refs:
-            p.error(f"argument --references: {args.references!r} is not a references.json of benchmarl_references.py")
+            p.error(f"argument --references: {args.references!r} is not a references.json of benchmarks.benchmarl_references")
         if refs["episodes"] != args.episodes:
             p.error(f"argument --references: evaluated with {refs['episodes']} episodes, --episodes is {args.episodes}")
     return args
@@ -692,7 +672,7 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     hidden = {args.out: "DIR", args.results: "KEEP", args.references: "REFERENCES"}  # no absolute path of this machine in the report
     shown = [hidden[a] if a in hidden and Path(a).is_absolute() else a for a in argv]
-    meta = {"command": "python benchmarks/benchmarl_baselines.py " + shlex.join(shown), "machine": machine()}
+    meta = {"command": command("benchmarl_baselines", shown), "machine": machine(PACKAGES)}
     runs = plan(args.tasks, args.algorithms, args.models, args.seeds)
     train_runs(runs, args, out, argv)
     report(runs, args, out, meta)

@@ -1,42 +1,38 @@
 """Reference policies on the BenchMARL benchmark's evaluation worlds: random and constant actions, and the runs that
-evaluate to a constant action (issue #21).
+evaluate to a constant action.
 
-    python benchmarks/benchmarl_references.py [--tasks discovery navigation uav_recon] [--episodes 64]
+    python -m benchmarks.benchmarl_references [--tasks discovery navigation uav_recon] [--episodes 64]
         [--results KEEP] [--out DIR] [--set SECTION.FIELD=VALUE ...]
 
 A constant-action policy gives every agent the same action at every step, whatever it observes; the random policy
 (``heuristics.RandomPolicy``) draws every agent's action uniformly at every step (its own generator, seeded
 ``EVAL_SEED``). Each of them, the
 5 actions (+x, -x, +y, -y, none: ``ACTION_DIRECTIONS``) and random, is evaluated exactly as
-``benchmarl_baselines.py`` evaluates a trained run: the same ``--episodes`` worlds (one episode each, seeded
+``benchmarks.benchmarl_baselines`` evaluates a trained run: the same ``--episodes`` worlds (one episode each, seeded
 ``EVAL_SEED``) of a fresh BenchMARL Experiment of the task at N and at 2N, ``--set``'s ``task.*`` overrides
 applied. Then every finished run in
 ``--results`` (the benchmark's ``KEEP/NAME.json``, evaluated with the same episodes) is matched against them: a
 run whose return and metric at N both equal one action's to 1e-6 (relative) is listed with that action, a
 deterministic policy that took that action in every one of those worlds, or acted so that it made no difference.
 
-Writes ``DIR/references.json`` (command, machine, versions, the figures per task, size and policy, the matches)
+Writes ``DIR/references.json`` (command, the machine block, the figures per task, size and policy, the matches)
 and ``DIR/references.md`` (the table and the matches).
 """
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import shlex
 import sys
 import tempfile
 from pathlib import Path
 
 import torch
+from tensordict.nn import TensorDictModuleBase
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import benchmarl_baselines as bb  # noqa: E402  (also puts the repo root on sys.path and applies BenchMARL's aliases)
-
-from tensordict.nn import TensorDictModuleBase  # noqa: E402
-
-from torchrl_hgat.envs import ACTION_DIRECTIONS  # noqa: E402
-from torchrl_hgat.heuristics import RandomPolicy  # noqa: E402
+from benchmarks import benchmarl_baselines as bb  # first: BenchMARL's aliases
+from benchmarks.common import command, machine, write_json
+from torchrl_hgat.envs import ACTION_DIRECTIONS
+from torchrl_hgat.heuristics import RandomPolicy
 
 #: "+x", "-x", "+y", "-y", "none": the name of each action of ``ACTION_DIRECTIONS`` (unit accelerations)
 ACTION_NAMES = tuple("none" if dx == dy == 0 else ("+" if dx + dy > 0 else "-") + ("x" if dx else "y")
@@ -161,8 +157,8 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     shown = ["DIR" if a == args.out and Path(a).is_absolute() else "KEEP" if a == args.results and
              Path(a).is_absolute() else a for a in argv]
-    data = {"command": "python benchmarks/benchmarl_references.py " + shlex.join(shown),
-            "machine": bb.machine(), "versions": bb.versions(), "episodes": args.episodes, "set": list(args.set),
+    data = {"command": command("benchmarl_references", shown),
+            "machine": machine(bb.PACKAGES), "episodes": args.episodes, "set": list(args.set),
             "tasks": {}}
     for task in tasks:
         print(f"{task}: evaluating {len(ACTION_NAMES)} constant actions and random at N and 2N", flush=True)
@@ -174,7 +170,7 @@ def main(argv=None) -> int:
         entry["runs_compared"] = [r["run"] for r in results]
         data["tasks"][task] = entry
     md = markdown(data)
-    (out / "references.json").write_text(json.dumps(data, indent=2, default=str))
+    write_json(out / "references.json", data)
     (out / "references.md").write_text(md)
     print(md)
     print(f"wrote {out / 'references.md'}, {out / 'references.json'}")

@@ -3,6 +3,7 @@ HGAT/MLP, one seed, subprocesses as the full benchmark) and its report, the skip
 an interrupted run from BenchMARL's checkpoint, the 2N "cannot run" record, and the argument errors."""
 import importlib.util
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -14,10 +15,8 @@ if importlib.util.find_spec("benchmarl") is None:  # not importorskip: a failing
 pytest.importorskip("torch_geometric")  # BenchMARL's GNN
 pytest.importorskip("vmas")  # the VMAS tasks
 
-ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("benchmarl_baselines", ROOT / "benchmarks" / "benchmarl_baselines.py")
-bb = sys.modules["benchmarl_baselines"] = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(bb)
+from benchmarks import benchmarl_baselines as bb  # noqa: E402
+from benchmarks.common import ROOT, machine  # noqa: E402
 
 #: tiny sizes: 3 UAVs, 6 PoIs, 10-step episodes, 2 worlds, batches of 40 frames, 1-2 updates, 16 hidden units
 TINY = ["task.n_uavs=3", "task.n_pois=6", "task.episode_length=10", "hgat.hidden=16", "hgat.heads=2",
@@ -39,19 +38,19 @@ def test_end_to_end_writes_the_report(tmp_path):
     argv = ["--frames", "40", "--seeds", "1", "--episodes", "2", "--workers", "1", "--tasks", "uav_recon",
             "--algorithms", "mappo", "iql", "--models", "hgat", "mlp", "--out", str(out), "--results",
             str(tmp_path / "keep"), "--set", *TINY]
-    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "benchmarl_baselines.py"), *argv],
-                          capture_output=True, text=True, cwd=tmp_path)
+    proc = subprocess.run([sys.executable, "-m", "benchmarks.benchmarl_baselines", *argv], capture_output=True,
+                          text=True, cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert proc.stdout.count("] done uav_recon_") == 4 and "4 of 4 runs to train" in proc.stdout
 
     data = json.loads((out / "benchmarl_baselines.json").read_text())
-    assert set(data) == {"command", "machine", "settings", "seeds", "versions", "train_hours", "run_load", "overrides",
-                         "runs", "table"}
-    assert data["command"].startswith("python benchmarks/benchmarl_baselines.py --frames 40")
+    assert set(data) == {"command", "machine", "settings", "seeds", "train_hours", "run_load", "overrides", "runs",
+                         "table"}
+    assert data["command"].startswith("python -m benchmarks.benchmarl_baselines --frames 40")
     assert "--out DIR --results KEEP" in data["command"] and str(tmp_path) not in json.dumps(data)  # no machine path
     assert sorted(p.stem for p in (tmp_path / "keep").iterdir()) == sorted(data["runs"])
-    assert set(data["machine"]) == {"cpu", "cores", "load_start", "load_end"}
-    assert {"benchmarl", "torch_geometric", "vmas", "torch", "torchrl"} <= set(data["versions"])
+    assert set(data["machine"]) == {"cpu", "cores", "load_average", "busy_cores", "torch_threads", "python", "torch",
+                                    "torchrl", "tensordict", "benchmarl", "torch_geometric", "vmas", "load_average_end"}
     assert data["settings"] == {"frames": {"uav_recon": 40}, "episodes": 2, "set": TINY}
     assert data["overrides"]["experiment"]["uav_recon"]["max_n_frames"] == 40
     assert data["overrides"]["hgat"] == {"obs_hgat": True, "comm": True, "attn_impl": "auto", "frame": "egocentric",
@@ -197,7 +196,7 @@ def _ev(ret, covered, std=0.5):
 
 def test_references_add_random_and_the_best_constant_action_to_the_table(tmp_path):
     """``--references``: a random row and the constant action of the highest return at N, in the task's columns,
-    and the runs benchmarl_references.py matched to a constant action."""
+    and the runs benchmarks.benchmarl_references matched to a constant action."""
     policies = {w: {"+x": _ev(0.5 + k, 0.05), "-x": _ev(0.75 + k, 0.1), "+y": _ev(0.25, 0.02), "-y": _ev(0.0, 0.0),
                     "none": _ev(0.125, 0.01), "random": _ev(0.375, 0.04)} for w, k in (("n", 0.0), ("2n", 1.0))}
     refs = {"episodes": 2, "tasks": {"discovery": {
@@ -215,7 +214,7 @@ def test_references_add_random_and_the_best_constant_action_to_the_table(tmp_pat
               "history": [{"frames": 600, "return": 0.5, "covered": 0.05}]}
     (out / "runs" / run.name).mkdir(parents=True)
     (out / "runs" / run.name / "result.json").write_text(json.dumps(result))
-    data = bb.report([run], args, out, {"command": "test", "machine": bb.machine()})
+    data = bb.report([run], args, out, {"command": "test", "machine": machine(bb.PACKAGES)})
 
     assert data["references"]["discovery"]["constant"] == {"name": "-x", **{w: policies[w]["-x"] for w in ("n", "2n")}}
     md = (out / "benchmarl_baselines.md").read_text()
@@ -226,7 +225,7 @@ def test_references_add_random_and_the_best_constant_action_to_the_table(tmp_pat
 
 
 @pytest.mark.parametrize("content, expected", [
-    (None, "is not a references.json of benchmarl_references.py"),
+    (None, "is not a references.json of benchmarks.benchmarl_references"),
     ({"episodes": 64, "tasks": {}}, "argument --references: evaluated with 64 episodes, --episodes is 2"),
 ])
 def test_bad_references_name_the_argument(tmp_path, content, expected, capsys):

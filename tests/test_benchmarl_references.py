@@ -3,8 +3,6 @@ end-to-end report on VMAS navigation, where standing still earns exactly 0 (its 
 distance to the goal, and no agents touch at spawn) and the seeded random policy repeats itself."""
 import importlib.util
 import json
-import sys
-from pathlib import Path
 
 import pytest
 
@@ -12,11 +10,7 @@ if importlib.util.find_spec("benchmarl") is None:  # not importorskip: a failing
     pytest.skip("BenchMARL is not installed (pip install --no-deps benchmarl==1.5.2)", allow_module_level=True)
 pytest.importorskip("vmas")
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
-_spec = importlib.util.spec_from_file_location("benchmarl_references", ROOT / "benchmarks" / "benchmarl_references.py")
-ca = sys.modules["benchmarl_references"] = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(ca)
+from benchmarks import benchmarl_references as ca  # noqa: E402
 
 
 def _ev(ret, covered=None):
