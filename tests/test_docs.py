@@ -1,6 +1,7 @@
 """The documentation: the generated reference pages are current, the CLI page names every command and option,
 no tracked file speaks of sessions or issues, and the site builds with warnings as errors."""
 import argparse
+import dataclasses
 import importlib.util
 import re
 import shutil
@@ -11,6 +12,8 @@ from pathlib import Path
 import pytest
 
 from torchrl_hgat.cli import build_parser
+from torchrl_hgat.config import CollectorConfig, ModelConfig, TrainingConfig, algo_configs, training_defaults
+from torchrl_hgat.config.env import ENVS
 from torchrl_hgat.config.reference import cli_markdown, config_markdown, pages
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,12 +53,9 @@ def test_the_cli_reference_has_a_section_per_command_listing_every_option():
 
 
 def test_the_config_reference_lists_every_field_of_every_component():
-    from torchrl_hgat.config import CollectorConfig, ModelConfig, TrainingConfig, algo_configs
-    from torchrl_hgat.config.env import ENVS
-    import dataclasses
-
     text = (DOCS / "config.md").read_text()
-    for name, cls in [*(("env", c) for c in ENVS.values()), *(("algo", c) for c in algo_configs().values()),
+    algos = {n: c for n, c in algo_configs().items() if c.__module__.startswith("torchrl_hgat.")}  # the built-ins
+    for name, cls in [*(("env", c) for c in ENVS.values()), *(("algo", c) for c in algos.values()),
                       ("model", ModelConfig), ("training", TrainingConfig), ("collector", CollectorConfig)]:
         for f in dataclasses.fields(cls):
             if f.name == "name" and name in ("env", "algo"):
@@ -63,8 +63,11 @@ def test_the_config_reference_lists_every_field_of_every_component():
             key = {"model.name": "model", "model.critic": "critic_model"}.get(f"{name}.{f.name}", f"{name}.{f.name}")
             assert f"| `{key}` |" in text, f"docs/config.md: {key} of {cls.__name__} missing"
     assert "| `training.lr` | `float` | `0.001` | > 0 |" in text
-    assert "Its training defaults: `training.lr=0.003`, `training.updates_per_batch=128`." in text
     assert "| `env.poi_distribution` | `str` | `uniform` | `uniform`, `clustered` | PoI layout |" in text
+    for name, cls in algos.items():
+        section = text.split(f"### `algo={name}`\n")[1].split("###")[0]
+        own = ", ".join(f"`training.{k}={v!r}`" for k, v in training_defaults(cls).items())
+        assert (f"Its training defaults: {own}." in section) == bool(own), name
 
 
 def test_table_cells_escape_markdown():
