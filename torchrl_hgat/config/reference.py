@@ -132,36 +132,47 @@ def config_markdown() -> str:
     return "\n".join(lines) + "\n"
 
 
+def _required(action: argparse.Action) -> bool:
+    return action.required if action.option_strings else action.nargs not in ("*", "?")
+
+
+def _form(action: argparse.Action, flags: list[str]) -> str:
+    """How ``action`` is written: ``--episodes EPISODES``, ``--set SET ...``, ``--ascending``, ``overrides ...``."""
+    if not action.option_strings:
+        return action.dest + (" ..." if action.nargs in ("*", "+") else "")
+    if action.nargs == 0:
+        return ", ".join(flags)
+    value = action.metavar or action.dest.upper()
+    return ", ".join(flags) + f" {value}" + (" ..." if action.nargs in ("*", "+") else "")
+
+
+def _arguments(parser: argparse.ArgumentParser) -> list[argparse.Action]:
+    return [a for a in parser._actions if not isinstance(a, argparse._HelpAction)]
+
+
+def _synopsis(prog: str, parser: argparse.ArgumentParser) -> str:
+    """``prog`` with every argument of ``parser``, the optional ones in brackets."""
+    forms = [(_form(a, a.option_strings[:1]), _required(a)) for a in _arguments(parser)]
+    return " ".join([prog, *(form if required else f"[{form}]" for form, required in forms)])
+
+
 def _option_rows(parser: argparse.ArgumentParser) -> list[tuple[str, ...]]:
     """One row per argument of ``parser`` (``--help`` left out): its flags or name, default, allowed values, help."""
     rows = []
-    for action in parser._actions:
-        if isinstance(action, argparse._HelpAction):
-            continue
-        name = ", ".join(action.option_strings) if action.option_strings else action.dest
-        if action.metavar is not None or not action.option_strings:
-            value = ""
-        elif action.nargs in (None, 1):
-            value = " " + action.dest.upper()
-        elif action.nargs == 0:
-            value = ""
-        else:
-            value = " " + action.dest.upper() + " ..."
-        if action.nargs in ("*", "+") and not action.option_strings:
-            value = " ..."
-        allowed = ", ".join(_code(c) for c in action.choices) if action.choices else ""
-        if action.required and action.option_strings or action.nargs in (None, "+") and not action.option_strings:
+    for action in _arguments(parser):
+        if _required(action):
             default = "required"
         elif action.default in (None, [], argparse.SUPPRESS) or action.nargs == 0 and action.default is False:
             default = ""
         else:
             default = _code(action.default)
-        rows.append((_code(name + value), default, allowed, _text(action.help or "")))
+        allowed = ", ".join(_code(c) for c in action.choices) if action.choices else ""
+        rows.append((_code(_form(action, action.option_strings)), default, allowed, _text(action.help or "")))
     return rows
 
 
 def cli_markdown(parser: argparse.ArgumentParser) -> str:
-    """docs/cli.md: every subcommand of ``parser`` (``torchrl-hgat``'s) with its usage and every option."""
+    """docs/cli.md: every subcommand of ``parser`` (``torchrl-hgat``'s) with its synopsis and every argument."""
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     helps = {choice.dest: choice.help for choice in sub._choices_actions}
     lines = [GENERATED.format(source="the command line's parsers (torchrl_hgat/cli.py)"), "",
@@ -171,8 +182,9 @@ def cli_markdown(parser: argparse.ArgumentParser) -> str:
     lines += _table([(f"[`{name}`](#{name})", _text(helps.get(name, ""))) for name in sub.choices],
                     ("command", "what it does")) + [""]
     for name, command in sub.choices.items():
-        usage = " ".join(command.format_usage().removeprefix("usage: ").split())
-        lines += [f"## {name}", "", _text(helps.get(name, "")).capitalize() + ".", "", "```text", usage, "```", ""]
+        what = _text(helps.get(name, ""))
+        lines += [f"## {name}", "", what[:1].upper() + what[1:] + ".", "", "```text",
+                  _synopsis(f"torchrl-hgat {name}", command), "```", ""]
         lines += _table(_option_rows(command), ("argument", "default", "allowed", "help")) + [""]
         if name == "train":
             lines += ["Every config field it takes, with its default and allowed values: [config.md](config.md).", ""]
