@@ -31,7 +31,6 @@ exclude_patterns = ["_build", "README.md"]
 # GitHub's heading anchors, so that a link such as training.md#algorithm--model works on GitHub and here
 myst_heading_anchors = 6
 myst_heading_slug_func = "github"
-myst_enable_extensions = ["dollarmath"]
 
 autodoc_default_options = {"members": True, "show-inheritance": True}
 autodoc_member_order = "bysource"
