@@ -1,6 +1,6 @@
 """Training curves of one or more runs: episode return, coverage, fairness, energy vs frames and wall-clock.
 
-    python benchmarks/plot_training.py --runs fp32=runs/a bf16=runs/b --out benchmarks/results/BENCHMARK/curves
+    python -m benchmarks.plot_training --runs fp32=runs/a bf16=runs/b --out benchmarks/results/BENCHMARK/curves
 
 Reads each run's ``history.jsonl`` (written by ``torchrl-hgat train``) and writes ``OUT_frames.png``,
 ``OUT_seconds.png`` and ``OUT.json`` (per run: last frames, wall-clock, frames/s and the mean of each episode
@@ -12,6 +12,7 @@ import argparse
 import json
 from pathlib import Path
 
+from benchmarks.common import write_json
 from torchrl_hgat.plots import plot_training, read_history
 
 
@@ -24,6 +25,7 @@ def main() -> None:
     histories = {label: read_history(Path(path) / "history.jsonl")
                  for label, path in (item.split("=", 1) for item in args.runs)}
     out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
     for x in ("frames", "seconds"):
         plot_training(histories, out.parent / f"{out.name}_{x}.png", x=x)
     summary = {}
@@ -33,7 +35,7 @@ def main() -> None:
         summary[label] = {"frames": rows[-1]["frames"], "seconds": rows[-1]["seconds"],
                           "updates": rows[-1]["updates"], "frames_per_second": rows[-1]["frames_per_second"],
                           **{k: sum(r[k] for r in tail if k in r) / max(1, sum(k in r for r in tail)) for k in keys}}
-    out.with_suffix(".json").write_text(json.dumps(summary, indent=2))
+    write_json(out.with_suffix(".json"), summary)
     print(json.dumps(summary, indent=2))
 
 

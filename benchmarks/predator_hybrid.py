@@ -1,8 +1,7 @@
-"""Where learned predators lose to chase-nearest at scale: hunting the prey they see, or searching when blind
-(issue #22).
+"""Where learned predators lose to chase-nearest at scale: hunting the prey they see, or searching when blind.
 
 Predators trained at 5 v 5 catch 97–100% of the prey at 100 v 100 and 1,000 v 1,000, but later than chase-nearest
-(``predator_prey_scaling.py``), so their score S is lower. This script splits each ``--checkpoint``'s predators
+(``benchmarks.predator_prey_scaling``), so their score S is lower. This script splits each ``--checkpoint``'s predators
 into their two behaviours by swapping one of them for chase-nearest's, per predator and step:
 
 - ``learned``: the checkpoint's predators (greedy);
@@ -12,20 +11,18 @@ into their two behaviours by swapping one of them for chase-nearest's, per preda
   learned action where it is blind;
 - ``chase-nearest``: the heuristic throughout.
 
-Each against flee-nearest prey at n v n and the paper's density (``predator_prey_scaling.world``), dense masks,
+Each against flee-nearest prey at n v n and the paper's density (``benchmarks.common.predator_prey_world``), dense masks,
 the same ``--worlds`` seeded worlds for every controller, one episode each (the env's 100 timeslots).
 Recorded per controller and n: the score S of the episode (eq. 8; 0 when a prey survives) and the fraction of the
 prey caught by its end, mean and std over the worlds.
 
-``python benchmarks/predator_hybrid.py --checkpoint LABEL=PT [LABEL=PT ...] [--sizes 100 1000] [--worlds 8]
+``python -m benchmarks.predator_hybrid --checkpoint LABEL=PT [LABEL=PT ...] [--sizes 100 1000] [--worlds 8]
 [--seed 1] [--out benchmarks/results/predator_prey_scaling/predator_hybrid]`` writes OUT.json and OUT.md with the
-command, the machine and the versions.
+command and the machine block.
 """
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -34,15 +31,11 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 
-ROOT = Path(__file__).resolve().parents[1]
-for folder in (ROOT, ROOT / "benchmarks"):  # run as a script from anywhere; predator_prey_scaling beside it
-    if str(folder) not in sys.path:
-        sys.path.insert(0, str(folder))
-
-from torchrl_hgat.bookkeeping import cpu_model, seed_everything, versions  # noqa: E402
-from torchrl_hgat.config import parse_overrides  # noqa: E402
-from torchrl_hgat.heuristics import predator_prey_heuristic  # noqa: E402
-from predator_prey_scaling import against_flee, parse_checkpoints, world  # noqa: E402
+from benchmarks.common import command, machine, predator_prey_world as world, write_json
+from benchmarks.predator_prey_scaling import against_flee, parse_checkpoints
+from torchrl_hgat.bookkeeping import seed_everything
+from torchrl_hgat.config import parse_overrides
+from torchrl_hgat.heuristics import predator_prey_heuristic
 
 CONTROLLERS = ("learned", "learned hunt", "learned search")
 ACTION = ("predator", "action")
@@ -144,14 +137,11 @@ def main() -> None:
         rows.append({"n": n, "controllers": play(checkpoints, n, args.worlds, args.seed)})
         print(f"{n} v {n} ({time.time() - start:.0f} s): " + ", ".join(
             f"{k} {v['score']['mean']:.3f}" for k, v in rows[-1]["controllers"].items()), flush=True)
-    result = {"command": "python benchmarks/predator_hybrid.py " + " ".join(sys.argv[1:]), "worlds": args.worlds,
-              "seed": args.seed, "checkpoints": checkpoints, "sizes": rows,
-              "machine": {"lscpu_model": cpu_model(), "cpus": os.cpu_count(), "load_average": os.getloadavg()},
-              "versions": versions()}
+    result = {"command": command("predator_hybrid", sys.argv[1:]), "worlds": args.worlds, "seed": args.seed,
+              "checkpoints": checkpoints, "sizes": rows, "machine": machine()}
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     table = markdown(result)
-    out.with_suffix(".json").write_text(json.dumps(result, indent=2))
+    write_json(out.with_suffix(".json"), result)
     out.with_suffix(".md").write_text(table)
     print(table)
 

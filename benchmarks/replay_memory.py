@@ -1,6 +1,6 @@
 """Replay memory per transition: entity states once + boolean masks (this project) vs padded observations.
 
-    python benchmarks/replay_memory.py [--sizes 10 20 40 100 200] [--out benchmarks/results/replay_memory/replay_memory]
+    python -m benchmarks.replay_memory [--sizes 10 20 40 100 200] [--out benchmarks/results/replay_memory/replay_memory]
 
 For UAV recon with n = 120 PoIs and N UAVs, measures the bytes of one stored world transition as the
 trainer stores it (``TensorDictReplayBuffer`` + ``LazyTensorStorage``, read off the storage), split into
@@ -11,8 +11,6 @@ unobserved, for the state and the next state. Writes JSON and a PNG of bytes aga
 from __future__ import annotations
 
 import argparse
-import json
-import shlex
 import sys
 from pathlib import Path
 
@@ -20,8 +18,8 @@ import torch
 from matplotlib.figure import Figure
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
+from benchmarks.common import command, machine, write_json
 from torchrl_hgat.algorithms import get_algorithm
-from torchrl_hgat.bookkeeping import versions
 from torchrl_hgat.config import parse_overrides
 from torchrl_hgat.plots import save_figure
 
@@ -63,10 +61,8 @@ def main() -> None:
               f"GRU states {r['bytes_gru_states'] / 1e3:8.1f} kB  padded observations "
               f"{r['bytes_padded_observations'] / 1e3:9.1f} kB  ({r['padded_over_states_masks']:.1f}x)")
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".json").write_text(json.dumps({
-        "command": "python " + " ".join(shlex.quote(a) for a in sys.argv), "versions": versions(), "rows": rows},
-        indent=2))
+    write_json(out.with_suffix(".json"), {"command": command("replay_memory", sys.argv[1:]), "machine": machine(),
+                                          "rows": rows})
     fig = Figure(figsize=(5.5, 3.6))
     ax = fig.subplots()
     ns = [r["n_uavs"] for r in rows]

@@ -1,17 +1,11 @@
 """benchmarks/predator_hybrid.py: the per-predator switch between two controllers and the first episode's metrics,
 on hand-built inputs."""
-import importlib.util
-from pathlib import Path
-
 import pytest
 import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModuleBase
 
-SPEC = importlib.util.spec_from_file_location("predator_hybrid",
-                                              Path(__file__).parents[1] / "benchmarks" / "predator_hybrid.py")
-ph = importlib.util.module_from_spec(SPEC)
-SPEC.loader.exec_module(ph)
+from benchmarks import predator_hybrid as ph
 
 
 class Constant(TensorDictModuleBase):
