@@ -2,10 +2,11 @@
 # Do two commits train the same? Runs the same seeded short trainings (HGAT-VB on UAV recon and on predator-prey
 # with 3-step returns; DQN and HGAT-AC on UAV recon) with the library of each commit and compares their
 # history.jsonl row by row in the columns both commits write (a column one of them adds, e.g. a new metric, is
-# listed, not compared), timing columns (seconds, frames_per_second, time/*) left out.
+# listed, not compared), timing columns (seconds, frames_per_second, time/*) left out; and the end-of-training
+# evaluation of the HGAT-VB UAV run (4 episodes at the default evaluation seed) in summary.json.
 # Usage: bash benchmarks/same_history.sh OLD_COMMIT [NEW_COMMIT=HEAD]    (run from the repository root)
-# Both commits need model.frame (session 9 on); the runs pin the absolute frame, the default before session 11, and
-# HGAT-VB's lr and target copy before issue 20's recipe (session 12).
+# Both commits need model.frame; the runs pin every setting whose default changed over time (the absolute frame,
+# HGAT-VB's lr 1e-3 and target copy every 5 updates, 4 updates per batch), so older commits compare too.
 set -euo pipefail
 old=$1; new=${2:-HEAD}
 work=$(mktemp -d)
@@ -18,7 +19,7 @@ for rev in "$old" "$new"; do
   mv "$work/$rev/src/envs" "$work/$rev/src/torchrl_hgat/envs"  # the layout pyproject's package-dir installs
   (cd "$work/$rev/src" &&
    python -m torchrl_hgat train env.num_envs=16 env.n_uavs=4 env.n_pois=12 env.area_size=80 env.episode_length=20 \
-     "${common[@]}" "${vb[@]}" "training.out_dir=$work/$rev/vb_uav" > /dev/null &&
+     "${common[@]}" "${vb[@]}" training.eval_episodes=4 "training.out_dir=$work/$rev/vb_uav" > /dev/null &&
    python -m torchrl_hgat train env=predator_prey env.num_envs=16 env.episode_length=20 algo.n_steps=3 \
      "${common[@]}" "${vb[@]}" "training.out_dir=$work/$rev/vb_pp" > /dev/null &&
    for algo in dqn hgat_ac; do
@@ -41,5 +42,10 @@ for run in ("vb_uav", "vb_pp", "dqn_uav", "hgat_ac_uav"):
     removed = ", ".join(sorted(keys[0] - keys[1])) or "none"
     print(f"{run}: {len(rows[0])} rows, {'identical' if equal else 'DIFFERENT'} in the columns both have "
           f"(columns added: {added}; removed: {removed})")
+evals = [json.load(open(f"{d}/vb_uav/summary.json"))["evaluation"] for d in sys.argv[1:]]
+equal = evals[0] == evals[1]
+same &= equal
+print(f"vb_uav evaluation (seed {evals[1]['seed']}, {evals[1]['episodes']} episodes): "
+      f"{'identical' if equal else 'DIFFERENT'}")
 sys.exit(0 if same else 1)
 PY

@@ -11,7 +11,8 @@ from torchrl_hgat.checkpoint import checkpoint_config, load_checkpoint, load_net
 from torchrl_hgat.cli import main as cli_main
 from torchrl_hgat.config import ConfigError, parse_overrides, to_dict
 from torchrl_hgat.evaluation import evaluate, evaluate_checkpoint
-from torchrl_hgat.heuristics import FIXED_POLICIES, FixedPolicy, FleeNearestAdversary, FleeNearestPrey
+from torchrl_hgat.heuristics import (FIXED_POLICIES, FixedGroups, FixedPolicy, FleeNearestAdversary, FleeNearestPrey,
+                                     fixed_groups)
 from torchrl_hgat.train import check_config
 
 TINY = ["env.num_envs=4", "model.hidden=16", "model.dtype=fp32", "training.frames_per_batch=40",
@@ -109,3 +110,11 @@ def test_an_empty_value_is_every_group_learning():
     old["algo"]["name"] = "iql_vs_flee"
     cfg = checkpoint_config({"config": old})
     assert (cfg.algo.name, cfg.training.fixed_groups) == ("iql", "agent=flee_nearest_adversary")
+
+
+def test_the_text_is_parsed_once_into_a_typed_value():
+    cfg = parse_overrides([*PP, "training.fixed_groups= prey = flee_nearest_predator ,"])
+    fixed = fixed_groups(cfg)
+    assert fixed == FixedGroups((("prey", "flee_nearest_predator"),)) and fixed is fixed_groups(cfg)
+    assert "prey" in fixed and "predator" not in fixed and bool(fixed)
+    assert not fixed_groups(parse_overrides(PP)) and FixedGroups.parse("") == FixedGroups()

@@ -190,3 +190,18 @@ def test_named_drgn_setting_is_one_word_and_table_1_stays_the_default():
     assert parse_overrides(["env=uav_recon_drgn", "env.max_speed=6"]).env.max_speed == 6.0
     default = parse_overrides([]).env
     assert (default.name, default.poi_distribution, default.max_speed, default.acc) == ("uav_recon", "uniform", 10.0, 5.0)
+
+
+def test_the_final_evaluation_runs_in_the_worlds_of_training_eval_seed(tmp_path):
+    assert parse_overrides([]).training.eval_seed == 10_000
+    torch.set_num_threads(1)
+    cfg = tiny(tmp_path, "training.total_frames=160", "training.updates_per_batch=1", "training.eval_episodes=4",
+               "training.eval_epsilon=0", "training.eval_seed=7", "training.logger=none")
+    summary = train(cfg)
+    nets = load_networks(load_checkpoint(summary["checkpoint"]), cfg.env.make(num_envs=1))
+    for net in nets.values():
+        net.eval()
+    algo = get_algorithm(cfg)
+    by_hand = evaluate(lambda n, s: algo.make_env(nets, num_envs=n, seed=7 + s), lambda env: algo.policy(nets, 0.0),
+                       episodes=4, seed=7)
+    assert summary["evaluation"] == {"epsilon": 0.0, "episodes": 4, "seed": 7, "metrics": by_hand}

@@ -24,7 +24,6 @@ from pathlib import Path
 
 ALIASES = {"resume": "training.resume", "logger": "training.logger"}
 BASELINES = ("random", "greedy", "greedy_memory")
-DEFAULT_BOUND = "benchmarks/results/uav_placement_bound/uav_placement_bound_grid.md"
 
 
 def _overrides(items: list[str]) -> list[str]:
@@ -89,7 +88,7 @@ def _evaluate(args) -> int:
         result = evaluate_checkpoint(readable_file(args.checkpoint, "--checkpoint"), args.episodes, args.epsilon,
                                      args.seed, args.chunk, args.overrides, progress=sys.stdout.isatty())
     else:
-        from .heuristics import baseline_policy, check_fixed_groups
+        from .heuristics import baseline_policy, fixed_groups
 
         cfg = parse_overrides(args.overrides, base=Config())
         if args.baseline != "random" and not isinstance(cfg.env, UAVReconConfig):
@@ -97,7 +96,7 @@ def _evaluate(args) -> int:
                               f"env, with training.fixed_groups=GROUP=POLICY for the groups it does not draw for)")
         if args.baseline != "random" and cfg.training.fixed_groups:
             raise ConfigError(f"training.fixed_groups goes with --baseline random only, got --baseline {args.baseline}")
-        check_fixed_groups(cfg, cfg.env.make(num_envs=1))
+        fixed_groups(cfg).check(cfg.env, cfg.env.make(num_envs=1))
         metrics = evaluate(lambda n, c: cfg.env.make(num_envs=n, seed=args.seed + c),
                            lambda env: baseline_policy(args.baseline, env, cfg), args.episodes, chunk=args.chunk,
                            seed=args.seed, progress=sys.stdout.isatty())
@@ -147,7 +146,7 @@ def _reproduce(args) -> int:
     from .config import parse_overrides
     from .experiments.plan import check_reserved, time_limit
     from .paths import readable_file, writable_dir
-    from .reproduce import ABLATIONS, METHODS, reproduce
+    from .reproduce import ABLATIONS, METHODS, ReproduceOptions, reproduce
 
     allowed = (*METHODS, *ABLATIONS)
     bad = [m for m in args.only or [] if m not in allowed]
@@ -161,17 +160,17 @@ def _reproduce(args) -> int:
             raise ConfigError(f"--{name} must be >= 1, got {getattr(args, name)}")
     if args.workers < 0:
         raise ConfigError(f"--workers must be >= 0, got {args.workers}")
-    args.set = _overrides(args.set or [])
-    check_reserved(args.set, "--set")
-    parse_overrides(args.set)  # a bad --set item fails here, not in every run
-    time_limit(args.seconds, args.set)  # a bad --seconds fails here, before --out is made
+    sets = _overrides(args.set or [])
+    check_reserved(sets, "--set")
+    parse_overrides(sets)  # a bad --set item fails here, not in every run
+    time_limit(args.seconds, sets)  # a bad --seconds fails here, before --out is made
     writable_dir(args.out, "--out")
-    if args.bound is None:  # the committed table, where this runs from a checkout
-        args.bound = DEFAULT_BOUND if Path(DEFAULT_BOUND).is_file() else ""
-    elif args.bound:
-        readable_file(args.bound, "--bound")
-    args.command = _command()
-    path, failed = reproduce(args)
+    options = ReproduceOptions(frames=args.frames, out=Path(args.out), seeds=args.seeds, seconds=args.seconds,
+                               only=tuple(args.only) if args.only else None, episodes=args.episodes,
+                               workers=args.workers, dtype=args.dtype, sets=tuple(sets),
+                               bound=readable_file(args.bound, "--bound") if args.bound else None,
+                               command=_command())
+    path, failed = reproduce(options)
     print(f"wrote {path}")
     if failed:
         print(f"torchrl-hgat: error: {len(failed)} runs, evaluations or the cross-play failed: " + ", ".join(failed),
@@ -287,7 +286,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="config overrides applied to every run, e.g. model.hidden=64 (repeatable: each adds)")
     rep.add_argument("--dtype", default="fp32", choices=("fp32", "bf16", "auto"), help="model.dtype of every run")
     rep.add_argument("--bound", default=None,
-                     help=f"the placement-bound table to include (default: {DEFAULT_BOUND} where it exists; '' for none)")
+                     help="a placement-bound table to include in the report (the markdown that "
+                          "benchmarks/uav_placement_bound.py --grid writes; default: none)")
     rep.set_defaults(func=_reproduce)
 
     sw = sub.add_parser("sweep", help="train a grid of overrides × seeds, evaluate, rank the points by a metric")

@@ -91,13 +91,13 @@ def evaluate_checkpoint(checkpoint, episodes: int, epsilon: float = 0.3, seed: i
     from .bookkeeping import versions
     from .checkpoint import checkpoint_config, load_checkpoint, load_networks
     from .config import parse_overrides
-    from .heuristics import check_fixed_groups
+    from .heuristics import fixed_groups
 
     state = load_checkpoint(checkpoint)
     cfg = parse_overrides(list(env_overrides), base=checkpoint_config(state))
     algorithm = get_algorithm(cfg)
     base = cfg.env.make(num_envs=1)
-    check_fixed_groups(cfg, base)
+    fixed_groups(cfg).check(cfg.env, base)
     nets = load_networks(state, base)
     for net in nets.values():
         net.eval()

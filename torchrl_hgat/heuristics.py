@@ -7,10 +7,11 @@ velocity per agent and picks the action whose next velocity (``v + a·dt``, scal
 ``max_speed``) lands closest to it, so "brake" and "hover" fall out of the same rule.
 
 :data:`FIXED_POLICIES` are those that ``training.fixed_groups`` can give a group instead of a learned policy
-(:func:`check_fixed_groups`, :func:`make_fixed_policies`).
+(:class:`FixedGroups`, parsed by :func:`fixed_groups`).
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Callable
 
@@ -31,9 +32,8 @@ __all__ = [
     "FleeNearestAdversary",
     "FixedPolicy",
     "FIXED_POLICIES",
-    "parse_fixed_groups",
-    "check_fixed_groups",
-    "make_fixed_policies",
+    "FixedGroups",
+    "fixed_groups",
     "baseline_policy",
     "choose_action",
 ]
@@ -470,46 +470,68 @@ FIXED_POLICIES: dict[str, FixedPolicy] = {
 }
 
 
-def parse_fixed_groups(text: str) -> dict[str, str]:
-    """``"GROUP=POLICY[,GROUP=POLICY]"`` -> ``{group: policy name}`` (``""``: ``{}``, every group learns);
-    :class:`ConfigError` for a malformed item or a group named twice."""
-    out: dict[str, str] = {}
-    for item in filter(None, (part.strip() for part in text.split(","))):
-        group, sep, name = (x.strip() for x in item.partition("="))
-        if not (sep and group and name):
-            raise ConfigError(f"training.fixed_groups must be GROUP=POLICY[,GROUP=POLICY] (policies: "
-                              f"{', '.join(FIXED_POLICIES)}), got {item!r}")
-        if group in out:
-            raise ConfigError(f"training.fixed_groups names group {group!r} twice")
-        out[group] = name
-    return out
+@dataclass(frozen=True)
+class FixedGroups:
+    """``training.fixed_groups`` parsed: ``policies`` maps each fixed group to the name of its
+    :data:`FIXED_POLICIES` entry (empty: every group learns). Built by :func:`fixed_groups`."""
+
+    policies: tuple[tuple[str, str], ...] = ()
+
+    @classmethod
+    def parse(cls, text: str) -> FixedGroups:
+        """``"GROUP=POLICY[,GROUP=POLICY]"`` (``""``: none); :class:`ConfigError` naming ``training.fixed_groups``
+        and the allowed form and policies for a malformed item, or naming a group given twice."""
+        out: dict[str, str] = {}
+        for item in filter(None, (part.strip() for part in text.split(","))):
+            group, sep, name = (x.strip() for x in item.partition("="))
+            if not (sep and group and name):
+                raise ConfigError(f"training.fixed_groups must be GROUP=POLICY[,GROUP=POLICY] (policies: "
+                                  f"{', '.join(FIXED_POLICIES)}), got {item!r}")
+            if group in out:
+                raise ConfigError(f"training.fixed_groups names group {group!r} twice")
+            out[group] = name
+        return cls(tuple(out.items()))
+
+    def __bool__(self) -> bool:
+        return bool(self.policies)
+
+    def __contains__(self, group: str) -> bool:
+        return any(g == group for g, _ in self.policies)
+
+    def check(self, env_cfg, env) -> None:
+        """Raise :class:`ConfigError` (one line naming the group or policy and the allowed values) unless every
+        fixed group is an agent group of ``env`` (the base env of ``env_cfg``) given a registered policy of that
+        group and env whose inputs the env emits, and some group still learns."""
+        groups = list(env.group_map)
+        keys = set(env.full_observation_spec.keys(True, True))
+        for group, name in self.policies:
+            if group not in groups:
+                raise ConfigError(f"training.fixed_groups: {group!r} is no agent group of env={env_cfg.name}; its "
+                                  f"groups: {', '.join(groups)}")
+            fits = [n for n, p in FIXED_POLICIES.items() if (p.env, p.group) == (env_cfg.name, group)]
+            if name not in fits:
+                raise ConfigError(f"training.fixed_groups: {group}={name}: the fixed policies of group {group!r} of "
+                                  f"env={env_cfg.name} are {', '.join(fits) or 'none'} (registered: "
+                                  f"{', '.join(FIXED_POLICIES)})")
+            missing = [k for k in FIXED_POLICIES[name].make(env_cfg).in_keys if k not in keys]
+            if missing:
+                raise ConfigError(f"training.fixed_groups: {group}={name} reads {missing}, which this env does not emit")
+        if self.policies and all(g in self for g in groups):
+            raise ConfigError(f"training.fixed_groups fixes every group ({', '.join(groups)}): at least one must learn")
+
+    def make(self, env_cfg) -> list[TensorDictModuleBase]:
+        """The fixed groups' policies (checked by :meth:`check`) for the world of ``env_cfg``, one per group."""
+        return [FIXED_POLICIES[name].make(env_cfg) for _, name in self.policies]
 
 
-def check_fixed_groups(cfg, env) -> None:
-    """Raise :class:`ConfigError` (one line naming the group or policy and the allowed values) unless every
-    item of ``cfg.training.fixed_groups`` gives an agent group of ``env`` (the base env of ``cfg.env``) a
-    registered policy of that group and env whose inputs the env emits, and some group still learns."""
-    fixed, groups = parse_fixed_groups(cfg.training.fixed_groups), list(env.group_map)
-    keys = set(env.full_observation_spec.keys(True, True))
-    for group, name in fixed.items():
-        if group not in groups:
-            raise ConfigError(f"training.fixed_groups: {group!r} is no agent group of env={cfg.env.name}; its "
-                              f"groups: {', '.join(groups)}")
-        fits = [n for n, p in FIXED_POLICIES.items() if (p.env, p.group) == (cfg.env.name, group)]
-        if name not in fits:
-            raise ConfigError(f"training.fixed_groups: {group}={name}: the fixed policies of group {group!r} of "
-                              f"env={cfg.env.name} are {', '.join(fits) or 'none'} (registered: "
-                              f"{', '.join(FIXED_POLICIES)})")
-        missing = [k for k in FIXED_POLICIES[name].make(cfg.env).in_keys if k not in keys]
-        if missing:
-            raise ConfigError(f"training.fixed_groups: {group}={name} reads {missing}, which this env does not emit")
-    if fixed and all(g in fixed for g in groups):
-        raise ConfigError(f"training.fixed_groups fixes every group ({', '.join(groups)}): at least one must learn")
+@functools.lru_cache(maxsize=None)
+def _parse_fixed_groups(text: str) -> FixedGroups:
+    return FixedGroups.parse(text)
 
 
-def make_fixed_policies(cfg) -> list[TensorDictModuleBase]:
-    """The policies of ``cfg.training.fixed_groups`` (checked by :func:`check_fixed_groups`), one per fixed group."""
-    return [FIXED_POLICIES[name].make(cfg.env) for name in parse_fixed_groups(cfg.training.fixed_groups).values()]
+def fixed_groups(cfg) -> FixedGroups:
+    """``cfg.training.fixed_groups`` as a :class:`FixedGroups` (each text parsed once)."""
+    return _parse_fixed_groups(cfg.training.fixed_groups)
 
 
 def baseline_policy(name: str, env, cfg) -> TensorDictModuleBase:
@@ -519,10 +541,10 @@ def baseline_policy(name: str, env, cfg) -> TensorDictModuleBase:
     base = getattr(env, "base_env", env)
     if name == "random":
         generator = torch.Generator(device=base.device).manual_seed(0)
-        fixed = parse_fixed_groups(cfg.training.fixed_groups)
+        fixed = fixed_groups(cfg)
         drawn = [RandomPolicy(g, int(base.full_action_spec[g, "action"].space.n), generator=generator)
                  for g in base.group_map if g not in fixed]
-        return TensorDictSequential(*drawn, *make_fixed_policies(cfg))
+        return TensorDictSequential(*drawn, *fixed.make(cfg.env))
     if name not in ("greedy", "greedy_memory"):
         raise ConfigError(f"baseline must be one of random, greedy, greedy_memory, got {name!r}")
     greedy = TeamMemoryGreedyPolicy if name == "greedy_memory" else GreedyCoveragePolicy

@@ -1,7 +1,7 @@
 """``torchrl-hgat reproduce``: every method of the paper's comparison at equal frames and seeds, one report.
 
     torchrl-hgat reproduce --frames F --seeds S --out DIR [--seconds T] [--only METHOD ...] [--episodes E]
-                           [--workers 2] [--set key=value ...]
+                           [--workers 2] [--set key=value ...] [--bound TABLE.md]
 
 A plan on :mod:`torchrl_hgat.experiments`: the runs (below, :func:`plan`) are experiments ``Run``s in
 ``DIR/runs/NAME``, trained by its launcher (``--workers`` subprocesses at a time, one thread each; ``--workers 0``
@@ -15,7 +15,9 @@ be built over several sittings and a second call with the same arguments trains 
 continued in a later sitting keeps its checkpoint's epsilon schedule (``KEEP``); any other setting that differs
 from the folder's run is refused up front (give another ``--out``). A run trained now loses its evaluations (and a
 predator–prey run the cross-play), which are redone. A run, evaluation or cross-play that fails is listed at the
-end of the report, the others go on, and the command exits 1.
+end of the report, the others go on, and the command exits 1. ``--bound TABLE.md`` includes a placement-bound table
+in the report (e.g. ``benchmarks/results/uav_placement_bound/uav_placement_bound_grid.md`` of a checkout, which
+``benchmarks/uav_placement_bound.py --grid`` writes); without it the report has none.
 
 ``--seconds T`` gives every run a budget of ``T`` training seconds as well (``training.time_limit_minutes = T/60``:
 collection and updates count, evaluation and checkpoint writing do not): a run stops at ``F`` frames or ``T``
@@ -373,8 +375,8 @@ def claims(table: dict, tournament: dict | None) -> list[str]:
     return lines
 
 
-def write_report(runs: list[MethodRun], table: dict, tournament: dict | None, replay: dict, args, out: Path,
-                 bound_md: str | None, failed: dict[str, str]) -> Path:
+def write_report(runs: list[MethodRun], table: dict, tournament: dict | None, replay: dict, args: ReproduceOptions,
+                 out: Path, bound_md: str | None, failed: dict[str, str]) -> Path:
     """``out/REPORT.md`` with ``fig5.png``, ``fig6.png``, ``tournament.png`` and ``report.json`` (``failed``: the
     runs, evaluations and cross-play that failed, with why)."""
 
@@ -448,7 +450,7 @@ def write_report(runs: list[MethodRun], table: dict, tournament: dict | None, re
         c = frames[r.name]
         lines.append(f"| {r.name} | {LABELS[r.method]} | {r.env} | {r.n or '5v5'} | {r.seed} | {c.get('frames', '–')} | "
                      f"{c.get('train_seconds', 0.0):.0f} |")
-    line = " ".join([*recipe("ALGO", "ENV", 0, 0, args.frames, args.dtype, args.set or (), args.seconds),
+    line = " ".join([*recipe("ALGO", "ENV", 0, 0, args.frames, args.dtype, args.sets, args.seconds),
                      f"training.out_dir={out / 'runs' / 'RUN'}"])
     first = read_json(runs[0].folder(out) / "summary.json") if runs else None
     if first is not None:  # runs continued over sittings keep the epsilon schedule of their first sitting (KEEP)
@@ -471,19 +473,48 @@ def write_report(runs: list[MethodRun], table: dict, tournament: dict | None, re
     return path
 
 
-def reproduce(args) -> tuple[Path, dict[str, str]]:
-    """Train, evaluate and report (``args``: frames, seconds, seeds, out, only, episodes, workers, dtype, set,
-    bound, command); returns the report's path and ``{run, evaluation or "tournament": failure}``."""
-    out = Path(args.out)
+@dataclass(frozen=True)
+class ReproduceOptions:
+    """What ``torchrl-hgat reproduce`` is asked for (each field is the option of its name, ``sets`` is ``--set``).
+
+    frames: frames per run (the cap where ``seconds`` is given too).
+    out: folder of the runs, evaluations and the report (reused).
+    seeds: seeds ``0..seeds-1`` of the N = 20 runs (seed 0 elsewhere).
+    seconds: every run's budget in training seconds, or None.
+    only: the methods (``METHODS``, ``ABLATIONS``) to include; None: all.
+    episodes: evaluation episodes per case and per cross-play pair.
+    workers: runs and evaluations at once (subprocesses); 0: in this process.
+    dtype: ``model.dtype`` of every run.
+    sets: overrides of every run.
+    bound: a markdown table of the placement bound to include in the report (what
+        ``benchmarks/uav_placement_bound.py --grid`` writes), or None.
+    command: the command line, for the report.
+    """
+
+    frames: int
+    out: Path
+    seeds: int = 3
+    seconds: float | None = None
+    only: tuple[str, ...] | None = None
+    episodes: int = 200
+    workers: int = 2
+    dtype: str = "fp32"
+    sets: tuple[str, ...] = ()
+    bound: Path | None = None
+    command: str = ""
+
+
+def reproduce(options: ReproduceOptions) -> tuple[Path, dict[str, str]]:
+    """Train, evaluate and report; returns the report's path and ``{run, evaluation or "tournament": failure}``."""
+    out = Path(options.out)
     out.mkdir(parents=True, exist_ok=True)
-    runs = plan(args.seeds, args.frames, args.only, args.dtype, args.set or (), args.seconds)
-    failed = train_runs(runs, out, args.workers)
+    runs = plan(options.seeds, options.frames, options.only, options.dtype, options.sets, options.seconds)
+    failed = train_runs(runs, out, options.workers)
     done = [run for run in runs if run.name not in failed]
-    failed.update(run_evaluations(done, args.episodes, out, args.workers))
-    tournament, failure = run_tournament(done, args.episodes, out, args.workers)
+    failed.update(run_evaluations(done, options.episodes, out, options.workers))
+    tournament, failure = run_tournament(done, options.episodes, out, options.workers)
     if failure:
         failed["tournament"] = failure
-    bound = Path(args.bound) if args.bound else None
-    bound_md = bound.read_text() if bound is not None and bound.exists() else None
-    path = write_report(runs, aggregate(runs, out), tournament, replay_bytes(), args, out, bound_md, failed)
+    bound_md = Path(options.bound).read_text() if options.bound is not None else None
+    path = write_report(runs, aggregate(runs, out), tournament, replay_bytes(), options, out, bound_md, failed)
     return path, failed

@@ -44,13 +44,14 @@ from .checkpoint import checkpoint_config, load_checkpoint, save_checkpoint
 from .config import Config, ConfigError, check, check_extras, parse_overrides, to_dict
 from .config.model import describe_dtype_choice
 from .evaluation import evaluate
-from .heuristics import check_fixed_groups
+from .heuristics import fixed_groups
 from .modules import set_epsilon
 from .paths import readable_file, writable_dir
 
 #: the options a resumed run may change; everything else continues as the checkpoint was trained
 RESUMABLE = {("training", k) for k in ("total_frames", "time_limit_minutes", "resume", "eval_episodes", "eval_epsilon",
-                                       "progress", "checkpoint_every", "snapshot_minutes", "log_every", "threads")}
+                                       "eval_seed", "progress", "checkpoint_every", "snapshot_minutes", "log_every",
+                                       "threads")}
 
 
 @dataclass
@@ -185,8 +186,9 @@ def check_config(cfg: Config) -> Algorithm:
     algorithm.check()
     algorithm.check_dtype()
     algorithm.check_frame()
-    if cfg.training.fixed_groups:
-        check_fixed_groups(cfg, cfg.env.make(num_envs=1))
+    fixed = fixed_groups(cfg)
+    if fixed:
+        fixed.check(cfg.env, cfg.env.make(num_envs=1))
     return algorithm
 
 
@@ -313,166 +315,279 @@ def train(cfg: Config) -> dict:
 
 
 def _train(cfg: Config) -> dict:
-    state = None
-    if cfg.training.resume:
-        state = load_checkpoint(readable_file(cfg.training.resume, "training.resume"))
-        _check_resume(cfg, state)
-    algorithm = check_config(cfg)
-    t = cfg.training
-    out_dir = writable_dir(t.out_dir, "training.out_dir")
+    """The loop, top to bottom: build, then per batch collect -> store -> update -> log and checkpoint; finish."""
+    run = _Training.build(cfg)
+    try:
+        while True:
+            batch = run.collect()
+            if batch is None:
+                break
+            run.store(batch)
+            if not run.update(batch):
+                run.roll_back(batch)
+                break
+            run.log(batch)
+            run.write_checkpoints()
+            if run.stop or time_limit_reached(cfg, run.counters):
+                break
+    finally:
+        run.close()
+    return run.finish()
+
+
+@dataclass
+class _Batch:
+    """One collector batch on its way through the loop: its data and episode statistics, the counters from before
+    it (where a batch cut short rolls back to), when it started, and what its updates and schedule gave."""
+
+    data: object
+    stats: dict
+    before: dict
+    started: float
+    losses: dict = dataclasses.field(default_factory=dict)
+    scheduled: dict = dataclasses.field(default_factory=dict)
+    epsilon: float = 0.0
+
+
+@dataclass
+class _Training:
+    """Everything one run of :func:`train` holds; each method is a named step of the loop (:func:`_train`)."""
+
+    cfg: Config
+    algorithm: Algorithm
+    out_dir: Path
+    nets: dict
+    learners: dict[str, Learner]
+    counters: dict
+    policy: object
+    buffer: object
+    scratch: list
+    run_log: RunLog
+    snapshots: Snapshots
+    collector: object
+    shutdown_collector: object
+    batches: object
+    watch: Stopwatch
+    timed_parts: bool
+    start: float
+    stop: GracefulStop
+    groups: list[str]
+    all_groups: list[str]
+    failure: NonFiniteLoss | None = None
+    _saved: dict | None = None  # the learners' states before this batch's updates (update/snapshot)
+
+    # ------------------------------------------------------------------------------------------ build
+    @classmethod
+    def build(cls, cfg: Config) -> _Training:
+        """Check ``cfg`` (and the checkpoint it resumes), set threads and seeds, then build the networks, learners
+        (restored from the checkpoint), policy, buffer, logger and collector."""
+        state = None
+        if cfg.training.resume:
+            state = load_checkpoint(readable_file(cfg.training.resume, "training.resume"))
+            _check_resume(cfg, state)
+        algorithm = check_config(cfg)
+        t = cfg.training
+        out_dir = writable_dir(t.out_dir, "training.out_dir")
+        _round_total_frames(t)
+        _set_threads_and_report_choices(cfg, algorithm)
+        seed_everything(t.seed)
+
+        env = cfg.env.make(num_envs=1, seed=t.seed)
+        nets = algorithm.build_networks(env)  # the learning groups' (none for training.fixed_groups)
+        groups, all_groups = list(nets), list(env.group_map)
+        learners = build_learners(algorithm, nets)
+        counters = {"frames": 0, "updates": 0, "iterations": 0, "episodes": 0, "train_seconds": 0.0}
+        if state is not None:
+            for g, ln in learners.items():
+                ln.loss.load_state_dict(state["losses"][g])
+                ln.optimizer.load_state_dict(state["optimizers"][g])
+            counters.update(state["counters"])
+            set_rng_state(state["rng"])
+        remaining = t.total_frames - counters["frames"]
+        if remaining <= 0:
+            raise ConfigError(f"training.total_frames ({t.total_frames}) is already reached by the checkpoint "
+                              f"({counters['frames']} frames): raise it to continue")
+
+        policy = algorithm.with_fixed(algorithm.collection_policy(nets, algorithm.epsilon_at(counters["frames"])))
+        buffer = algorithm.replay_buffer()
+        scratch = [(g, k) for g in all_groups for k in (*algorithm.scratch_keys, "episode_reward")]
+        scratch += [("next", g, "episode_reward") for g in all_groups] + [("next", "metrics"), "metrics", "collector"]
+        log = RunLog(out_dir, t, to_dict(cfg), counters["frames"], state.get("logger") if state else None,
+                     resumed=state is not None)
+        snapshots = Snapshots(t.snapshot_minutes, counters["train_seconds"])
+        collector, shutdown_collector = make_collector(cfg, functools.partial(algorithm.make_env, nets), policy,
+                                                       remaining, seed=t.seed + counters["iterations"])
+        watch = Stopwatch()
+        timed_parts = time_collection(collector, policy, watch)
+        start = time.time() - counters["train_seconds"]
+        return cls(cfg, algorithm, out_dir, nets, learners, counters, policy, buffer, scratch, log, snapshots,
+                   collector, shutdown_collector, iter(collector), watch, timed_parts, start, GracefulStop(), groups,
+                   all_groups)
+
+    # ------------------------------------------------------------------------------------------ per batch
+    def collect(self) -> _Batch | None:
+        """The next collector batch, counted (frames, iterations, episodes); None when the collector is done."""
+        started, before = time.perf_counter(), dict(self.counters)
+        with self.watch("collect"):
+            data = next(self.batches, None)
+            if data is None:
+                return None
+            self.counters["frames"] += data.numel()
+            self.counters["iterations"] += 1
+            stats = episode_stats(data, self.all_groups)
+            self.counters["episodes"] += stats.get("episode/count", 0)
+        return _Batch(data, stats, before, started)
+
+    def store(self, batch: _Batch) -> None:
+        """The batch, less the acting-only entries and after the algorithm's ``process_batch``, into the buffer."""
+        with self.watch("store"):
+            self.buffer.extend(self.algorithm.process_batch(batch.data.exclude(*self.scratch), self.groups).reshape(-1))
+
+    def update(self, batch: _Batch) -> bool:
+        """``training.updates_per_batch`` updates once the warm-up is in (the learning rate of the schedule set
+        first); then an on-policy buffer is emptied and epsilon follows the frames. False where a stop or a
+        non-finite loss (kept in :attr:`failure`) cut the updates short."""
+        t = self.cfg.training
+        owed, done = t.updates_per_batch if self.counters["frames"] >= t.warmup_frames else 0, 0
+        batch.scheduled = {"lr": t.lr_at(self.counters["frames"])} if t.lr_schedule != "constant" else {}
+        if batch.scheduled:
+            set_learning_rate(self.learners, batch.scheduled["lr"])
+        with self.watch("update"):
+            with self.watch("update/snapshot"):  # what a batch cut short rolls back to
+                self._saved = copy.deepcopy(learner_states(self.learners)) if owed else None
+            while done < owed and not self.stop:
+                try:
+                    batch.losses = update(self.learners, self.buffer, t.reward_scale, t.grad_clip, self.watch)
+                except NonFiniteLoss as err:
+                    self.failure = err
+                    break
+                done += 1
+                self.counters["updates"] += 1
+        if done < owed:
+            return False
+        if self.algorithm.on_policy:
+            self.buffer.empty()
+        batch.epsilon = self.algorithm.epsilon_at(self.counters["frames"])
+        set_epsilon(self.policy, batch.epsilon)
+        self.counters["train_seconds"] = time.time() - self.start
+        return True
+
+    def roll_back(self, batch: _Batch) -> None:
+        """A batch cut short: the networks and counters as they were before it, which a resumed run collects again
+        (so its counters end as an uninterrupted run's)."""
+        load_learner_states(self.learners, self._saved)
+        self.counters.update({k: v for k, v in batch.before.items() if k != "train_seconds"})
+        self.counters["train_seconds"] = time.time() - self.start
+        self.watch.take()
+
+    def log(self, batch: _Batch) -> None:
+        """One history row: counters, epsilon, the scheduled learning rate, throughput, episode statistics, every
+        group's loss terms and the batch's timers."""
+        seconds = self.watch.take()
+        timers = {"time/batch": time.perf_counter() - batch.started, "time/collect": seconds.get("collect", 0.0),
+                  "time/store": seconds.get("store", 0.0), "time/update": seconds.get("update", 0.0),
+                  **{f"time/update_{k}": seconds.get(f"update/{k}", 0.0)
+                     for k in ("snapshot", "sample", "forward", "backward", "optim")}}
+        if self.timed_parts:
+            timers["time/collect_policy"] = seconds.get("collect/policy", 0.0)
+            timers["time/collect_env"] = seconds.get("collect/env", 0.0)
+            timers["time/collect_other"] = (timers["time/collect"] - timers["time/collect_policy"]
+                                            - timers["time/collect_env"])
+        c = self.counters
+        self.run_log.write({"frames": c["frames"], "updates": c["updates"], "seconds": c["train_seconds"],
+                        "epsilon": batch.epsilon, **batch.scheduled,
+                        "frames_per_second": c["frames"] / max(c["train_seconds"], 1e-9), **batch.stats,
+                        **{f"train/{g}_{k}": v for g, d in batch.losses.items() for k, v in d.items()}, **timers},
+                       batch.data.numel())
+
+    def write_checkpoints(self) -> None:
+        """The checkpoint every ``training.checkpoint_every`` batches and the snapshot due; their writing is not
+        training time (``training.time_limit_minutes``)."""
+        t, writing = self.cfg.training, time.time()
+        if t.checkpoint_every and self.counters["iterations"] % t.checkpoint_every == 0:
+            self.checkpoint()
+        if name := self.snapshots.due(self.counters["train_seconds"]):
+            self.checkpoint(name)
+        self.start += time.time() - writing
+
+    def checkpoint(self, name: str = "checkpoint.pt") -> Path:
+        """Write ``out_dir/name``: config, counters, epsilon, networks, losses, optimisers, RNG and logger state."""
+        return save_checkpoint(self.out_dir / name, {
+            "config": to_dict(self.cfg), "counters": dict(self.counters),
+            "epsilon": self.algorithm.epsilon_at(self.counters["frames"]),
+            "networks": {g: ln.net.state_dict() for g, ln in self.learners.items()},
+            "losses": {g: ln.loss.state_dict() for g, ln in self.learners.items()},
+            "optimizers": {g: ln.optimizer.state_dict() for g, ln in self.learners.items()},
+            "rng": rng_state(), "logger": self.run_log.logger_state(), "versions": versions()})
+
+    # ------------------------------------------------------------------------------------------ finish
+    def close(self) -> None:
+        """Give Ctrl-C back, shut the collector down, close the logger (on every way out of the loop)."""
+        self.stop.restore()
+        self.shutdown_collector()
+        self.run_log.close()
+
+    def finish(self) -> dict:
+        """The last checkpoint and ``summary.json``; a non-finite loss or a stop raises after writing them; else the
+        final evaluation (``training.eval_episodes``), whose figures go into the summary."""
+        t, c = self.cfg.training, self.counters
+        seconds = max(c["train_seconds"], 1e-9)
+        summary = {"checkpoint": str(self.checkpoint()), "history": str(self.run_log.history_path), "counters": c,
+                   "throughput": {"frames_per_second": c["frames"] / seconds,
+                                  "updates_per_second": c["updates"] / seconds},
+                   "interrupted": bool(self.stop), "time_limit_reached": time_limit_reached(self.cfg, c),
+                   "versions": versions(), "config": to_dict(self.cfg)}
+        if self.failure is not None:
+            summary["stopped"] = str(self.failure)
+            self._write_summary(summary)
+            raise NonFiniteLoss(f"{self.failure} in batch {c['iterations'] + 1}: training stopped; "
+                                f"{summary['checkpoint']} holds the networks from before that batch ({c['frames']} "
+                                f"frames, {c['updates']} updates; try a lower training.lr, training.grad_clip > 0 or a "
+                                f"smaller training.reward_scale)")
+        if self.stop:
+            self._write_summary(summary)
+            print(f"\ninterrupted: checkpoint written to {summary['checkpoint']}", file=sys.stderr)
+            raise KeyboardInterrupt
+        if t.eval_episodes:
+            summary["evaluation"] = self.evaluate()
+            print("evaluation (eps={}): ".format(t.eval_epsilon) + "  ".join(
+                f"{k} {v['mean']:.3f} ± {v['std']:.3f}" for k, v in summary["evaluation"]["metrics"].items()))
+        self._write_summary(summary)
+        return summary
+
+    def evaluate(self) -> dict:
+        """The trained policy over ``training.eval_episodes`` episodes at ``training.eval_epsilon``, its worlds and
+        draws seeded from ``training.eval_seed``."""
+        t, algorithm, nets = self.cfg.training, self.algorithm, self.nets
+        for net in nets.values():
+            net.eval()
+        metrics = evaluate(lambda n, s: algorithm.make_env(nets, num_envs=n, seed=t.eval_seed + s),
+                           lambda env: algorithm.with_fixed(algorithm.policy(nets, t.eval_epsilon)),
+                           t.eval_episodes, seed=t.eval_seed, progress=t.progress)
+        return {"epsilon": t.eval_epsilon, "episodes": t.eval_episodes, "seed": t.eval_seed, "metrics": metrics}
+
+    def _write_summary(self, summary: dict) -> None:
+        (self.out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+
+
+def _round_total_frames(t) -> None:
+    """``training.total_frames`` up to a whole number of batches, said on stderr where it changes."""
     if t.total_frames % t.frames_per_batch:
         rounded = -(-t.total_frames // t.frames_per_batch) * t.frames_per_batch
         print(f"training.total_frames={t.total_frames} rounded up to {rounded}, a whole number of batches of "
               f"training.frames_per_batch={t.frames_per_batch}", file=sys.stderr)
         t.total_frames = rounded
-    threads, why = choose_threads(t.threads)
+
+
+def _set_threads_and_report_choices(cfg: Config, algorithm: Algorithm) -> None:
+    """Torch's thread count (``training.threads``), and on stderr why, with what ``auto`` chose for
+    ``model.dtype`` and ``model.frame``."""
+    threads, why = choose_threads(cfg.training.threads)
     torch.set_num_threads(threads)
     print(why, file=sys.stderr)
     if cfg.model.dtype == "auto":
-        print(describe_dtype_choice(cfg.model.dtype, t.device) if algorithm.bf16 else
+        print(describe_dtype_choice(cfg.model.dtype, cfg.training.device) if algorithm.bf16 else
               f"model.dtype=auto -> fp32 (algo={cfg.algo.name} runs in fp32 only)", file=sys.stderr)
     if cfg.model.frame == "auto":
         print(f"model.frame=auto -> {algorithm.frame()} (" + ("its networks read the egocentric frame)"
               if algorithm.egocentric else f"algo={cfg.algo.name}'s networks read absolute states)"), file=sys.stderr)
-    seed_everything(t.seed)
-
-    env = cfg.env.make(num_envs=1, seed=t.seed)
-    nets = algorithm.build_networks(env)  # the learning groups' (none for training.fixed_groups)
-    groups, all_groups = list(nets), list(env.group_map)
-    learners = build_learners(algorithm, nets)
-    counters = {"frames": 0, "updates": 0, "iterations": 0, "episodes": 0, "train_seconds": 0.0}
-    if state is not None:
-        for g, ln in learners.items():
-            ln.loss.load_state_dict(state["losses"][g])
-            ln.optimizer.load_state_dict(state["optimizers"][g])
-        counters.update(state["counters"])
-        set_rng_state(state["rng"])
-    remaining = t.total_frames - counters["frames"]
-    if remaining <= 0:
-        raise ConfigError(f"training.total_frames ({t.total_frames}) is already reached by the checkpoint "
-                          f"({counters['frames']} frames): raise it to continue")
-
-    policy = algorithm.with_fixed(algorithm.collection_policy(nets, algorithm.epsilon_at(counters["frames"])))
-    buffer = algorithm.replay_buffer()
-    scratch = [(g, k) for g in all_groups for k in (*algorithm.scratch_keys, "episode_reward")]
-    scratch += [("next", g, "episode_reward") for g in all_groups] + [("next", "metrics"), "metrics", "collector"]
-    log = RunLog(out_dir, t, to_dict(cfg), counters["frames"], state.get("logger") if state else None,
-                 resumed=state is not None)
-    snapshots = Snapshots(t.snapshot_minutes, counters["train_seconds"])
-
-    def checkpoint(name: str = "checkpoint.pt") -> Path:
-        return save_checkpoint(out_dir / name, {
-            "config": to_dict(cfg), "counters": dict(counters), "epsilon": algorithm.epsilon_at(counters["frames"]),
-            "networks": {g: ln.net.state_dict() for g, ln in learners.items()},
-            "losses": {g: ln.loss.state_dict() for g, ln in learners.items()},
-            "optimizers": {g: ln.optimizer.state_dict() for g, ln in learners.items()},
-            "rng": rng_state(), "logger": log.logger_state(), "versions": versions()})
-
-    collector, shutdown_collector = make_collector(cfg, functools.partial(algorithm.make_env, nets), policy, remaining,
-                                                   seed=t.seed + counters["iterations"])
-    watch = Stopwatch()
-    timed_parts = time_collection(collector, policy, watch)
-    start = time.time() - counters["train_seconds"]
-    stop = GracefulStop()
-    failure = None
-    batches = iter(collector)
-    try:
-        while True:
-            # collect
-            batch_start = time.perf_counter()
-            before = dict(counters)  # where a batch cut short by a stop or a failure rolls back to
-            with watch("collect"):
-                data = next(batches, None)
-                if data is None:
-                    break
-                counters["frames"] += data.numel()
-                counters["iterations"] += 1
-                stats = episode_stats(data, all_groups)
-                counters["episodes"] += stats.get("episode/count", 0)
-            # store
-            with watch("store"):
-                buffer.extend(algorithm.process_batch(data.exclude(*scratch), groups).reshape(-1))
-            # update
-            losses, owed, done = {}, t.updates_per_batch if counters["frames"] >= t.warmup_frames else 0, 0
-            scheduled = {"lr": t.lr_at(counters["frames"])} if t.lr_schedule != "constant" else {}
-            if scheduled:
-                set_learning_rate(learners, scheduled["lr"])
-            with watch("update"):
-                with watch("update/snapshot"):  # what a batch cut short rolls back to
-                    saved = copy.deepcopy(learner_states(learners)) if owed else None
-                while done < owed and not stop:
-                    try:
-                        losses = update(learners, buffer, t.reward_scale, t.grad_clip, watch)
-                    except NonFiniteLoss as err:
-                        failure = err
-                        break
-                    done += 1
-                    counters["updates"] += 1
-            if done < owed:  # cut short: the networks and counters as they were before this batch, which a
-                # resumed run collects again (so its counters end as an uninterrupted run's)
-                load_learner_states(learners, saved)
-                counters.update({k: v for k, v in before.items() if k != "train_seconds"})
-                counters["train_seconds"] = time.time() - start
-                watch.take()
-                break
-            if algorithm.on_policy:
-                buffer.empty()
-            eps = algorithm.epsilon_at(counters["frames"])
-            set_epsilon(policy, eps)
-            counters["train_seconds"] = time.time() - start
-            # log
-            seconds = watch.take()
-            timers = {"time/batch": time.perf_counter() - batch_start, "time/collect": seconds.get("collect", 0.0),
-                      "time/store": seconds.get("store", 0.0), "time/update": seconds.get("update", 0.0),
-                      **{f"time/update_{k}": seconds.get(f"update/{k}", 0.0)
-                         for k in ("snapshot", "sample", "forward", "backward", "optim")}}
-            if timed_parts:
-                timers["time/collect_policy"] = seconds.get("collect/policy", 0.0)
-                timers["time/collect_env"] = seconds.get("collect/env", 0.0)
-                timers["time/collect_other"] = timers["time/collect"] - timers["time/collect_policy"] - timers["time/collect_env"]
-            log.write({"frames": counters["frames"], "updates": counters["updates"],
-                       "seconds": counters["train_seconds"], "epsilon": eps, **scheduled,
-                       "frames_per_second": counters["frames"] / max(counters["train_seconds"], 1e-9), **stats,
-                       **{f"train/{g}_{k}": v for g, d in losses.items() for k, v in d.items()}, **timers},
-                      data.numel())
-            writing = time.time()
-            if t.checkpoint_every and counters["iterations"] % t.checkpoint_every == 0:
-                checkpoint()
-            if name := snapshots.due(counters["train_seconds"]):
-                checkpoint(name)
-            start += time.time() - writing  # writing checkpoints is not training time (training.time_limit_minutes)
-            if stop or time_limit_reached(cfg, counters):
-                break
-    finally:
-        stop.restore()
-        shutdown_collector()
-        log.close()
-    seconds = max(counters["train_seconds"], 1e-9)
-    summary = {"checkpoint": str(checkpoint()), "history": str(log.history_path), "counters": counters,
-               "throughput": {"frames_per_second": counters["frames"] / seconds,
-                              "updates_per_second": counters["updates"] / seconds},
-               "interrupted": bool(stop), "time_limit_reached": time_limit_reached(cfg, counters),
-               "versions": versions(), "config": to_dict(cfg)}
-    if failure is not None:
-        summary["stopped"] = str(failure)
-        (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-        raise NonFiniteLoss(f"{failure} in batch {counters['iterations'] + 1}: training stopped; {summary['checkpoint']} "
-                            f"holds the networks from before that batch ({counters['frames']} frames, "
-                            f"{counters['updates']} updates; try a lower training.lr, training.grad_clip > 0 or a "
-                            f"smaller training.reward_scale)")
-    if stop:
-        (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-        print(f"\ninterrupted: checkpoint written to {summary['checkpoint']}", file=sys.stderr)
-        raise KeyboardInterrupt
-    if t.eval_episodes:
-        for net in nets.values():
-            net.eval()
-        summary["evaluation"] = {"epsilon": t.eval_epsilon, "episodes": t.eval_episodes, "seed": 10_000,
-                                 "metrics": evaluate(lambda n, s: algorithm.make_env(nets, num_envs=n, seed=10_000 + s),
-                                                     lambda env: algorithm.with_fixed(
-                                                         algorithm.policy(nets, t.eval_epsilon)),
-                                                     t.eval_episodes, seed=10_000, progress=t.progress)}
-        print("evaluation (eps={}): ".format(t.eval_epsilon) + "  ".join(
-            f"{k} {v['mean']:.3f} ± {v['std']:.3f}" for k, v in summary["evaluation"]["metrics"].items()))
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    return summary

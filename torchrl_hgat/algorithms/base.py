@@ -24,7 +24,7 @@ from torchrl.objectives.utils import TargetNetUpdater
 
 from ..config import ConfigError
 from ..environment import make_env
-from ..heuristics import make_fixed_policies, parse_fixed_groups
+from ..heuristics import fixed_groups
 from ..objectives import AgentMultiStep
 
 
@@ -101,14 +101,14 @@ class Algorithm(ABC):
         """``{group: make_network(env, group)}`` for ``groups`` (when None, the groups of ``env.group_map`` that
         learn: all but those of ``training.fixed_groups``)."""
         if groups is None:
-            fixed = parse_fixed_groups(self.cfg.training.fixed_groups)
+            fixed = fixed_groups(self.cfg)
             groups = [g for g in env.group_map if g not in fixed]
         return {g: self.make_network(env, g).to(self.cfg.training.device) for g in groups}
 
     def with_fixed(self, policy: TensorDictModuleBase) -> TensorDictModuleBase:
         """``policy`` (of the learning groups) followed by the fixed policies of ``training.fixed_groups``
-        (:func:`~torchrl_hgat.heuristics.make_fixed_policies`); ``policy`` itself when none is set."""
-        fixed = make_fixed_policies(self.cfg)
+        (:class:`~torchrl_hgat.heuristics.FixedGroups`); ``policy`` itself when none is set."""
+        fixed = fixed_groups(self.cfg).make(self.cfg.env)
         return TensorDictSequential(policy, *fixed) if fixed else policy
 
     def collection_policy(self, nets: dict, eps: float) -> TensorDictSequential:

@@ -38,6 +38,8 @@ class TrainingConfig:
                                           "many minutes (0: none)", min=0)
     eval_episodes: int = option(32, "episodes of the evaluation at the end of training (0 skips it)", min=0)
     eval_epsilon: float = option(0.3, "epsilon of that evaluation (paper protocol: 0.3)", min=0)
+    eval_seed: int = option(10_000, "seed of that evaluation: its worlds and the policy's draws in chunk c of 64 "
+                                    "episodes are seeded eval_seed + c, so a run's figures are the same on every call")
     progress: bool = option(True, "show a progress bar")
     fixed_groups: str = option("", "groups that do not learn but run a fixed policy, GROUP=POLICY[,GROUP=POLICY] (e.g. "
                                    "agent=flee_nearest_adversary on VMAS simple_tag, prey=flee_nearest_predator or "
@@ -45,8 +47,8 @@ class TrainingConfig:
                                    "FIXED_POLICIES); empty: every group learns", empty_ok=True)
     resume: str = option("", "checkpoint to resume from (counters, networks, optimiser, epsilon, RNG; the replay buffer "
                              "refills); the run keeps the checkpoint's config, and only total_frames, time_limit_minutes, "
-                             "eval_episodes, eval_epsilon, progress, checkpoint_every, snapshot_minutes, log_every and "
-                             "threads of training may change", empty_ok=True)
+                             "eval_episodes, eval_epsilon, eval_seed, progress, checkpoint_every, snapshot_minutes, "
+                             "log_every and threads of training may change", empty_ok=True)
 
     def lr_at(self, frames: int) -> float:
         """The learning rate after ``frames`` frames: ``lr``, or ``lr`` -> ``lr_end`` over ``total_frames`` (linear, or
