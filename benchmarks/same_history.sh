@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Do two commits train the same? Runs the same seeded short trainings (HGAT-VB on UAV recon and on predator-prey
-# with 3-step returns; DQN and HGAT-AC on UAV recon) with the library of each commit and compares their
+# Do two commits train the same? Runs the same seeded short trainings (HGAT-VB on UAV recon, on predator-prey
+# with 3-step returns and against fixed flee-nearest prey; DQN and HGAT-AC on UAV recon) with the library of each commit and compares their
 # history.jsonl row by row in the columns both commits write (a column one of them adds, e.g. a new metric, is
 # listed, not compared), timing columns (seconds, frames_per_second, time/*) left out; and the end-of-training
 # evaluation of the HGAT-VB UAV run (4 episodes at the default evaluation seed) in summary.json.
@@ -22,6 +22,9 @@ for rev in "$old" "$new"; do
      "${common[@]}" "${vb[@]}" training.eval_episodes=4 "training.out_dir=$work/$rev/vb_uav" > /dev/null &&
    python -m torchrl_hgat train env=predator_prey env.num_envs=16 env.episode_length=20 algo.n_steps=3 \
      "${common[@]}" "${vb[@]}" "training.out_dir=$work/$rev/vb_pp" > /dev/null &&
+   python -m torchrl_hgat train env=predator_prey env.num_envs=16 env.episode_length=20 \
+     training.fixed_groups=prey=flee_nearest_predator "${common[@]}" "${vb[@]}" \
+     "training.out_dir=$work/$rev/vb_pp_vs_flee" > /dev/null &&
    for algo in dqn hgat_ac; do
      python -m torchrl_hgat train algo=$algo env.num_envs=16 env.n_uavs=4 env.n_pois=12 env.area_size=80 \
        env.episode_length=20 "${common[@]}" "training.out_dir=$work/$rev/${algo}_uav" > /dev/null
@@ -30,7 +33,7 @@ done
 python - "$work/$old" "$work/$new" <<'PY'
 import json, sys
 same = True
-for run in ("vb_uav", "vb_pp", "dqn_uav", "hgat_ac_uav"):
+for run in ("vb_uav", "vb_pp", "vb_pp_vs_flee", "dqn_uav", "hgat_ac_uav"):
     rows = [[json.loads(line) for line in open(f"{d}/{run}/history.jsonl")] for d in sys.argv[1:]]
     strip = lambda r: {k: v for k, v in r.items()
                        if k not in ("seconds", "frames_per_second") and not k.startswith("time/")}
