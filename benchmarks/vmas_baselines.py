@@ -390,7 +390,7 @@ def _ret(table, task, method, where="at_n"):
 
 
 def targets(table: dict) -> dict:
-    """The issue's three targets (module docstring), each ``{"met": bool | None, "detail": str, ...}``; None:
+    """The three targets (module docstring), each ``{"met": bool | None, "detail": str, ...}``; None:
     not enough results to decide."""
     out = {}
     # 1. HGAT the best on UAV recon (by return; the main metric beside it)
