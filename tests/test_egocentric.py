@@ -20,10 +20,6 @@ from torchrl_hgat.modules.networks import _HGATModule
 from torchrl_hgat.train import check_config, train
 
 H = 16
-# the exported policies of the committed results (benchmarks/results/<benchmark>/*.pt), all from before model.frame
-#: the committed policies trained before ``model.frame`` existed (the folders left out hold later ones)
-CHECKPOINTS = sorted(p for p in (Path(__file__).parents[1] / "benchmarks" / "results").glob("*/*.pt")
-                     if p.parent.name not in ("egocentric", "predator_prey_scaling"))
 OUT_KEY = {HGATQNet: "action_value", HGATCritic: "action_value", HGATActor: "logits"}
 
 
@@ -304,10 +300,20 @@ def test_egocentric_training_runs_and_a_policy_trained_at_5_evaluates_at_10(tmp_
     assert result["env"]["n_uavs"] == 10 and 0 <= result["metrics"]["coverage"]["mean"] <= 1
 
 
-@pytest.mark.parametrize("path", CHECKPOINTS, ids=[p.stem for p in CHECKPOINTS])
-def test_old_absolute_checkpoints_still_load(path):
+@pytest.mark.parametrize("overrides", [["algo=hgat_vb"], ["algo=hgat_ac"], ["algo=hgat_vb", "env=predator_prey"]],
+                         ids=["hgat_vb", "hgat_ac", "hgat_vb_pp"])
+def test_old_absolute_checkpoints_still_load(overrides, tmp_path):
+    """A checkpoint written before ``model.frame`` existed (no such field; absolute networks) loads as absolute."""
+    from torchrl_hgat.algorithms import get_algorithm
+    from torchrl_hgat.checkpoint import save_checkpoint
+
+    cfg = parse_overrides([*overrides, "model.frame=absolute", f"model.hidden={H}"])
+    nets = get_algorithm(cfg).build_networks(cfg.env.make(num_envs=1))
+    config = to_dict(cfg)
+    del config["model"]["frame"]
+    path = save_checkpoint(tmp_path / "old.pt", {"config": config,
+                                                 "networks": {g: n.state_dict() for g, n in nets.items()}})
     state = load_checkpoint(path)
-    assert "frame" not in state["config"]["model"]
     cfg = checkpoint_config(state)
     assert cfg.model.frame == "absolute"
     env = cfg.env.make(num_envs=2, seed=0)
