@@ -3,7 +3,6 @@ critic model it declares and refuses the others by name; HGAT under MAPPO's and 
 ``model=auto`` is the algorithm's own network as before."""
 import json
 import math
-from pathlib import Path
 
 import pytest
 import torch
@@ -17,7 +16,6 @@ from torchrl_hgat.config import CRITIC_MODELS, MODELS, ConfigError, from_dict, p
 from torchrl_hgat.evaluation import evaluate_checkpoint
 from torchrl_hgat.train import check_config
 
-POLICIES = Path(__file__).resolve().parents[1] / "policies"
 TINY = ["env.n_uavs=3", "env.n_pois=10", "env.area_size=60", "env.episode_length=20", "env.num_envs=4",
         "model.hidden=16", "model.dtype=fp32", "training.frames_per_batch=80", "training.batch_size=32",
         "training.updates_per_batch=2", "training.total_frames=160", "training.warmup_frames=80",
@@ -161,9 +159,12 @@ def test_model_auto_is_the_algorithm_own_network(name, same):
 
 
 def test_a_checkpoint_without_model_name_loads_as_auto():
-    """Checkpoints written before ``model.name`` existed: a shipped policy with the field taken out."""
-    state = load_checkpoint(POLICIES / "uav_recon_drgn_n20.pt")
-    state["config"]["model"] = {k: v for k, v in state["config"]["model"].items() if k != "name"}
+    """Checkpoints written before ``model.name`` existed (an HGAT-VB's, the field taken out)."""
+    built = parse_overrides(["model.hidden=16"])
+    config = to_dict(built)
+    del config["model"]["name"]
+    state = {"config": config, "networks": {g: n.state_dict() for g, n in
+                                            get_algorithm(built).build_networks(built.env.make(num_envs=1)).items()}}
     cfg = checkpoint_config(state)
     assert cfg.model.name == "auto"
     nets = load_networks(state, cfg.env.make(num_envs=1))  # strict: the same keys and shapes as when trained
