@@ -22,7 +22,8 @@ def _kept(row: dict) -> dict:
 
 
 def collect(folder: Path) -> dict:
-    """The curves of ``folder``'s runs (``runs/<run>/history.jsonl``, at any depth below ``folder``)."""
+    """The curves of ``folder``'s runs (``runs/<run>/history.jsonl`` at any depth below it; a run's label is its path
+    without the ``runs/`` parts)."""
     sweep = folder / "sweep.json"
     if sweep.exists():
         points = json.loads(sweep.read_text())["points"]
@@ -31,7 +32,7 @@ def collect(folder: Path) -> dict:
                                                                          for r in p["runs"]]) for p in points}
         source = "the sweep's runs' history.jsonl, the mean over each point's seeds"
     else:
-        curves = {str(h.parent.relative_to(folder)).removeprefix("runs/"): [_kept(r) for r in read_history(h)]
+        curves = {h.parent.relative_to(folder).as_posix().replace("runs/", ""): read_history(h)
                   for h in sorted(folder.glob("**/runs/*/history.jsonl"))}
         source = "each run's history.jsonl"
     return {"source": source, "curves": {label: [_kept(r) for r in rows] for label, rows in curves.items() if rows}}
