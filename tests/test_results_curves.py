@@ -14,8 +14,8 @@ def write_history(folder: Path, rows: list[dict]) -> None:
 
 
 def test_a_sweep_folder_gets_each_points_mean_over_seeds(tmp_path):
-    points = [{"point": p, "overrides": ["env=uav_recon", f"training.lr={lr}"], "runs": [f"{p}__seed-0", f"{p}__seed-1"]}
-              for p, lr in (("a", "1e-3"), ("b", "3e-3"))]
+    points = [{"point": p, "overrides": ["env=uav_recon", f"training.lr={lr}"],
+               "runs": [f"{p}__seed-0", f"{p}__seed-1"]} for p, lr in (("a", "1e-3"), ("b", "3e-3"))]
     (tmp_path / "sweep.json").write_text(json.dumps({"points": points}))
     for i, run in enumerate(r for p in points for r in p["runs"]):
         write_history(tmp_path / "runs" / run, [{"frames": 100, "seconds": 1.0 + i, "episode/coverage": 0.1 * i,
