@@ -15,7 +15,7 @@ SCRIPT = Path(__file__).resolve().parents[1] / "examples" / "quickstart.py"
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(1800)  # a hang guard: about a minute idle
+@pytest.mark.timeout(1800)  # a hang guard: about two minutes idle
 def test_ctrl_c_keeps_what_it_has_and_resume_finishes(tmp_path):
     out = tmp_path / "qs"
     argv = [sys.executable, str(SCRIPT), "--frames", "9600", "--episodes", "2", "--out", str(out)]
@@ -38,8 +38,15 @@ def test_ctrl_c_keeps_what_it_has_and_resume_finishes(tmp_path):
     assert done.returncode == 0, done.stderr[-2000:]
     results = json.loads((out / "results.json").read_text())
     assert results["counters"]["frames"] == 9600
-    assert results["counters"]["updates"] == 3 * 32  # every batch updates (warm-up = one batch); a cut one is redone
-    assert set(results["results"]) == {"HGAT-VB (eps=0.3)", "HGAT-VB (eps=0)", "random", "greedy heuristic"}
+    assert results["counters"]["updates"] == 3 * 128  # every batch updates (warm-up = one batch); a cut one is redone
+    config = results["config"]
+    assert (config["algo"]["name"], config["training"]["lr"], config["algo"]["target_update_interval"],
+            config["model"]["frame"], config["model"]["hidden"], config["algo"]["eps_decay_frames"]) == (
+        "hgat_vb", 3e-3, 200, "auto", 128, 4800)  # HGAT-VB's defaults, epsilon over half the frames
+    assert list(results["results"]) == ["HGAT-VB (eps=0.3)", "HGAT-VB (eps=0)", "random", "greedy heuristic",
+                                        "shipped (eps=0.3)", "shipped (eps=0)"]
+    assert results["shipped_frames"] == 160_000
+    assert "training longer: the shipped policy, these settings at 160,000 frames, covers " in done.stdout
     for name in ("training.png", "evaluation.png", "episode.gif"):
         assert (out / name).is_file(), name
 
