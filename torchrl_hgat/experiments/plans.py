@@ -63,14 +63,12 @@ def plan_runs(plan: Plan) -> tuple[list[Run], dict[str, Config]]:
     return sweep_plan(list(plan.grid), sets, plan.seeds, plan.one_at_a_time)
 
 
-# pp_vs_flee's: HGAT-VB predators at 5 v 5 against flee-nearest prey, 192,000 frames (pp_vs_flee_search adds to it)
-_PP_VS_FLEE = ("env=predator_prey", "training.fixed_groups=prey=flee_nearest_predator", "model.hidden=128",
-               "model.dtype=fp32", "env.num_envs=32", "training.frames_per_batch=3200", "training.warmup_frames=3200",
-               "algo.eps_decay_frames=96000", "training.total_frames=192000", "training.eval_episodes=0",
-               "training.checkpoint_every=5", "training.logger=none")
-# pp_vs_flee at 2x its frames (pp_vs_flee_lr_decay and its control pp_vs_flee_long)
-_PP_VS_FLEE_384K = (*(o for o in _PP_VS_FLEE if override_key(o) != "training.total_frames"),
-                    "training.total_frames=384000")
+# HGAT-VB predators at 5 v 5 against flee-nearest prey, 384,000 frames, epsilon to its end over 96,000 (the
+# predators of pp_vs_flee_lr_decay and its control pp_vs_flee_long)
+_PP_VS_FLEE_384K = ("env=predator_prey", "training.fixed_groups=prey=flee_nearest_predator", "model.hidden=128",
+                    "model.dtype=fp32", "env.num_envs=32", "training.frames_per_batch=3200",
+                    "training.warmup_frames=3200", "algo.eps_decay_frames=96000", "training.eval_episodes=0",
+                    "training.checkpoint_every=5", "training.logger=none", "training.total_frames=384000")
 # the screens in the named setting: 96,000 frames (30 batches of 3,200), epsilon 0.9 -> 0.3 over 48,000
 # in the absolute frame (drgn_recipe compares it with the egocentric default)
 _DRGN_SCREEN = ("env=uav_recon_drgn", "env.n_uavs=20", "model.hidden=128", "model.dtype=fp32", "model.frame=absolute",
@@ -101,75 +99,19 @@ PLANS: dict[str, Plan] = {
               "model.frame=egocentric", "training.total_frames=320000", "training.checkpoint_every=5",
               "training.updates_per_batch=128", "training.lr=3e-3", "algo.target_update_interval=200"),
         episodes=200),
-    "pp_vs_flee": Plan(
-        "benchmarks/results/sweeps/pp_vs_flee: HGAT-VB predators 5 v 5 at their defaults (the recipe, egocentric) "
-        "trained against the flee-nearest prey that predator_prey_scaling.py evaluates them against, fp32, 192,000 "
-        "frames, 2 seeds; then benchmarks/predator_prey_scaling.py on the checkpoints",
-        sets=_PP_VS_FLEE,
-        epsilons=(0.0,), rank="score", episodes=200),
     "pp_vs_flee_lr_decay": Plan(
-        "benchmarks/results/sweeps/pp_vs_flee_lr_decay: pp_vs_flee (5 v 5) with the learning rate linear from 3e-3 "
-        "to 3e-4 over 384,000 frames (2x pp_vs_flee's), a snapshot every 4 minutes for selection on validation "
-        "worlds at 100 and 1,000 per side, 2 seeds; then benchmarks/predator_prey_scaling.py",
+        "benchmarks/results/sweeps/pp_vs_flee_lr_decay: HGAT-VB predators 5 v 5 at their defaults (the recipe, "
+        "egocentric) trained against flee-nearest prey, fp32, with the learning rate linear from 3e-3 to 3e-4 over "
+        "384,000 frames, a snapshot every 4 minutes for selection on validation worlds at 100 and 1,000 per side, 2 "
+        "seeds; then benchmarks/predator_prey_scaling.py",
         sets=(*_PP_VS_FLEE_384K, "training.lr_schedule=linear", "training.lr_end=3e-4", "training.snapshot_minutes=4"),
         epsilons=(0.0,), rank="score", episodes=200),
     "pp_vs_flee_long": Plan(
-        "benchmarks/results/sweeps/pp_vs_flee_long: pp_vs_flee_lr_decay's control, pp_vs_flee (5 v 5) at its 384,000 "
-        "frames with the constant learning rate 3e-3, a snapshot every 4 minutes for the same selection on validation "
-        "worlds, 2 seeds: does the decay or the frames lift the predators at scale; then "
-        "benchmarks/predator_prey_scaling.py",
+        "benchmarks/results/sweeps/pp_vs_flee_long: pp_vs_flee_lr_decay's control, its 384,000 frames at the "
+        "constant learning rate 3e-3, a snapshot every 4 minutes for the same selection on validation worlds, 2 "
+        "seeds: does the decay or the frames lift the predators at scale; then benchmarks/predator_prey_scaling.py",
         sets=(*_PP_VS_FLEE_384K, "training.snapshot_minutes=4"),
         epsilons=(0.0,), rank="score", episodes=200),
-    "pp_vs_flee_n20": Plan(
-        "benchmarks/results/sweeps/pp_vs_flee_n20: pp_vs_flee at 20 v 20 in 200 x 200 (the paper's density), where a "
-        "predator often sees no prey, so that searching pays: 96,000 frames (1.92M predator-steps, 2x pp_vs_flee's), "
-        "epsilon to its end over 48,000, 2 seeds; then benchmarks/predator_prey_scaling.py on the checkpoints",
-        sets=("env=predator_prey", "env.n_predators=20", "env.n_prey=20", "env.area_size=200.0",
-              "training.fixed_groups=prey=flee_nearest_predator", "model.hidden=128", "model.dtype=fp32",
-              "env.num_envs=32", "training.frames_per_batch=3200", "training.warmup_frames=3200",
-              "algo.eps_decay_frames=48000", "training.total_frames=96000", "training.eval_episodes=0",
-              "training.checkpoint_every=5", "training.logger=none"),
-        epsilons=(0.0,), rank="score", episodes=200),
-    "pp_vs_flee_search": Plan(
-        "benchmarks/results/sweeps/pp_vs_flee_search: pp_vs_flee (5 v 5, 192,000 frames) with the predators' search "
-        "shaping c*(0.95*phi' - phi), phi = -(distance to the nearest live prey)/obs_range, at c = 1 and 3, 2 seeds: "
-        "a predator that sees no prey is paid for closing on one; then benchmarks/predator_search.py and "
-        "predator_prey_scaling.py",
-        sets=(*_PP_VS_FLEE, "env.shaping_gamma=0.95"),
-        grid=("env.search_shaping=1.0,3.0",), epsilons=(0.0,), rank="score", episodes=200),
-    "pp_vs_flee_search_wide": Plan(
-        "benchmarks/results/sweeps/pp_vs_flee_search_wide: pp_vs_flee_search at c = 1 in a 200 x 200 world (a "
-        "quarter of the density): a predator is farther than obs_range from every wall in 49% of the area (16% in "
-        "100 x 100), so training sees the open ground where the last prey escape at scale; 2 seeds; then "
-        "benchmarks/predator_prey_scaling.py",
-        sets=(*_PP_VS_FLEE, "env.shaping_gamma=0.95", "env.search_shaping=1.0", "env.area_size=200.0"),
-        epsilons=(0.0,), rank="score", episodes=200),
-    "pp_vs_flee_n100": Plan(
-        "benchmarks/results/sweeps/pp_vs_flee_n100: HGAT-VB predators (its defaults: the recipe's lr and target copy, "
-        "egocentric) trained at 100 v 100 in 447 x 447 (5 v 5's density) against flee-nearest prey, where a predator "
-        "mostly sees no prey, as uav_n1000 trains UAVs at scale: one world, 40 updates of 16 world-steps per 100 "
-        "frames, epsilon to 0.3 over 15,000 frames, 2 hours, one seed; then benchmarks/predator_prey_scaling.py",
-        sets=("env=predator_prey", "env.n_predators=100", "env.n_prey=100", "env.area_size=447.2",
-              "training.fixed_groups=prey=flee_nearest_predator", "model.hidden=128", "model.dtype=fp32",
-              "model.frame=egocentric", "env.num_envs=1", "training.batch_size=16", "training.buffer_size=10000",
-              "training.frames_per_batch=100", "training.updates_per_batch=40", "training.warmup_frames=100",
-              "training.total_frames=100000000", "algo.eps_decay_frames=15000", "training.checkpoint_every=20",
-              "training.eval_episodes=0", "training.logger=none"),
-        seeds=1, seconds=7200, epsilons=(0.0,), rank="score", episodes=8),
-    "pp_vs_flee_n100_worlds4": Plan(
-        "benchmarks/results/sweeps/pp_vs_flee_n100_worlds4: pp_vs_flee_n100 with the levers against its unstable "
-        "greedy policy: 4 worlds per batch (400 frames, 40 updates of 16 world-steps, a 20,000-frame buffer), the "
-        "learning rate linear from 3e-3 to 3e-4 over 150,000 frames, epsilon to 0.3 over 40,000 frames, a snapshot "
-        "every 5 minutes for selection on validation worlds, 105 minutes, one seed; then "
-        "benchmarks/predator_prey_scaling.py",
-        sets=("env=predator_prey", "env.n_predators=100", "env.n_prey=100", "env.area_size=447.2",
-              "training.fixed_groups=prey=flee_nearest_predator", "model.hidden=128", "model.dtype=fp32",
-              "model.frame=egocentric", "env.num_envs=4", "training.batch_size=16", "training.buffer_size=20000",
-              "training.frames_per_batch=400", "training.updates_per_batch=40", "training.warmup_frames=400",
-              "training.total_frames=150000", "training.lr_schedule=linear", "training.lr_end=3e-4",
-              "algo.eps_decay_frames=40000", "training.checkpoint_every=5", "training.snapshot_minutes=5",
-              "training.eval_episodes=0", "training.logger=none"),
-        seeds=1, seconds=6300, epsilons=(0.0,), rank="score", episodes=8),
     "uav_recipe_long": Plan(
         "benchmarks/results/sweeps/uav_recipe_long: HGAT-VB at its defaults (the recipe, egocentric) on UAV recon's "
         "uniform PoIs, N = 20, hidden 128, fp32, 160,000 frames, epsilon 0.9 -> 0.3 over 80,000, 2 seeds, 200 "
