@@ -28,7 +28,8 @@ class ModelConfig:
                        choices=MODELS)
     critic: str = option("auto", "the critic's network where the algorithm has one (set with critic_model=NAME): "
                                  "auto = the one model= gives, hgat, mlp", choices=CRITIC_MODELS)
-    hidden: int = option(256, "width of the encoders, attention, GRU and FC layers", min=1)
+    hidden: int = option(128, "width of the encoders, attention, GRU and FC layers (the paper: 256; 128 learns "
+                                      "more per CPU-second)", min=1)
     heads: int = option(4, "attention heads per HGAT layer", min=1)
     n_hops: int = option(1, "stacked communication layers (message hops)", min=1)
     obs_hgat: bool = option(True, "ablation: False replaces the observation HGAT with the agent's own embedding")
