@@ -118,7 +118,7 @@ def test_committed_checkpoints_evaluate_to_the_same_figures_twice_in_one_process
     assert _greedy_figures("uav_recon_n20.pt") == _greedy_figures("uav_recon_n20.pt")
 
 
-# The shipped policy's figures (8 seeded worlds, epsilon = 0), computed on an AMD EPYC (AVX2). Another CPU kind
+# The shipped policy's figures (8 seeded worlds, epsilon = 0), computed on an AMD EPYC (AVX512-BF16). Another CPU kind
 # rounds some fp32 sums differently, a greedy argmax at a near-tie flips, and the trajectory after it differs by up
 # to about a thousandth. The tolerance, 0.01, is ten times that spread and a fifth of the smallest gap between two
 # methods that the reports rank (0.05), so a changed network, env or loader still fails.
@@ -138,7 +138,7 @@ def test_seeded_actor_critic_outputs_on_a_fixed_state():
     """Network outputs, no trajectory: a seeded HGAT-AC's, which differ across CPU kinds only by the order of fp32
     sums (a sum of K = 256 terms in another order moves by up to about K * 2**-24 of its terms' magnitude)."""
     torch.manual_seed(0)
-    cfg = parse_overrides(["algo=hgat_ac", "model.dtype=fp32"])
+    cfg = parse_overrides(["algo=hgat_ac", "model.dtype=fp32", "model.hidden=256"])
     nets = get_algorithm(cfg).build_networks(cfg.env.make(num_envs=1))
     td = cfg.env.make(num_envs=2, seed=5).reset()
     with torch.no_grad():
