@@ -146,6 +146,7 @@ def _reproduce(args) -> int:
     from .config import parse_overrides
     from .experiments.plan import check_reserved, time_limit
     from .paths import readable_file, writable_dir
+    from .experiments.ray_launch import check_backend
     from .reproduce import ABLATIONS, METHODS, ReproduceOptions, reproduce
 
     allowed = (*METHODS, *ABLATIONS)
@@ -160,6 +161,7 @@ def _reproduce(args) -> int:
             raise ConfigError(f"--{name} must be >= 1, got {getattr(args, name)}")
     if args.workers < 0:
         raise ConfigError(f"--workers must be >= 0, got {args.workers}")
+    check_backend(args.backend, args.ray_address)
     sets = _overrides(args.set or [])
     check_reserved(sets, "--set")
     parse_overrides(sets)  # a bad --set item fails here, not in every run
@@ -167,7 +169,8 @@ def _reproduce(args) -> int:
     writable_dir(args.out, "--out")
     options = ReproduceOptions(frames=args.frames, out=Path(args.out), seeds=args.seeds, seconds=args.seconds,
                                only=tuple(args.only) if args.only else None, episodes=args.episodes,
-                               workers=args.workers, dtype=args.dtype, sets=tuple(sets),
+                               workers=args.workers, backend=args.backend, ray_address=args.ray_address,
+                               dtype=args.dtype, sets=tuple(sets),
                                bound=readable_file(args.bound, "--bound") if args.bound else None,
                                command=_command())
     path, failed = reproduce(options)
@@ -182,6 +185,7 @@ def _reproduce(args) -> int:
 def _sweep(args) -> int:
     from .config import ConfigError
     from .experiments import PLANS, Plan, metrics_of, plan_runs, sweep, with_options
+    from .experiments.ray_launch import check_backend
     from .paths import writable_dir
 
     if args.list_plans:
@@ -205,6 +209,7 @@ def _sweep(args) -> int:
         raise ConfigError(f"--epsilons must be distinct values in [0, 1], got {epsilons}")
     if args.workers < 0:
         raise ConfigError(f"--workers must be >= 0, got {args.workers}")
+    check_backend(args.backend, args.ray_address)
     metrics = [metrics_of(cfg) for cfg in configs.values()]
     common = tuple(m for m in metrics[0] if all(m in ms for ms in metrics))
     if plan.rank not in common:
@@ -216,7 +221,7 @@ def _sweep(args) -> int:
     if unknown:
         raise ConfigError(f"--points must name points of the sweep, one of {', '.join(names)}; got {unknown}")
     result = sweep(runs, configs, out, plan.episodes, epsilons, args.eval_seed, args.workers, plan.rank,
-                   args.ascending, _command(), points=args.points)
+                   args.ascending, _command(), points=args.points, backend=args.backend, ray_address=args.ray_address)
     if result["failed"]:
         print(f"torchrl-hgat: error: {len(result['failed'])} runs or evaluations failed: "
               + ", ".join(result["failed"]), file=sys.stderr)
@@ -229,6 +234,16 @@ def _docs(args) -> int:
 
     print("wrote " + ", ".join(str(p) for p in write(build_parser(), args.out)))
     return 0
+
+
+def _backend_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--backend", choices=("local", "ray"), default="local",
+                        help="where the runs train: local (--workers subprocesses on this machine) or ray (one Ray "
+                             "task per run on any node of the cluster, as many at once as its CPUs allow; the "
+                             "evaluations stay here, --workers at a time; docs/ray.md)")
+    parser.add_argument("--ray-address", default=None,
+                        help="the Ray cluster of --backend ray, e.g. HEAD:6379 (default: a new Ray instance on this "
+                             "machine)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -282,6 +297,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--only", nargs="+", help="methods to include (default: all, with the ablations)")
     rep.add_argument("--episodes", type=int, default=200, help="evaluation episodes per case and per tournament pair")
     rep.add_argument("--workers", type=int, default=2, help="runs at once (subprocesses, one thread each); 0: in this process")
+    _backend_options(rep)
     rep.add_argument("--set", nargs="*", action="extend",
                      help="config overrides applied to every run, e.g. model.hidden=64 (repeatable: each adds)")
     rep.add_argument("--dtype", default="fp32", choices=("fp32", "bf16", "auto"), help="model.dtype of every run")
@@ -317,6 +333,7 @@ def build_parser() -> argparse.ArgumentParser:
                                                 "evaluations of")
     sw.add_argument("--rank", help="evaluation metric that ranks the points (default coverage)")
     sw.add_argument("--ascending", action="store_true", help="rank lowest first (e.g. --rank energy)")
+    _backend_options(sw)
     sw.set_defaults(func=_sweep, usage_error=sw.error)
 
     docs = sub.add_parser("docs", help="write the reference pages generated from the code (config.md, cli.md)")

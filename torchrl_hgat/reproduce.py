@@ -1,11 +1,12 @@
 """``torchrl-hgat reproduce``: every method of the paper's comparison at equal frames and seeds, one report.
 
     torchrl-hgat reproduce --frames F --seeds S --out DIR [--seconds T] [--only METHOD ...] [--episodes E]
-                           [--workers 2] [--set key=value ...] [--bound TABLE.md]
+                           [--workers 2] [--set key=value ...] [--bound TABLE.md] [--backend ray --ray-address A]
 
 A plan on :mod:`torchrl_hgat.experiments`: the runs (below, :func:`plan`) are experiments ``Run``s in
 ``DIR/runs/NAME``, trained by its launcher (``--workers`` subprocesses at a time, one thread each; ``--workers 0``
-runs everything in this process, one after the other; a finished run is skipped, an interrupted or shorter one
+runs everything in this process, one after the other; ``--backend ray``: one Ray task per run on the nodes of a
+cluster, docs/ray.md; a finished run is skipped, an interrupted or shorter one
 resumes from its checkpoint), evaluated by its grid under the paper's protocol (epsilon = 0.3, and epsilon = 0
 beside it; ``DIR/evals/NAME_atN_epsE.json``, the evaluated N in the name), then the predator–prey cross-play
 (``DIR/tournament.json``), and ``DIR/REPORT.md`` with PNGs and ``DIR/report.json``; the report opens with the
@@ -169,10 +170,11 @@ def eval_cases(run: MethodRun, out: Path) -> list[Case]:
             for n in eval_sizes(run) for eps in EPSILONS]
 
 
-def train_runs(runs: list[MethodRun], out: Path, workers: int) -> dict[str, str]:
-    """Train the unfinished runs, ``workers`` at a time (:func:`torchrl_hgat.experiments.train_runs`, keeping
-    ``KEEP``); a run trained now loses its evaluations, and a predator–prey run the cross-play. Returns
-    ``{name: failure}``."""
+def train_runs(runs: list[MethodRun], out: Path, workers: int, backend: str = "local",
+               ray_address: str | None = None) -> dict[str, str]:
+    """Train the unfinished runs, ``workers`` at a time or as Ray tasks (``backend``, ``ray_address``:
+    :func:`torchrl_hgat.experiments.train_runs`, keeping ``KEEP``); a run trained now loses its evaluations, and a
+    predator–prey run the cross-play. Returns ``{name: failure}``."""
     from .config import parse_overrides
 
     def stale(run: MethodRun) -> list[Path]:
@@ -180,7 +182,8 @@ def train_runs(runs: list[MethodRun], out: Path, workers: int) -> dict[str, str]
         return [c.path for c in eval_cases(run, out)] + cross_play
 
     configs = {run.point: parse_overrides(list(run.overrides)) for run in runs}
-    return experiments.train_runs(runs, configs, out, workers, stale=stale, keep=KEEP)
+    return experiments.train_runs(runs, configs, out, workers, stale=stale, keep=KEEP, backend=backend,
+                                  ray_address=ray_address)
 
 
 def run_evaluations(runs: list[MethodRun], episodes: int, out: Path, workers: int) -> dict[str, str]:
@@ -385,10 +388,11 @@ def write_report(runs: list[MethodRun], table: dict, tournament: dict | None, re
     seconds = sum(c.get("train_seconds", 0.0) for c in frames.values())
     budget = (f"{args.frames:,} frames per run" if args.seconds is None else
               f"{args.seconds:g} training seconds per run (at most {args.frames:,} frames)")
+    pace = "as Ray tasks" if args.backend == "ray" else f"{args.workers} at a time"
     lines = [f"# Reproduction report: {budget}, seeds 0..{args.seeds - 1} at N = 20 (seed 0 "
              f"elsewhere), {args.episodes} evaluation episodes", "",
              f"Command: `{args.command}`. {len(runs)} runs, {seconds / 3600:.2f} h of training in all "
-             f"({args.workers} at a time, one thread each); versions: {json.dumps(versions())}. Every entry is the mean ± "
+             f"({pace}, one thread each); versions: {json.dumps(versions())}. Every entry is the mean ± "
              "std over seeds of the runs' mean over the evaluation episodes (with one seed: ± the std over "
              "episodes). Protocol: epsilon = 0.3 at test (the paper's); epsilon = 0 beside it. Each run's own "
              "command is in `runs/NAME/summary.json`.", ""]
@@ -483,7 +487,10 @@ class ReproduceOptions:
     seconds: every run's budget in training seconds, or None.
     only: the methods (``METHODS``, ``ABLATIONS``) to include; None: all.
     episodes: evaluation episodes per case and per cross-play pair.
-    workers: runs and evaluations at once (subprocesses); 0: in this process.
+    workers: runs and evaluations at once (subprocesses); 0: in this process; with ``backend="ray"`` the
+        evaluations only.
+    backend: where the runs train: ``"local"`` (``workers`` subprocesses) or ``"ray"`` (one Ray task each).
+    ray_address: the Ray cluster of ``backend="ray"`` (``HEAD:6379``); None: a new local instance.
     dtype: ``model.dtype`` of every run.
     sets: overrides of every run.
     bound: a markdown table of the placement bound to include in the report (what
@@ -498,6 +505,8 @@ class ReproduceOptions:
     only: tuple[str, ...] | None = None
     episodes: int = 200
     workers: int = 2
+    backend: str = "local"
+    ray_address: str | None = None
     dtype: str = "fp32"
     sets: tuple[str, ...] = ()
     bound: Path | None = None
@@ -509,7 +518,7 @@ def reproduce(options: ReproduceOptions) -> tuple[Path, dict[str, str]]:
     out = Path(options.out)
     out.mkdir(parents=True, exist_ok=True)
     runs = plan(options.seeds, options.frames, options.only, options.dtype, options.sets, options.seconds)
-    failed = train_runs(runs, out, options.workers)
+    failed = train_runs(runs, out, options.workers, options.backend, options.ray_address)
     done = [run for run in runs if run.name not in failed]
     failed.update(run_evaluations(done, options.episodes, out, options.workers))
     tournament, failure = run_tournament(done, options.episodes, out, options.workers)

@@ -136,34 +136,53 @@ def run_pool(jobs: list, workers: int, what: str) -> dict[str, str]:
     return failed
 
 
+def launch_plan(run: Run, cfg: Config, out, keep=()) -> tuple[str, int, list[str]]:
+    """How ``run`` trains now, the one decision of both launchers (here and on Ray): its state and frames
+    (:func:`run_state`) and its ``torchrl-hgat train`` overrides (:meth:`Run.train_overrides`; where it resumes,
+    ``training.resume=`` its checkpoint, its overrides of the ``keep`` fields left out). ``cfg``: its
+    :func:`launch_config`."""
+    state, frames = run_state(run, cfg, out, keep)
+    overrides = run.train_overrides(out)
+    if state == "resume":
+        resume = (run.folder(out) / "checkpoint.pt").resolve()
+        overrides = [o for o in overrides if override_key(o) not in keep] + [f"training.resume={resume}"]
+    return state, frames, overrides
+
+
+def resumed_label(state: str, frames: int, cfg: Config) -> str:
+    """`` (resumed at F of P frames)`` for a run that resumes, else nothing."""
+    return f" (resumed at {frames} of {planned_frames(cfg)} frames)" if state == "resume" else ""
+
+
 def train_runs(runs: list[Run], configs: dict[str, Config], out, workers: int, stale=lambda run: (),
-               keep=()) -> dict[str, str]:
+               keep=(), backend: str = "local", ray_address: str | None = None) -> dict[str, str]:
     """Train the runs that are not finished, ``workers`` subprocesses at a time (0: one after the other in this
     process), each run's evaluations (``stale(run)``: their paths) removed before it trains; returns
-    ``{name: failure}``. Every run's state is read (and a conflicting folder refused) first (:func:`run_state`).
-    A resumed run continues its checkpoint's ``keep`` fields (its overrides of them are left out)."""
+    ``{name: failure}``. Every run's state is read (and a conflicting folder refused) first (:func:`launch_plan`).
+    A resumed run continues its checkpoint's ``keep`` fields (its overrides of them are left out). With
+    ``backend="ray"`` each run is a Ray task on the cluster at ``ray_address`` instead
+    (:func:`~torchrl_hgat.experiments.ray_launch.train_on_ray`; ``workers`` is not used)."""
     launch = {run.name: launch_config(run, configs[run.point], out) for run in runs}
-    states = {run.name: run_state(run, launch[run.name], out, keep) for run in runs}
-    pending = [run for run in runs if states[run.name][0] != "finished"]
-    print(f"training {len(pending)} of {len(runs)} runs ({sum(s == 'resume' for s, _ in states.values())} resumed), "
-          f"{max(workers, 1)} at a time", flush=True)
+    plans = {run.name: launch_plan(run, launch[run.name], out, keep) for run in runs}
+    pending = [run for run in runs if plans[run.name][0] != "finished"]
+    print(f"training {len(pending)} of {len(runs)} runs ({sum(p[0] == 'resume' for p in plans.values())} resumed), "
+          + (f"{max(workers, 1)} at a time" if backend == "local" else "as Ray tasks"), flush=True)
+    if backend == "ray":
+        from .ray_launch import train_on_ray
+
+        return train_on_ray(pending, launch, plans, out, stale, keep, ray_address)
 
     def job(run: Run):
-        folder = run.folder(out)
-        state, frames = states[run.name]
-        resume = folder / "checkpoint.pt" if state == "resume" else None
-        overrides = run.train_overrides(out)
-        if resume:
-            overrides = [o for o in overrides if override_key(o) not in keep] + [f"training.resume={resume.resolve()}"]
+        state, frames, overrides = plans[run.name]
+        resume = run.folder(out) / "checkpoint.pt" if state == "resume" else None
 
         def call() -> str | None:
             for path in stale(run):
                 Path(path).unlink(missing_ok=True)
             if workers == 0:
                 return _train_here(overrides, resume)
-            return run_python([*CLI, "train", *overrides], folder / "train.log")
+            return run_python([*CLI, "train", *overrides], run.folder(out) / "train.log")
 
-        label = f" (resumed at {frames} of {planned_frames(launch[run.name])} frames)" if resume else ""
-        return run.name, label, call
+        return run.name, resumed_label(state, frames, launch[run.name]), call
 
     return run_pool([job(run) for run in pending], workers, "training")

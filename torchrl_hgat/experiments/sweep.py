@@ -13,11 +13,13 @@ from .plan import Run
 
 
 def sweep(runs: list[Run], configs: dict[str, Config], out, episodes: int, epsilons, eval_seed: int, workers: int,
-          rank: str, ascending: bool = False, command: str = "", points=None) -> dict:
-    """Train ``runs`` (``workers`` at a time, resumable), evaluate each finished one at ``epsilons``
-    (``episodes`` episodes, seed ``eval_seed``), and write ``<out>/sweep.json``, ``sweep.md`` and the curves.
-    With ``points`` (point names) only those points' runs train and evaluate; the table still holds every point,
-    from the evaluations and histories ``out`` has (a sweep continued from a committed result folder).
+          rank: str, ascending: bool = False, command: str = "", points=None, backend: str = "local",
+          ray_address: str | None = None) -> dict:
+    """Train ``runs`` (``workers`` at a time, resumable; with ``backend="ray"`` as Ray tasks on the cluster at
+    ``ray_address``, :func:`~torchrl_hgat.experiments.launch.train_runs`), evaluate each finished one here at
+    ``epsilons`` (``episodes`` episodes, seed ``eval_seed``), and write ``<out>/sweep.json``, ``sweep.md`` and the
+    curves. With ``points`` (point names) only those points' runs train and evaluate; the table still holds every
+    point, from the evaluations and histories ``out`` has (a sweep continued from a committed result folder).
 
     ``runs`` and ``configs`` as :func:`~torchrl_hgat.experiments.plan.sweep_plan` gives them. Returns the
     ``sweep.json`` content: ``{"command", "commands", "rank", "epsilons", "episodes", "eval_seed", "points",
@@ -30,7 +32,8 @@ def sweep(runs: list[Run], configs: dict[str, Config], out, episodes: int, epsil
     start = time.time()
     out = Path(out)
     chosen = [run for run in runs if points is None or run.point in points]
-    failed = train_runs(chosen, configs, out, workers, stale=lambda run: [eval_path(run, out, e) for e in epsilons])
+    failed = train_runs(chosen, configs, out, workers, stale=lambda run: [eval_path(run, out, e) for e in epsilons],
+                        backend=backend, ray_address=ray_address)
     done = [run for run in chosen if run.name not in failed]
     failed.update(evaluate_runs(done, out, epsilons, episodes, eval_seed, workers))
     commands = previous_commands(out)
