@@ -1,5 +1,5 @@
 """Sweeps on Ray (``--backend ray``): on a local Ray instance of 2 CPUs a 4-run sweep gives the summaries,
-histories and evaluations the local launcher gives; a run whose worker is killed goes back to the queue and
+histories and evaluations the local launcher gives, never more runs at once than CPUs; a run whose worker is killed goes back to the queue and
 finishes from its checkpoint while a run of a bad config fails alone; a node that does not see ``--out`` trains in
 a scratch folder and its files come back.
 
@@ -91,7 +91,11 @@ def swept(tmp_path_factory, ray_instance):
 @pytest.mark.timeout(600)
 def test_a_sweep_on_ray_gives_the_local_launchers_summaries_and_evaluations(swept):
     local, on_ray, printed = swept
-    assert "training 4 of 4 runs (0 resumed), as Ray tasks" in printed
+    assert "training 4 of 4 runs (0 resumed), one Ray actor each" in printed
+    running = [0]  # runs under way after each line: never more than the 2 CPUs
+    for line in printed.splitlines():
+        running.append(running[-1] + line.startswith("  started training") - (" finished training " in line))
+    assert max(running) <= 2 and running[-1] == 0
     names = sorted(p.name for p in (local / "runs").iterdir())
     assert len(names) == 4 and names == sorted(p.name for p in (on_ray / "runs").iterdir())
     host = os.uname().nodename
@@ -147,7 +151,7 @@ def test_a_killed_worker_resumes_its_run_from_its_checkpoint_and_a_bad_config_fa
             time.sleep(0.05)
         pid = pid_of_train(folder)
         worker = parent_of(pid)
-        os.kill(worker, signal.SIGKILL)  # the task's Ray worker; its train process dies with it
+        os.kill(worker, signal.SIGKILL)  # the run's Ray worker; its train process dies with it
         killed.append(worker)
 
     killer = threading.Thread(target=kill_after_the_first_checkpoint, daemon=True)
@@ -157,7 +161,7 @@ def test_a_killed_worker_resumes_its_run_from_its_checkpoint_and_a_bad_config_fa
     printed = capsys.readouterr().out
     assert killed and list(failed) == ["bad__seed-0"] and failed["bad__seed-0"].startswith("exit code 2; see ")
     assert "unknown config key 'model.hiden'" in (bad.folder(tmp_path) / "train.log").read_text()
-    assert f"lost training {run.name} (WorkerCrashedError): queued again from its checkpoint at " in printed
+    assert f"lost training {run.name} (ActorDiedError): queued again from its checkpoint at " in printed
     assert "(retry 1 of 3)" in printed and f"finished training {run.name}" in printed
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["counters"]["frames"] == 2400 and summary["config"]["training"]["resume"] == str(
@@ -193,7 +197,7 @@ def test_runs_that_collect_on_ray_are_refused_in_one_line(tmp_path):
     if importlib.util.find_spec("ray") is None:
         pytest.skip('needs ray: pip install -e ".[ray]"')
     run, cfg = plan(tmp_path, 160, "collector.backend=ray", "collector.num_workers=2")
-    with pytest.raises(ConfigError, match=r"^--backend ray trains each run as one Ray task, which cannot hold Ray "
+    with pytest.raises(ConfigError, match=r"^--backend ray trains each run on one Ray actor, which cannot hold Ray "
                                           r"collector workers of its own \(collector.backend=ray in base__seed-0\)"):
         train_on_ray([run], {run.name: cfg}, {}, tmp_path)
     assert not (tmp_path / "runs").exists()

@@ -239,7 +239,7 @@ def _docs(args) -> int:
 def _backend_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", choices=("local", "ray"), default="local",
                         help="where the runs train: local (--workers subprocesses on this machine) or ray (one Ray "
-                             "task per run on any node of the cluster, as many at once as its CPUs allow; the "
+                             "actor per run on any node of the cluster, as many at once as its CPUs allow; the "
                              "evaluations stay here, --workers at a time; docs/ray.md)")
     parser.add_argument("--ray-address", default=None,
                         help="the Ray cluster of --backend ray, e.g. HEAD:6379 (default: a new Ray instance on this "

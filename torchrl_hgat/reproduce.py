@@ -5,7 +5,7 @@
 
 A plan on :mod:`torchrl_hgat.experiments`: the runs (below, :func:`plan`) are experiments ``Run``s in
 ``DIR/runs/NAME``, trained by its launcher (``--workers`` subprocesses at a time, one thread each; ``--workers 0``
-runs everything in this process, one after the other; ``--backend ray``: one Ray task per run on the nodes of a
+runs everything in this process, one after the other; ``--backend ray``: one Ray actor per run on the nodes of a
 cluster, docs/ray.md; a finished run is skipped, an interrupted or shorter one
 resumes from its checkpoint), evaluated by its grid under the paper's protocol (epsilon = 0.3, and epsilon = 0
 beside it; ``DIR/evals/NAME_atN_epsE.json``, the evaluated N in the name), then the predator–prey cross-play
@@ -172,7 +172,7 @@ def eval_cases(run: MethodRun, out: Path) -> list[Case]:
 
 def train_runs(runs: list[MethodRun], out: Path, workers: int, backend: str = "local",
                ray_address: str | None = None) -> dict[str, str]:
-    """Train the unfinished runs, ``workers`` at a time or as Ray tasks (``backend``, ``ray_address``:
+    """Train the unfinished runs, ``workers`` at a time or as Ray actors (``backend``, ``ray_address``:
     :func:`torchrl_hgat.experiments.train_runs`, keeping ``KEEP``); a run trained now loses its evaluations, and a
     predator–prey run the cross-play. Returns ``{name: failure}``."""
     from .config import parse_overrides
@@ -388,7 +388,7 @@ def write_report(runs: list[MethodRun], table: dict, tournament: dict | None, re
     seconds = sum(c.get("train_seconds", 0.0) for c in frames.values())
     budget = (f"{args.frames:,} frames per run" if args.seconds is None else
               f"{args.seconds:g} training seconds per run (at most {args.frames:,} frames)")
-    pace = "as Ray tasks" if args.backend == "ray" else f"{args.workers} at a time"
+    pace = "one Ray actor each" if args.backend == "ray" else f"{args.workers} at a time"
     lines = [f"# Reproduction report: {budget}, seeds 0..{args.seeds - 1} at N = 20 (seed 0 "
              f"elsewhere), {args.episodes} evaluation episodes", "",
              f"Command: `{args.command}`. {len(runs)} runs, {seconds / 3600:.2f} h of training in all "
@@ -489,7 +489,7 @@ class ReproduceOptions:
     episodes: evaluation episodes per case and per cross-play pair.
     workers: runs and evaluations at once (subprocesses); 0: in this process; with ``backend="ray"`` the
         evaluations only.
-    backend: where the runs train: ``"local"`` (``workers`` subprocesses) or ``"ray"`` (one Ray task each).
+    backend: where the runs train: ``"local"`` (``workers`` subprocesses) or ``"ray"`` (one Ray actor each).
     ray_address: the Ray cluster of ``backend="ray"`` (``HEAD:6379``); None: a new local instance.
     dtype: ``model.dtype`` of every run.
     sets: overrides of every run.

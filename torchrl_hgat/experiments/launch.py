@@ -160,13 +160,13 @@ def train_runs(runs: list[Run], configs: dict[str, Config], out, workers: int, s
     process), each run's evaluations (``stale(run)``: their paths) removed before it trains; returns
     ``{name: failure}``. Every run's state is read (and a conflicting folder refused) first (:func:`launch_plan`).
     A resumed run continues its checkpoint's ``keep`` fields (its overrides of them are left out). With
-    ``backend="ray"`` each run is a Ray task on the cluster at ``ray_address`` instead
+    ``backend="ray"`` each run is a Ray actor on the cluster at ``ray_address`` instead
     (:func:`~torchrl_hgat.experiments.ray_launch.train_on_ray`; ``workers`` is not used)."""
     launch = {run.name: launch_config(run, configs[run.point], out) for run in runs}
     plans = {run.name: launch_plan(run, launch[run.name], out, keep) for run in runs}
     pending = [run for run in runs if plans[run.name][0] != "finished"]
     print(f"training {len(pending)} of {len(runs)} runs ({sum(p[0] == 'resume' for p in plans.values())} resumed), "
-          + (f"{max(workers, 1)} at a time" if backend == "local" else "as Ray tasks"), flush=True)
+          + (f"{max(workers, 1)} at a time" if backend == "local" else "one Ray actor each"), flush=True)
     if backend == "ray":
         from .ray_launch import train_on_ray
 

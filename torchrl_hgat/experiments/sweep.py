@@ -15,7 +15,7 @@ from .plan import Run
 def sweep(runs: list[Run], configs: dict[str, Config], out, episodes: int, epsilons, eval_seed: int, workers: int,
           rank: str, ascending: bool = False, command: str = "", points=None, backend: str = "local",
           ray_address: str | None = None) -> dict:
-    """Train ``runs`` (``workers`` at a time, resumable; with ``backend="ray"`` as Ray tasks on the cluster at
+    """Train ``runs`` (``workers`` at a time, resumable; with ``backend="ray"`` as Ray actors on the cluster at
     ``ray_address``, :func:`~torchrl_hgat.experiments.launch.train_runs`), evaluate each finished one here at
     ``epsilons`` (``episodes`` episodes, seed ``eval_seed``), and write ``<out>/sweep.json``, ``sweep.md`` and the
     curves. With ``points`` (point names) only those points' runs train and evaluate; the table still holds every
