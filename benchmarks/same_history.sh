@@ -12,7 +12,8 @@ old=$1; new=${2:-HEAD}
 work=$(mktemp -d)
 common=(model.hidden=32 model.dtype=fp32 model.frame=absolute training.threads=1 training.frames_per_batch=320 training.total_frames=1920
         training.updates_per_batch=4 training.batch_size=32 training.warmup_frames=320 training.progress=false
-        training.eval_episodes=0 training.checkpoint_every=0 training.logger=none)
+        training.checkpoint_every=0 training.logger=none)
+quiet=(training.eval_episodes=0)  # every run but the HGAT-VB UAV one, which evaluates (a key is given once)
 vb=(training.lr=1e-3 algo.target_update_interval=5)
 for rev in "$old" "$new"; do
   mkdir -p "$work/$rev/src" && git archive "$rev" | tar -x -C "$work/$rev/src"
@@ -21,13 +22,13 @@ for rev in "$old" "$new"; do
    python -m torchrl_hgat train env.num_envs=16 env.n_uavs=4 env.n_pois=12 env.area_size=80 env.episode_length=20 \
      "${common[@]}" "${vb[@]}" training.eval_episodes=4 "training.out_dir=$work/$rev/vb_uav" > /dev/null &&
    python -m torchrl_hgat train env=predator_prey env.num_envs=16 env.episode_length=20 algo.n_steps=3 \
-     "${common[@]}" "${vb[@]}" "training.out_dir=$work/$rev/vb_pp" > /dev/null &&
+     "${common[@]}" "${quiet[@]}" "${vb[@]}" "training.out_dir=$work/$rev/vb_pp" > /dev/null &&
    python -m torchrl_hgat train env=predator_prey env.num_envs=16 env.episode_length=20 \
-     training.fixed_groups=prey=flee_nearest_predator "${common[@]}" "${vb[@]}" \
+     training.fixed_groups=prey=flee_nearest_predator "${common[@]}" "${quiet[@]}" "${vb[@]}" \
      "training.out_dir=$work/$rev/vb_pp_vs_flee" > /dev/null &&
    for algo in dqn hgat_ac; do
      python -m torchrl_hgat train algo=$algo env.num_envs=16 env.n_uavs=4 env.n_pois=12 env.area_size=80 \
-       env.episode_length=20 "${common[@]}" "training.out_dir=$work/$rev/${algo}_uav" > /dev/null
+       env.episode_length=20 "${common[@]}" "${quiet[@]}" "training.out_dir=$work/$rev/${algo}_uav" > /dev/null
    done)
 done
 python - "$work/$old" "$work/$new" <<'PY'

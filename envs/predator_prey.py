@@ -241,6 +241,12 @@ class PredatorPreyEnv(EnvBase):
         out["prey", "comm_mask"] = TensorDict({"prey": prey_comm}, batch_size=(B, Q))
         return out
 
+    def render_legend(self, width: int = 480):
+        """RGB array ``[h, width, 3]`` uint8 naming the marks of :meth:`render`'s frames."""
+        from .render import PREDATOR_PREY_LEGEND, legend_strip
+
+        return legend_strip(PREDATOR_PREY_LEGEND, width)
+
     def render(self, world: int = 0):
         """RGB array ``[H, W, 3]`` uint8 of one world (world 0 by default)."""
         from .render import render_predator_prey

@@ -12,7 +12,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import EllipseCollection
 from matplotlib.figure import Figure
 
-__all__ = ["render_uav_recon", "render_predator_prey"]
+__all__ = ["render_uav_recon", "render_predator_prey", "legend_strip", "UAV_RECON_LEGEND", "PREDATOR_PREY_LEGEND"]
 
 _DPI = 100
 
@@ -108,3 +108,31 @@ def render_predator_prey(
         ax.scatter(pred[:, 0], pred[:, 1], s=50, marker="o", c="#c0392b", zorder=4)
     return _to_rgb(canvas)
 
+
+
+#: what a UAV-recon frame's marks mean: ``(label, marker, face, edge)`` (marker "disc" / "ring": a range)
+UAV_RECON_LEGEND = (("UAV", "^", "#1f3f8f", "#1f3f8f"), ("recon range", "disc", "#9cc3ff", "#2f5fb3"),
+                    ("comm. range", "ring", "none", "#6a8fd0"), ("PoI covered", "o", "#1c9e3a", "#1c9e3a"),
+                    ("PoI uncovered", "x", "#8a8a8a", "#8a8a8a"))
+#: what a predator–prey frame's marks mean
+PREDATOR_PREY_LEGEND = (("predator", "o", "#c0392b", "#c0392b"), ("attack range", "disc", "#ffb3a7", "#c0392b"),
+                        ("prey", "o", "#1c9e3a", "#1c9e3a"), ("prey caught", "X", "#222222", "#222222"))
+
+
+def legend_strip(entries, width: int = 480, height: int = 44) -> np.ndarray:
+    """A ``uint8 [height, width, 3]`` strip naming each mark of a frame (``entries``: e.g.
+    :data:`UAV_RECON_LEGEND`), to put under the frames of a GIF."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Circle
+
+    fig = Figure(figsize=(width / _DPI, height / _DPI), dpi=_DPI)
+    canvas = FigureCanvasAgg(fig)
+    handles = []
+    for label, marker, face, edge in entries:
+        if marker in ("disc", "ring"):
+            handles.append(Circle((0, 0), 1, facecolor=face, edgecolor=edge, alpha=0.6, label=label))
+        else:
+            handles.append(Line2D([], [], ls="none", marker=marker, markersize=6, color=face, label=label))
+    fig.legend(handles=handles, loc="center", ncol=min(len(handles), 3), fontsize=7, frameon=False,
+               handlelength=1.2, columnspacing=1.0)
+    return _to_rgb(canvas)

@@ -254,6 +254,12 @@ class UAVReconEnv(EnvBase):
         }, batch_size=(B,), device=self.device)
 
     # --------------------------------------------------------------- render
+    def render_legend(self, width: int = 480):
+        """RGB array ``[h, width, 3]`` uint8 naming the marks of :meth:`render`'s frames."""
+        from .render import UAV_RECON_LEGEND, legend_strip
+
+        return legend_strip(UAV_RECON_LEGEND, width)
+
     def render(self, world: int = 0):
         """RGB array ``[H, W, 3]`` uint8 of one world (world 0 by default)."""
         from .render import render_uav_recon

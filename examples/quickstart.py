@@ -10,7 +10,9 @@ as long per update on a CPU). fp32, a fixed seed and one torch thread (the threa
 count changes the order of float sums, and one thread keeps its speed on a machine whose other core is busy) make
 the result the same wherever it runs on a CPU of the same kind; another CPU kind rounds some sums differently and
 the figures move a little; only the time it takes varies. It prints how long it should take, measured on its first
-batches. Ctrl-C stops it with what it has (``training.png``, the checkpoint) and ``--resume`` goes on from there.
+batches. Ctrl-C (or SIGTERM) at any stage stops it with what it has (the checkpoint and ``training.png``; once
+evaluated, ``results.json`` and ``evaluation.png``) and prints the command that goes on: ``--resume`` continues the
+training or, after a finished training, goes straight to the evaluation and plots.
 
 It then evaluates the policy over 64 seeded episodes under the paper's protocol (epsilon = 0.3) and greedily
 (epsilon = 0), as ``torchrl-hgat evaluate --checkpoint`` does, next to the random policy, the greedy coverage
@@ -25,14 +27,13 @@ import json
 import os
 import shlex
 import sys
-import threading
 import time
 from pathlib import Path
 
 import torch
 
 from torchrl_hgat.algorithms import get_algorithm
-from torchrl_hgat.bookkeeping import busy_cores, versions
+from torchrl_hgat.bookkeeping import busy_cores, exit_code, signals_interrupt, versions
 from torchrl_hgat.checkpoint import load_checkpoint, load_networks
 from torchrl_hgat.config import parse_overrides
 from torchrl_hgat.evaluation import evaluate, evaluate_checkpoint
@@ -42,35 +43,19 @@ from torchrl_hgat.train import resume_config, train
 
 #: the project's policy for this setting (policies/README.md)
 SHIPPED = Path(__file__).resolve().parents[1] / "policies" / "uav_recon_n20.pt"
-#: seconds of the evaluations (64 episodes of six policy settings) and the GIF, with room: about 15 measured on a
-#: 2-core CPU beside other jobs
-EVAL_SECONDS = 60
 FRAMES_PER_BATCH = 3200
 
 
-def print_estimate(history: Path, frames: int, done_before: int, stop: threading.Event) -> None:
-    """Once two batches are logged in ``history``, print when training and evaluation should end, from their
-    seconds per batch (the first batch's time includes the start)."""
-    while not stop.wait(2.0):
-        rows = history.read_text().splitlines()[done_before:] if history.is_file() else []
-        if len(rows) >= 2:
-            last, first = json.loads(rows[-1]), json.loads(rows[0])
-            per_batch = (last["seconds"] - first["seconds"]) / (len(rows) - 1)
-            left = (frames - last["frames"]) / FRAMES_PER_BATCH * per_batch + EVAL_SECONDS
-            print(f"\nmeasured {per_batch:.0f} s per batch of {FRAMES_PER_BATCH} frames: about {left / 60:.0f} min "
-                  f"more, evaluation included", file=sys.stderr)
-            return
-
-
-def evaluate_policies(checkpoint: Path, episodes: int) -> dict:
-    """``{name: {metric: {"mean", "std", "n"}}}`` of the trained policy at epsilon 0.3 and 0, random, greedy and the
-    shipped policy at 0.3 and 0 (where it exists), every one in the same 64-world chunks seeded 1000 + c."""
+def evaluate_policies(checkpoint: Path, episodes: int, results: dict) -> dict:
+    """Fill ``results`` with ``{name: {metric: {"mean", "std", "n"}}}`` of the trained policy at epsilon 0.3 and 0,
+    random, greedy and the shipped policy at 0.3 and 0 (where it exists), every one in the same 64-world chunks
+    seeded 1000 + c; returns it."""
     def checkpoint_policy(path: Path, eps: float, label: str) -> dict:
         return evaluate_checkpoint(path, episodes, epsilon=eps, seed=1000, progress=label)["metrics"]
 
     cfg = parse_overrides([])  # the default world (UAV recon, N = 20) of both policies
-    results = {"HGAT-VB (eps=0.3)": checkpoint_policy(checkpoint, 0.3, "evaluating HGAT-VB (eps=0.3)"),
-               "HGAT-VB (eps=0)": checkpoint_policy(checkpoint, 0.0, "evaluating HGAT-VB (eps=0)")}
+    results["HGAT-VB (eps=0.3)"] = checkpoint_policy(checkpoint, 0.3, "evaluating HGAT-VB (eps=0.3)")
+    results["HGAT-VB (eps=0)"] = checkpoint_policy(checkpoint, 0.0, "evaluating HGAT-VB (eps=0)")
     for name, make in (("random", lambda env: RandomPolicy("uav", generator=torch.Generator().manual_seed(0))),
                        ("greedy heuristic", lambda env: GreedyCoveragePolicy())):
         results[name] = evaluate(lambda n, c: cfg.env.make(num_envs=n, seed=1000 + c), make, episodes, seed=1000,
@@ -80,6 +65,20 @@ def evaluate_policies(checkpoint: Path, episodes: int) -> dict:
             name = f"shipped (eps={eps:g})"
             results[name] = checkpoint_policy(SHIPPED, eps, f"evaluating {name}")
     return results
+
+
+def trained(checkpoint: Path, frames: int) -> dict | None:
+    """The summary of a training in ``checkpoint``'s folder that reached ``frames`` (None where it did not): its
+    ``summary.json``, or where that is missing one made from the checkpoint."""
+    state = load_checkpoint(checkpoint)
+    if state["counters"]["frames"] < frames:
+        return None
+    summary_path = checkpoint.parent / "summary.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
+    if summary.get("counters") != state["counters"]:
+        summary = {"checkpoint": str(checkpoint), "history": str(checkpoint.parent / "history.jsonl"),
+                   "counters": state["counters"], "config": state["config"]}
+    return summary
 
 
 def main() -> None:
@@ -103,44 +102,43 @@ def main() -> None:
         f"training.total_frames={args.frames}", f"algo.eps_decay_frames={args.frames // 2}",
         f"training.out_dir={out / 'run'}", "training.checkpoint_every=1", "training.eval_episodes=0",
     ])
-    if args.resume:
+    if args.resume and trained(checkpoint, args.frames) is None:
         cfg = parse_overrides([f"training.resume={checkpoint}", f"training.total_frames={args.frames}"],
                               base=resume_config(checkpoint))
-    print(f"training HGAT-VB on UAV recon for {args.frames} frames (the time it takes follows once two batches are "
-          f"done; the result does not depend on it)")
-    busy = busy_cores()
-    if busy is not None and busy > (os.cpu_count() or 1) - 1 + 0.5:
-        print(f"warning: other processes keep {busy:.1f} of {os.cpu_count()} cores busy: this run shares its core "
-              f"and takes longer (the result does not depend on it)", file=sys.stderr)
-    history = out / "run" / "history.jsonl"
-    done_before = len(history.read_text().splitlines()) if args.resume and history.is_file() else 0
-    stop = threading.Event()
-    threading.Thread(target=print_estimate, args=(history, args.frames, done_before, stop), daemon=True).start()
-    try:
-        summary = train(cfg)
-    except KeyboardInterrupt:
-        stop.set()
-        if history.is_file() and history.stat().st_size:
-            plot_training({"HGAT-VB": read_history(history)}, out / "training.png")
-        print(f"\nstopped: the curves so far are in {out / 'training.png'}; to go on from the last checkpoint run\n"
-              f"  python examples/quickstart.py --frames {args.frames} --out {out} --resume", file=sys.stderr)
-        sys.exit(130)
-    stop.set()
+    again = shlex.join(["python", sys.argv[0], "--frames", str(args.frames), "--out", str(out),
+                        *(["--episodes", str(args.episodes)] if args.episodes != 64 else []), "--resume"])
+    with signals_interrupt():
+        try:
+            run(args, cfg, out, checkpoint)
+        except KeyboardInterrupt as err:  # Ctrl-C or SIGTERM: what was written stays
+            print(f"\nstopped; to go on from there run\n  {again}", file=sys.stderr)
+            sys.exit(exit_code(err))
+
+
+def run(args, cfg, out: Path, checkpoint: Path) -> None:
+    """Train (or, resumed after a finished training, go straight on), then evaluate, plot and write the GIF."""
+    summary = trained(checkpoint, args.frames) if args.resume else None
+    if summary is None:
+        summary = train_stage(args, cfg, out)
+    else:
+        print(f"training is complete ({summary['counters']['frames']} frames in {checkpoint}): evaluating it")
     plot_training({"HGAT-VB": read_history(summary["history"])}, out / "training.png")
 
+    print(f"evaluating the policies ({args.episodes} episodes each) ...")
     start = time.perf_counter()
-    results = evaluate_policies(Path(summary["checkpoint"]), args.episodes)
+    results = evaluate_policies(Path(summary["checkpoint"]), args.episodes, {})
+    print("plotting evaluation.png ...")
     plot_metric_bars(results, out / "evaluation.png", title=f"UAV recon, N=20, {args.episodes} episodes")
-    print("writing one greedy episode to episode.gif ...")
-    algo = get_algorithm(cfg)
-    nets = load_networks(load_checkpoint(summary["checkpoint"]), cfg.env.make(num_envs=1))
-    rollout_gif(algo.make_env(nets, num_envs=1, seed=7), algo.policy(nets, 0.0), out / "episode.gif")
     shipped_frames = load_checkpoint(SHIPPED)["counters"]["frames"] if SHIPPED.is_file() else None
-
     (out / "results.json").write_text(json.dumps({
         "command": "python " + " ".join(shlex.quote(a) for a in sys.argv), "results": results,
         "counters": summary["counters"], "shipped_frames": shipped_frames, "config": summary["config"],
         "versions": versions()}, indent=2))
+    print("writing one greedy episode to episode.gif ...")
+    algo = get_algorithm(cfg)
+    nets = load_networks(load_checkpoint(summary["checkpoint"]), cfg.env.make(num_envs=1))
+    rollout_gif(algo.make_env(nets, num_envs=1, seed=7), algo.policy(nets, 0.0), out / "episode.gif")
+
     print(f"\n{'policy':<20}{'coverage':>10}{'fairness':>10}{'energy':>10}")
     for name, res in results.items():
         print(f"{name:<20}" + "".join(f"{res[m]['mean']:>10.3f}" for m in ("coverage", "fairness", "energy")))
@@ -152,9 +150,28 @@ def main() -> None:
         print(f"\ntraining longer: the shipped policy, these settings at {shipped_frames:,} frames, covers {shipped:.3f} "
               f"at eps = 0 where this run's {frames:,} frames cover {mine:.3f} (greedy "
               f"{results['greedy heuristic']['coverage']['mean']:.3f})")
-    print(f"trained {frames} frames in {summary['counters']['train_seconds'] / 60:.1f} min, evaluated in "
+    print(f"HGAT-VB on UAV recon (n_uavs=20, n_pois=120), seed 0, evaluated over {args.episodes} episodes (seed 1000): "
+          f"trained {frames} frames in {summary['counters']['train_seconds'] / 60:.1f} min, evaluated in "
           f"{(time.perf_counter() - start) / 60:.1f} min; wrote {out}/results.json, training.png, evaluation.png, "
           f"episode.gif")
+
+
+def train_stage(args, cfg, out: Path) -> dict:
+    """Train (resumed where ``cfg`` says so); the summary. A stop keeps the curves so far in ``training.png``."""
+    print(f"training HGAT-VB on UAV recon for {args.frames} frames (the time it takes follows once two batches are "
+          f"done; the evaluation and plots after it take about a minute; the result does not depend on the time)")
+    busy = busy_cores()
+    if busy is not None and busy > (os.cpu_count() or 1) - 1 + 0.5:
+        print(f"warning: other processes keep {busy:.1f} of {os.cpu_count()} cores busy: this run shares its core "
+              f"and takes longer (the result does not depend on it)", file=sys.stderr)
+    history = out / "run" / "history.jsonl"
+    try:
+        return train(cfg)
+    except KeyboardInterrupt:
+        if history.is_file() and history.stat().st_size:
+            plot_training({"HGAT-VB": read_history(history)}, out / "training.png")
+            print(f"\nthe curves so far are in {out / 'training.png'}", file=sys.stderr)
+        raise
 
 
 if __name__ == "__main__":

@@ -97,8 +97,9 @@ def test_export_writes_the_policy_alone(capsys, tmp_path, checkpoint):
     results = []
     for path in (checkpoint, exported):
         assert cli_main(["evaluate", "--checkpoint", str(path), "--episodes", "6", "--epsilon", "0.3"]) == 0
-        results.append(capsys.readouterr().out.strip().splitlines()[-1])
-    assert results[0] == results[1]  # printed without --out, and identical
+        results.append(capsys.readouterr().out.strip().splitlines()[-1].split(": ", 1))
+    assert results[0][0] == f"checkpoint {checkpoint} on uav_recon (n_uavs=3, n_pois=10), eps=0.3, 6 episodes, seed 1000"
+    assert results[0][1] == results[1][1]  # printed without --out, and identical
     one_line_error(capsys, ["train", f"resume={exported}", "training.total_frames=640"], "holds a policy only")
     # the run folder lies outside the working directory: the policy keeps its name, not the machine's path
     assert state["config"]["training"]["out_dir"] == Path(full["config"]["training"]["out_dir"]).name
@@ -137,6 +138,41 @@ def test_help_lists_every_command(capsys):
     out = capsys.readouterr().out
     for command in ("train", "evaluate", "tournament", "export"):
         assert command in out
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["train", "env.n_uavs=10", "env.n_uavs=30"], "env.n_uavs is given twice (env.n_uavs=10, env.n_uavs=30)"),
+    (["train", "resume=a.pt", "training.resume=b.pt"], "training.resume is given twice (resume=a.pt, training.resume=b.pt)"),
+    (["train", "logger=csv", "logger=none"], "training.logger is given twice (logger=csv, logger=none)"),
+    (["train", "algo=dqn", "algo=dgn"], "algo is given twice (algo=dqn, algo=dgn)"),
+    (["evaluate", "--baseline", "random", "--episodes", "2", "env.n_uavs=3", "env.n_uavs=4"],
+     "env.n_uavs is given twice (env.n_uavs=3, env.n_uavs=4)"),
+    (["tournament", "--predators", "random", "--prey", "random", "--episodes", "2", "env.n_prey=2", "env.n_prey=3"],
+     "env.n_prey is given twice (env.n_prey=2, env.n_prey=3)"),
+    (["sweep", "--set", "model.hidden=8", "--set", "model.hidden=16", "--out", "never"],
+     "model.hidden is given twice (model.hidden=8, model.hidden=16)"),
+    (["reproduce", "--frames", "10", "--out", "never", "--set", "model.hidden=8", "model.hidden=16"],
+     "model.hidden is given twice (model.hidden=8, model.hidden=16)"),
+])
+def test_a_key_given_twice_is_refused_in_one_line(capsys, argv, expected):
+    one_line_error(capsys, argv, expected + ": give each key once")
+    assert not Path("never").exists()
+
+
+def test_a_recipe_of_layered_items_trains_with_each_key_once():
+    """A recipe's item replaced by a later one is left out of what the launchers hand to ``torchrl-hgat train``
+    (``last_wins``); a key given twice is refused only where the list is the user's (``once``)."""
+    from torchrl_hgat.config import ConfigError, last_wins
+    from torchrl_hgat.experiments.launch import launch_plan
+    from torchrl_hgat.experiments.plan import Run
+
+    assert last_wins(["model.hidden=128", "env.n_uavs=20", "model.hidden=64"]) == ["env.n_uavs=20", "model.hidden=64"]
+    run = Run("r", "p", ("model.hidden=128", "env.n_uavs=3", "model.hidden=64"), 0)
+    state, _, overrides = launch_plan(run, parse_overrides(list(run.overrides)), Path("never"))
+    assert state == "new" and overrides[:2] == ["env.n_uavs=3", "model.hidden=64"]
+    assert parse_overrides(["model.hidden=8", "model.hidden=16"]).model.hidden == 16
+    with pytest.raises(ConfigError, match="model.hidden is given twice"):
+        parse_overrides(["model.hidden=8", "model.hidden=16"], once=True)
 
 
 @pytest.mark.parametrize("command, option", [("sweep", "--set"), ("sweep", "--grid"), ("reproduce", "--set")])

@@ -158,7 +158,7 @@ def test_an_interrupted_run_resumes_to_the_planned_frames_in_a_subprocess(tmp_pa
 ])
 def test_bad_grid_and_set_items_are_refused_before_anything_runs(capsys, tmp_path, grid, sets, other, expected):
     out = tmp_path / "never"
-    keys = {g.partition("=")[0] for g in grid}
+    keys = {o.partition("=")[0] for o in grid + sets}  # each key once
     tiny = [o for o in TINY if o.partition("=")[0] not in keys]
     assert cli_main(["sweep", "--grid", *grid, "--set", *tiny, *sets, "--out", str(out), "--workers", "0", *other]) == 2
     err = capsys.readouterr().err.strip()
@@ -188,7 +188,7 @@ def test_a_seconds_budget_stops_each_run_by_training_time_and_a_second_call_trai
     capsys.readouterr()
     assert cli_main(argv) == 0
     assert "training 0 of 1 runs" in capsys.readouterr().out
-    assert cli_main([*argv, "--set", *capped, "training.time_limit_minutes=1"]) == 2
+    assert cli_main([*argv, "--set", "training.time_limit_minutes=1"]) == 2
     assert "--seconds sets training.time_limit_minutes" in capsys.readouterr().err
 
 

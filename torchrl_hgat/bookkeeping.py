@@ -1,5 +1,5 @@
-"""The training loop's bookkeeping: versions and seeds, signals, episode statistics, the run log (history
-rows, TorchRL logger, progress bar) and timed snapshots. Nothing here trains."""
+"""The training loop's bookkeeping: versions and seeds, signals and interrupts, time estimates, episode statistics,
+the run log (history rows, TorchRL logger, progress bar) and timed snapshots. Nothing here trains."""
 from __future__ import annotations
 
 import contextlib
@@ -117,6 +117,98 @@ def quiet_torchrl():
         logger.setLevel(level)
 
 
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C (SIGINT) or SIGTERM stopped a command. ``signum``: the signal; ``exit_code``: 128 + it (130, 143);
+    ``checkpoint``: the checkpoint a training run wrote before stopping (None where none was written);
+    ``trained``: whether its training had ended (the stop came in its final evaluation)."""
+
+    def __init__(self, signum: int = signal.SIGINT, checkpoint=None, trained: bool = False) -> None:
+        super().__init__()
+        self.signum, self.checkpoint, self.trained = int(signum), checkpoint, trained
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum
+
+
+def exit_code(err: KeyboardInterrupt) -> int:
+    """The exit code of a command stopped by ``err``: 130 for Ctrl-C, 143 for SIGTERM."""
+    return getattr(err, "exit_code", 128 + signal.SIGINT)
+
+
+@contextlib.contextmanager
+def signals_interrupt():
+    """Inside the block SIGTERM raises :class:`Interrupted` as Ctrl-C raises ``KeyboardInterrupt``, so that either
+    stop leaves what a command wrote so far (main thread only; the previous handler is restored after)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handle(signum, frame):
+        raise Interrupted(signum)
+
+    previous = signal.signal(signal.SIGTERM, handle)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def duration(seconds: float) -> str:
+    """``"40 s"``, ``"22 min"``, ``"3.4 h"``: a time to read at a glance."""
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 90 * 60:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+class Estimate:
+    """How long ``total`` units of work take at the rate measured so far, said once and again when the rate moves.
+
+    :meth:`update` is called with the units done; the first call starts the measurement (called after a first
+    batch, it leaves the start-up out). Once ``after`` units past it are done and at least ``shortest`` seconds
+    are left, it writes ``"<what>: R <unit>s/s measured: about L more"`` (``unit`` singular; ``S s per <unit>``
+    below one a second), then again each time the rate (since the start) differs from the one last said by more
+    than ``factor``. ``extra``: seconds added to what is left (e.g. an evaluation after training); ``deadline``:
+    the clock's time at which the work stops anyway (a time limit); ``clock()``: seconds (``time.monotonic``; a
+    test gives its own); ``write(line)``: where it is said (stderr)."""
+
+    def __init__(self, total: float, unit: str, what: str, after: float = 1, factor: float = 1.5, extra: float = 0.0,
+                 clock=time.monotonic, write=None, deadline: float | None = None, shortest: float = 10.0) -> None:
+        self.shortest = shortest  # seconds left below which nothing is said
+        self.total, self.unit, self.what, self.after, self.factor, self.extra = total, unit, what, after, factor, extra
+        self.deadline = deadline  # the clock's time at which the work stops anyway (a time limit), or None
+        self.clock, self.write = clock, write or (lambda line: print(line, file=sys.stderr, flush=True))
+        self.start = None  # (units, seconds) where the measurement starts
+        self.said = None  # the rate last said
+
+    def update(self, done: float, now: float | None = None) -> str | None:
+        """Take ``done`` units at ``now`` (default ``clock()``); the line written, or None."""
+        now = self.clock() if now is None else now
+        if self.start is None:
+            self.start = (done, now)
+            return None
+        units, seconds = done - self.start[0], now - self.start[1]
+        if units < self.after or seconds <= 0 or done >= self.total:
+            return None
+        rate = units / seconds
+        if self.said is not None and 1 / self.factor <= rate / self.said <= self.factor:
+            return None
+        left = (self.total - done) / rate
+        if self.deadline is not None:
+            left = max(0.0, min(left, self.deadline - now))
+        left += self.extra
+        if left < self.shortest:
+            return None
+        again = "" if self.said is None else " (the rate changed)"
+        self.said = rate
+        speed = f"{rate:.3g} {self.unit}s/s" if rate >= 1 else f"{1 / rate:.3g} s per {self.unit}"
+        line = f"{self.what}: {speed} measured{again}: about {duration(left)} more"
+        self.write(line)
+        return line
+
+
 class GracefulStop:
     """Ctrl-C (SIGINT) or SIGTERM asks the training loop to stop at its next update and write a checkpoint;
     a second signal aborts at once. Truthy once a stop was asked. Installed only in the main thread."""
@@ -129,7 +221,7 @@ class GracefulStop:
 
     def _handle(self, signum, frame) -> None:
         if self.signum is not None:
-            raise KeyboardInterrupt
+            raise Interrupted(signum)
         self.signum = signum
         print("\nstopping at the next update (signal again to abort)", file=sys.stderr)
 
@@ -161,7 +253,8 @@ class RunLog:
     """
 
     def __init__(self, out_dir: Path, training, config_dict: dict, frames_done: int, logger_state=None,
-                 resumed: bool = False) -> None:
+                 resumed: bool = False, show_epsilon: bool = True) -> None:
+        self.show_epsilon = show_epsilon  # eps on the bar (algorithms that explore by epsilon)
         self.history_path = out_dir / "history.jsonl"
         self.history = open(self.history_path, "a" if resumed else "w")
         self.log_every, self.rows = training.log_every, 0
@@ -192,7 +285,14 @@ class RunLog:
             self.bar.update(new_frames)
             shown = {k.split("/")[-1]: f"{v:.3g}" for k, v in row.items()
                      if k.startswith("episode/") and k != "episode/count"}
-            self.bar.set_postfix(shown | {"eps": f"{row['epsilon']:.2f}"}, refresh=False)
+            self.bar.set_postfix(shown | ({"eps": f"{row['epsilon']:.2f}"} if self.show_epsilon else {}), refresh=False)
+
+    def say(self, line: str) -> None:
+        """``line`` on stderr, above the progress bar where one is shown."""
+        if self.bar is not None:
+            self.bar.write(line, file=sys.stderr)
+        else:
+            print(line, file=sys.stderr, flush=True)
 
     def logger_state(self):
         return self.logger.state_dict() if self.logger is not None and hasattr(self.logger, "state_dict") else None

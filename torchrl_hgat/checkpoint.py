@@ -65,11 +65,12 @@ def checkpoint_config(state: dict) -> Config:
     return from_dict(data)
 
 
-def load_networks(state: dict, env, groups=None) -> dict:
+def load_networks(state: dict, env, groups=None, env_cfg=None) -> dict:
     """The trained networks of ``groups`` (all trained groups when None), built for ``env`` and loaded.
 
     A network depends on the state sizes of the entity groups only, so ``env`` may have other numbers of
-    agents and entities than the env it was trained on.
+    agents and entities than the env it was trained on; one whose input grows with them (DQN's padded vector)
+    does not, and raises one ``ValueError`` line naming the sizes (``env_cfg``: ``env``'s config, to name them).
     """
     from .algorithms import get_algorithm
 
@@ -83,11 +84,15 @@ def load_networks(state: dict, env, groups=None) -> dict:
     for g, net in nets.items():
         try:
             net.load_state_dict(state["networks"][g])
-        except (RuntimeError, ValueError) as err:
-            reason = str(err).strip().splitlines()[0]
-            raise ValueError(f"the checkpoint's {g!r} network ({cfg.algo.name}) does not fit this env: {reason}. A "
-                             f"network whose input grows with the numbers of agents and entities runs only at the "
-                             f"sizes it was trained at") from None
+        except (RuntimeError, ValueError):
+            sizes = {k: v for k, v in vars(cfg.env).items() if k.startswith("n_")}
+            wanted = {k: v for k, v in vars(env_cfg).items() if k.startswith("n_")} if env_cfg is not None else {}
+            changed = [k for k in sizes if k in wanted and wanted[k] != sizes[k]]
+            here = ", ".join(f"{k}={wanted[k]}" for k in changed) or "this env's sizes"
+            raise ValueError(f"{cfg.algo.name}'s {g!r} network has a fixed input size: it runs only at the sizes it "
+                             f"was trained at ({', '.join(f'{k}={v}' for k, v in sizes.items())}) and cannot run at "
+                             f"{here}; evaluate it at those, or train an algorithm whose network takes any number of "
+                             f"agents (e.g. algo=hgat_vb or algo=hgat_ac)") from None
     return nets
 
 

@@ -11,8 +11,9 @@
     torchrl-hgat sweep --grid KEY=V1,V2 ... --seeds S --set key=value ... --episodes K --epsilons E ... --out DIR
     torchrl-hgat docs [--out docs]              the generated reference pages (config.md, cli.md)
 
-``resume=PATH`` and ``logger=NAME`` are short for ``training.resume`` and ``training.logger``. Results are
-printed; ``--out`` also writes them. Errors end in one line naming the problem, with exit code 2.
+``resume=PATH`` and ``logger=NAME`` are short for ``training.resume`` and ``training.logger``; give each key
+once. Results are printed; ``--out`` also writes them. Errors end in one line naming the problem, with exit code 2.
+Ctrl-C (or SIGTERM) keeps what was written so far and prints the command that continues (exit code 130, 143).
 """
 from __future__ import annotations
 
@@ -22,42 +23,52 @@ import shlex
 import sys
 from pathlib import Path
 
+from .bookkeeping import exit_code, signals_interrupt
+
 ALIASES = {"resume": "training.resume", "logger": "training.logger"}
 BASELINES = ("random", "greedy", "greedy_memory")
 
 
 def _overrides(items: list[str]) -> list[str]:
+    """``items`` with the aliases written out (``resume=`` -> ``training.resume=``); a key given twice, in
+    either spelling, is refused in one line naming it."""
+    from .config import check_once
+
     out = []
     for item in items:
         key, sep, value = item.partition("=")
         out.append(f"{ALIASES[key]}={value}" if sep and key in ALIASES else item)
+    check_once(out, given=items)
     return out
 
 
 def _command() -> str:
-    return "torchrl-hgat " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    return "torchrl-hgat " + shlex.join(sys.argv[1:])
 
 
 def _train(args) -> int:
+    from .evaluation import describe_env
     from .train import train_from_overrides
 
     summary = train_from_overrides(_overrides(args.overrides))
-    c = summary["counters"]
-    print(f"trained {c['frames']} frames, {c['updates']} updates in {c['train_seconds']:.0f} s; "
-          f"checkpoint: {summary['checkpoint']}")
+    c, cfg = summary["counters"], summary["config"]
+    print(f"trained {cfg['algo']['name']} on {describe_env(cfg['env'])}, seed {cfg['training']['seed']}: "
+          f"{c['frames']} frames, {c['updates']} updates in {c['train_seconds']:.0f} s; checkpoint: "
+          f"{summary['checkpoint']}")
     return 0
 
 
 def _check_env_overrides(command: str, overrides: list[str], variant: bool = False) -> None:
     """Refuse anything but ``env.*`` overrides (and ``env=NAME`` and ``training.fixed_groups=...`` where
-    ``variant``)."""
-    from .config import ConfigError
+    ``variant``), and a key given twice."""
+    from .config import ConfigError, check_once
 
     bad = [o for o in overrides
            if not (o.startswith("env.") or variant and o.startswith(("env=", "training.fixed_groups=")))]
     if bad:
         extra = ", env=NAME and training.fixed_groups=..." if variant else ""
         raise ConfigError(f"{command} takes env.* overrides only{extra}, got {bad}")
+    check_once(overrides)
 
 
 def _write(result: dict, out) -> str:
@@ -71,7 +82,7 @@ def _evaluate(args) -> int:
     from .bookkeeping import versions
     from .config import Config, ConfigError, parse_overrides
     from .config.env import UAVReconConfig
-    from .evaluation import evaluate, evaluate_checkpoint
+    from .evaluation import describe, evaluate, evaluate_checkpoint
     from .paths import readable_file, writable_file
 
     if (args.checkpoint is None) == (args.baseline is None):
@@ -86,7 +97,8 @@ def _evaluate(args) -> int:
             raise ConfigError(f"--{name} must be >= 1, got {getattr(args, name)}")
     if args.checkpoint is not None:
         result = evaluate_checkpoint(readable_file(args.checkpoint, "--checkpoint"), args.episodes, args.epsilon,
-                                     args.seed, args.chunk, args.overrides, progress=sys.stdout.isatty())
+                                     args.seed, args.chunk, args.overrides, progress=sys.stdout.isatty(),
+                                     estimate=True)
     else:
         from .heuristics import baseline_policy, fixed_groups
 
@@ -99,18 +111,18 @@ def _evaluate(args) -> int:
         fixed_groups(cfg).check(cfg.env, cfg.env.make(num_envs=1))
         metrics = evaluate(lambda n, c: cfg.env.make(num_envs=n, seed=args.seed + c),
                            lambda env: baseline_policy(args.baseline, env, cfg), args.episodes, chunk=args.chunk,
-                           seed=args.seed, progress=sys.stdout.isatty())
+                           seed=args.seed, progress=sys.stdout.isatty(), estimate=True)
         result = {"metrics": metrics, "episodes": args.episodes, "seed": args.seed, "baseline": args.baseline,
                   "env": vars(cfg.env), "fixed_groups": cfg.training.fixed_groups, "versions": versions()}
     result["command"] = _command()
-    print("  ".join(f"{k} {v['mean']:.3f} ± {v['std']:.3f}" for k, v in result["metrics"].items())
-          + _write(result, args.out))
+    print(describe(result) + _write(result, args.out))
     return 0
 
 
 def _tournament(args) -> int:
     from .bookkeeping import versions
     from .config import ConfigError
+    from .evaluation import describe_env
     from .tournament import markdown, tournament, write
 
     from .paths import writable_file
@@ -120,10 +132,13 @@ def _tournament(args) -> int:
         writable_file(args.out, "--out")
     if args.episodes < 1:
         raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
-    result = tournament(args.predators, args.prey, args.episodes, args.epsilon, args.overrides, args.seed)
+    result = tournament(args.predators, args.prey, args.episodes, args.epsilon, args.overrides, args.seed,
+                        progress=sys.stdout.isatty())
     result["command"] = _command()
     result["versions"] = versions()
     print(markdown(result), end="")
+    print(f"cross-play on {describe_env(result['env'])}: {len(result['predators'])} predator x {len(result['prey'])} "
+          f"prey policies, eps={args.epsilon:g}, {args.episodes} episodes per pair, seed {args.seed}")
     if args.out is not None:
         print("wrote " + ", ".join(str(p) for p in write(result, args.out).values()))
     return 0
@@ -249,7 +264,7 @@ def _backend_options(parser: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     from .config import describe
 
-    parser = argparse.ArgumentParser(prog="torchrl-hgat", description=__doc__,
+    parser = argparse.ArgumentParser(prog="torchrl-hgat", description=__doc__.replace("``", ""),
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True,
                                 metavar="{train,evaluate,tournament,export,reproduce,sweep,docs}")
@@ -342,15 +357,40 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _interrupted(args, argv: list[str], err: KeyboardInterrupt) -> str:
+    """What a stop in ``args.command`` left and the command that continues it."""
+    again = "torchrl-hgat " + shlex.join(argv)
+    checkpoint = getattr(err, "checkpoint", None)
+    if args.command == "train" and checkpoint is not None and getattr(err, "trained", False):
+        summary = json.loads((Path(checkpoint).parent / "summary.json").read_text())
+        t = summary["config"]["training"]
+        return (f"training is complete; to evaluate its checkpoint: torchrl-hgat evaluate --checkpoint "
+                f"{shlex.quote(str(checkpoint))} --episodes {t['eval_episodes']} --epsilon {t['eval_epsilon']:g} "
+                f"--seed {t['eval_seed']}")
+    if args.command == "train" and checkpoint is not None:
+        return f"to continue: torchrl-hgat train {shlex.quote(f'training.resume={checkpoint}')}"
+    if args.command == "train":
+        return f"no checkpoint was written yet; to start again: {again}"
+    if args.command in ("sweep", "reproduce"):
+        return (f"the finished runs and evaluations stay in {args.out or f'runs/{args.plan}'}, the interrupted runs "
+                f"resume from their checkpoints; to continue: {again}")
+    if args.command in ("evaluate", "tournament"):
+        return f"nothing written (the figures need every episode); to run it again: {again}"
+    return f"to run it again: {again}"
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        with signals_interrupt():
+            return args.func(args)
     except ValueError as err:  # ConfigError and the envs' argument checks
         print(f"torchrl-hgat: error: {err}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        return 130
+    except KeyboardInterrupt as err:  # Ctrl-C or SIGTERM: what was written stays, and how to go on
+        print(f"\ntorchrl-hgat: interrupted: {_interrupted(args, argv, err)}", file=sys.stderr)
+        return exit_code(err)
 
 
 if __name__ == "__main__":

@@ -53,6 +53,19 @@ def read_history(path) -> list[dict]:
     return [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
 
 
+#: the episode metrics of which less is better (the others: more)
+LOWER_IS_BETTER = ("energy",)
+
+
+def axis_label(key: str) -> str:
+    """The y-axis label of a history key: ``"episode/energy"`` -> ``"energy (lower is better)"``,
+    ``"episode/uav_return"`` -> ``"uav return (mean over episodes)"``, another metric -> its name."""
+    name = key.split("/")[-1]
+    if name.endswith("_return"):
+        return f"{name[:-len('_return')]} return (mean over episodes)"
+    return f"{name} (lower is better)" if name in LOWER_IS_BETTER else name
+
+
 def plot_training(histories: dict[str, list[dict]], out: str | Path, keys=None, x: str = "frames") -> Path:
     """One panel per episode statistic (return, coverage, ...) against ``x`` ("frames" or "seconds").
 
@@ -70,6 +83,7 @@ def plot_training(histories: dict[str, list[dict]], out: str | Path, keys=None, 
                 ax.plot(*zip(*pts), label=label, marker="o" if len(pts) < 20 else None, markersize=3)
         ax.set_title(key.split("/")[-1])
         ax.set_xlabel("frames" if x == "frames" else "wall-clock (s)")
+        ax.set_ylabel(axis_label(key))
         ax.xaxis.set_major_locator(MaxNLocator(4))
         ax.xaxis.set_major_formatter(FuncFormatter(_short_number))
         ax.grid(alpha=0.3)
@@ -88,7 +102,9 @@ def plot_metric_bars(results: dict[str, dict], out: str | Path, title: str = "")
         xs = [m + i * width for m in range(len(metrics))]
         ax.bar(xs, [res[k]["mean"] for k in metrics], width, yerr=[res[k]["std"] for k in metrics], label=label,
                capsize=3)
-    ax.set_xticks([m + 0.4 - width / 2 for m in range(len(metrics))], metrics)
+    ax.set_xticks([m + 0.4 - width / 2 for m in range(len(metrics))],
+                  [f"{m}\n(lower is better)" if m in LOWER_IS_BETTER else m for m in metrics])
+    ax.set_ylabel("mean ± std over episodes")
     ax.set_ylim(0, 1.05)
     ax.legend(fontsize=8)
     ax.set_title(title)
@@ -190,7 +206,8 @@ def rollout_gif(env, policy: Callable | None, path, max_steps: int | None = None
     Frames: the reset state, then one per step until world 0's episode is done or ``max_steps``
     (default: the env's ``episode_length``) steps have run. ``env.render()`` must draw world 0's
     current state. A plain loop rather than ``env.rollout(callback=...)``, whose callback skips
-    the last step. Returns the frames (``uint8 [H, W, 3]`` each).
+    the last step. Returns the frames (``uint8 [H, W, 3]`` each); where the env has ``render_legend(width)``
+    (UAV recon, predator–prey), the GIF's frames carry that legend of their marks underneath.
     """
     steps = int(max_steps if max_steps is not None else env.episode_length)
     td = env.reset()
@@ -202,5 +219,10 @@ def rollout_gif(env, policy: Callable | None, path, max_steps: int | None = None
         if bool(td.get(("next", "done")).reshape(td.batch_size[0], -1)[0].any()):
             break
         td = step_mdp(td)
-    save_gif(frames, path, fps=fps)
+    legend = getattr(getattr(env, "base_env", env), "render_legend", None)
+    if legend is not None:
+        strip = legend(frames[0].shape[1])
+        save_gif([np.concatenate([f, strip], axis=0) for f in frames], path, fps=fps)
+    else:
+        save_gif(frames, path, fps=fps)
     return frames

@@ -8,12 +8,14 @@ also the fraction of prey caught by the episode's end.
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import torch
 from tensordict.nn import TensorDictSequential
 
 from .algorithms import get_algorithm
+from .bookkeeping import Estimate
 from .checkpoint import checkpoint_config, load_checkpoint, load_networks
 from .config import parse_overrides
 from .config.env import PredatorPreyConfig
@@ -61,24 +63,35 @@ class Side:
             self.make = lambda: algorithm.policy(nets, epsilon)
 
 
-def play(predator: Side, prey: Side, env_cfg: PredatorPreyConfig, episodes: int, seed: int, chunk: int = 64) -> dict:
+def play(predator: Side, prey: Side, env_cfg: PredatorPreyConfig, episodes: int, seed: int, chunk: int = 64,
+         progress: bool | str = False) -> dict:
     """``{metric: {"mean", "std", "n"}}`` (``score``, ``caught``) of ``episodes`` episodes of ``predator`` against
-    ``prey``, ``chunk`` worlds at a time."""
+    ``prey``, ``chunk`` worlds at a time (``progress``: a progress bar, as :func:`evaluate` shows it)."""
     return evaluate(lambda n, s: make_env(env_cfg, predator.modules + prey.modules, num_envs=n, seed=seed + s,
                                           extra_transforms=[predator.transforms, prey.transforms]),
-                    lambda env: TensorDictSequential(predator.make(), prey.make()), episodes, chunk=chunk, seed=seed)
+                    lambda env: TensorDictSequential(predator.make(), prey.make()), episodes, chunk=chunk, seed=seed,
+                    progress=progress)
 
 
 def tournament(predators: list[str], prey: list[str], episodes: int, epsilon: float = 0.0,
-               env_overrides: list[str] = (), seed: int = 2000, chunk: int = 64) -> dict:
+               env_overrides: list[str] = (), seed: int = 2000, chunk: int = 64, progress: bool = False,
+               clock=time.monotonic) -> dict:
     """``{"scores": {pred_label: {prey_label: {"mean","std","n"}}}, "caught": (the same layout), ...}`` for every
     pair: the score S and the fraction of prey caught (``chunk`` worlds at a time: fewer for large worlds; the
-    figures do not depend on it only where ``episodes <= chunk``)."""
-    env_cfg = parse_overrides(["env=predator_prey", *env_overrides]).env
+    figures do not depend on it only where ``episodes <= chunk``). ``progress``: a progress bar per pair; after
+    the first pair the time the rest take is said on stderr (:class:`~torchrl_hgat.bookkeeping.Estimate`, its
+    ``clock``)."""
+    env_cfg = parse_overrides(["env=predator_prey", *env_overrides], once=True).env
     pred_sides = {label: Side(src, "predator", env_cfg, epsilon) for label, src in map(parse_side, predators)}
     prey_sides = {label: Side(src, "prey", env_cfg, epsilon) for label, src in map(parse_side, prey)}
-    played = {p: {q: play(ps, qs, env_cfg, episodes, seed, chunk) for q, qs in prey_sides.items()}
-              for p, ps in pred_sides.items()}
+    pairs = len(pred_sides) * len(prey_sides)
+    estimate = Estimate(pairs, "pair", f"cross-play of {pairs} pairs", clock=clock)
+    estimate.update(0)
+    played = {p: {} for p in pred_sides}
+    for p, ps in pred_sides.items():
+        for q, qs in prey_sides.items():
+            played[p][q] = play(ps, qs, env_cfg, episodes, seed, chunk, progress and f"{p} v {q}")
+            estimate.update(sum(map(len, played.values())))
     tables = {key: {p: {q: metrics[metric] for q, metrics in row.items()} for p, row in played.items()}
               for key, metric in (("scores", "score"), ("caught", "caught"))}
     return {**tables, "episodes": episodes, "epsilon": epsilon, "env": vars(env_cfg),

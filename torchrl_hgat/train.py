@@ -27,6 +27,7 @@ import functools
 import json
 import logging
 import os
+import signal
 import sys
 import time
 from dataclasses import dataclass
@@ -38,12 +39,12 @@ from torchrl.collectors import Collector
 from torchrl.objectives import LossModule
 
 from .algorithms import Algorithm, get_algorithm
-from .bookkeeping import (GracefulStop, RunLog, Snapshots, Stopwatch, choose_threads, episode_stats, quiet_torchrl,
-                          rng_state, seed_everything, set_rng_state, versions)
+from .bookkeeping import (Estimate, GracefulStop, Interrupted, RunLog, Snapshots, Stopwatch, choose_threads,
+                          episode_stats, quiet_torchrl, rng_state, seed_everything, set_rng_state, versions)
 from .checkpoint import checkpoint_config, load_checkpoint, save_checkpoint
 from .config import Config, ConfigError, check, check_extras, parse_overrides, to_dict
 from .config.model import describe_dtype_choice
-from .evaluation import evaluate
+from .evaluation import describe, evaluate
 from .heuristics import fixed_groups
 from .modules import set_epsilon
 from .paths import readable_file, writable_dir
@@ -193,13 +194,13 @@ def check_config(cfg: Config) -> Algorithm:
 
 
 def train_from_overrides(overrides: list[str]) -> dict:
-    """:func:`train` on ``key=value`` overrides as ``torchrl-hgat train`` takes them; with ``training.resume=PATH``
-    among them, on that checkpoint's config changed by the others."""
+    """:func:`train` on ``key=value`` overrides as ``torchrl-hgat train`` takes them (each key once); with
+    ``training.resume=PATH`` among them, on that checkpoint's config changed by the others."""
     resume = [o.partition("=")[2] for o in overrides if o.startswith("training.resume=")]
     if resume and resume[-1]:
         readable_file(resume[-1], "training.resume")
     base = resume_config(resume[-1]) if resume and resume[-1] else None  # a resumed run changes its own config
-    return train(parse_overrides(overrides, base=base))
+    return train(parse_overrides(overrides, base=base, once=True))
 
 
 def _check_resume(cfg: Config, state: dict) -> None:
@@ -373,6 +374,7 @@ class _Training:
     stop: GracefulStop
     groups: list[str]
     all_groups: list[str]
+    estimate: Estimate
     failure: NonFiniteLoss | None = None
     _saved: dict | None = None  # the learners' states before this batch's updates (update/snapshot)
 
@@ -413,7 +415,9 @@ class _Training:
         scratch = [(g, k) for g in all_groups for k in (*algorithm.scratch_keys, "episode_reward")]
         scratch += [("next", g, "episode_reward") for g in all_groups] + [("next", "metrics"), "metrics", "collector"]
         log = RunLog(out_dir, t, to_dict(cfg), counters["frames"], state.get("logger") if state else None,
-                     resumed=state is not None)
+                     resumed=state is not None, show_epsilon=algorithm.explores_by_epsilon)
+        estimate = Estimate(t.total_frames, "frame", "training", write=log.say,
+                            deadline=60 * t.time_limit_minutes if t.time_limit_minutes else None)
         snapshots = Snapshots(t.snapshot_minutes, counters["train_seconds"])
         collector, shutdown_collector = make_collector(cfg, functools.partial(algorithm.make_env, nets), policy,
                                                        remaining, seed=t.seed + counters["iterations"])
@@ -422,7 +426,7 @@ class _Training:
         start = time.time() - counters["train_seconds"]
         return cls(cfg, algorithm, out_dir, nets, learners, counters, policy, buffer, scratch, log, snapshots,
                    collector, shutdown_collector, iter(collector), watch, timed_parts, start, GracefulStop(), groups,
-                   all_groups)
+                   all_groups, estimate)
 
     # ------------------------------------------------------------------------------------------ per batch
     def collect(self) -> _Batch | None:
@@ -499,6 +503,7 @@ class _Training:
                         "frames_per_second": c["frames"] / max(c["train_seconds"], 1e-9), **batch.stats,
                         **{f"train/{g}_{k}": v for g, d in batch.losses.items() for k, v in d.items()}, **timers},
                        batch.data.numel())
+        self.estimate.update(c["frames"], now=c["train_seconds"])  # from the end of the first batch (the start-up)
 
     def write_checkpoints(self) -> None:
         """The checkpoint every ``training.checkpoint_every`` batches and the snapshot due; their writing is not
@@ -528,8 +533,10 @@ class _Training:
         self.run_log.close()
 
     def finish(self) -> dict:
-        """The last checkpoint and ``summary.json``; a non-finite loss or a stop raises after writing them; else the
-        final evaluation (``training.eval_episodes``), whose figures go into the summary."""
+        """The last checkpoint and ``summary.json``; a non-finite loss or a stop raises after writing them (a stop:
+        :class:`~torchrl_hgat.bookkeeping.Interrupted` naming the checkpoint); else the final evaluation
+        (``training.eval_episodes``), whose figures go into the summary (a stop in it raises ``Interrupted`` with
+        ``trained`` set, the summary written without them)."""
         t, c = self.cfg.training, self.counters
         seconds = max(c["train_seconds"], 1e-9)
         summary = {"checkpoint": str(self.checkpoint()), "history": str(self.run_log.history_path), "counters": c,
@@ -547,11 +554,17 @@ class _Training:
         if self.stop:
             self._write_summary(summary)
             print(f"\ninterrupted: checkpoint written to {summary['checkpoint']}", file=sys.stderr)
-            raise KeyboardInterrupt
+            raise Interrupted(self.stop.signum, checkpoint=summary["checkpoint"])
         if t.eval_episodes:
-            summary["evaluation"] = self.evaluate()
-            print("evaluation (eps={}): ".format(t.eval_epsilon) + "  ".join(
-                f"{k} {v['mean']:.3f} ± {v['std']:.3f}" for k, v in summary["evaluation"]["metrics"].items()))
+            try:
+                summary["evaluation"] = self.evaluate()
+            except KeyboardInterrupt as err:  # training is over: its checkpoint and summary stay, without figures
+                self._write_summary(summary)
+                print(f"\ninterrupted in the final evaluation: training is complete, checkpoint written to "
+                      f"{summary['checkpoint']}", file=sys.stderr)
+                raise Interrupted(getattr(err, "signum", signal.SIGINT), checkpoint=summary["checkpoint"], trained=True) from None
+            print("evaluation: " + describe({**summary["evaluation"], "checkpoint": summary["checkpoint"],
+                                              "env": vars(self.cfg.env)}))
         self._write_summary(summary)
         return summary
 

@@ -153,6 +153,7 @@ class PPO(Algorithm):
     no target network. Collection samples pi; evaluation is epsilon-categorical (as HGAT-AC)."""
 
     on_policy = True
+    explores_by_epsilon = False
     scratch_keys = ("logits",)
     models = ("auto", "mlp", "hgat")  # auto and mlp: the same MLPs
     critic_models = ("auto", "mlp", "hgat")

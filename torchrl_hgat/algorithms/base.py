@@ -58,6 +58,7 @@ class Algorithm(ABC):
 
     config_class: ClassVar[type]
     on_policy: ClassVar[bool] = False  # True: train on the batch just collected, then discard it
+    explores_by_epsilon: ClassVar[bool] = True  # False: epsilon_at is unused (e.g. PPO samples its own policy)
     #: entries the policy writes for acting only, dropped before transitions are stored
     scratch_keys: ClassVar[tuple[str, ...]] = ()
     #: whether the networks run in bf16 under ``model.dtype=bf16`` (else they run in fp32 only)

@@ -26,7 +26,7 @@ from .env import ENVS, UAVReconConfig
 from .model import CRITIC_MODELS, MODELS, ModelConfig
 from .training import TrainingConfig
 
-__all__ = ["ALGO_CONFIGS", "CRITIC_MODELS", "Config", "ConfigError", "MODELS", "SECTIONS", "algo_configs", "check", "check_extras", "installed", "option", "parse_overrides", "describe", "to_dict",
+__all__ = ["ALGO_CONFIGS", "CRITIC_MODELS", "Config", "ConfigError", "MODELS", "SECTIONS", "algo_configs", "check", "check_extras", "check_once", "last_wins", "installed", "option", "parse_overrides", "describe", "to_dict",
            "from_dict", "training_defaults"]
 
 #: the components of a :class:`Config`, in order
@@ -153,14 +153,38 @@ def check_extras(cfg: Config) -> None:
             raise ConfigError(f'{key}={value} needs {module}, an optional extra: pip install -e ".[{extra}]"')
 
 
-def parse_overrides(overrides: list[str], base: Config | None = None) -> Config:
+def check_once(items: list[str], given: list[str] | None = None) -> None:
+    """Refuse a key that ``items`` (``key=value``) give twice, in one :class:`ConfigError` line naming it and the
+    items as the user wrote them (``given``, item for item: e.g. before the CLI's ``resume=`` became
+    ``training.resume=``)."""
+    given = items if given is None else given
+    seen: dict[str, int] = {}
+    for i, item in enumerate(items):
+        key = item.partition("=")[0].strip()
+        if key in seen:
+            raise ConfigError(f"{key} is given twice ({given[seen[key]]}, {given[i]}): give each key once")
+        seen[key] = i
+
+
+def last_wins(items) -> list[str]:
+    """``items`` (``key=value``) less each one that a later item of its key replaces: the config
+    :func:`parse_overrides` makes of them, as a list that gives each key once (what a recipe of layered items
+    hands to ``torchrl-hgat train``)."""
+    keys = [item.partition("=")[0].strip() for item in items]
+    return [item for i, item in enumerate(items) if keys[i] not in keys[i + 1:]]
+
+
+def parse_overrides(overrides: list[str], base: Config | None = None, once: bool = False) -> Config:
     """A :class:`Config` from ``base`` (defaults when None) and ``["env=predator_prey", "model.hidden=64", ...]``.
 
     ``algo=NAME`` also sets that algorithm's training defaults (:func:`training_defaults`) and takes back the previous
-    algorithm's; ``training.*`` items, applied after every variant switch, override them.
+    algorithm's; ``training.*`` items, applied after every variant switch, override them. A key given twice: the
+    last item wins, or with ``once`` (a list the user gave) a :class:`ConfigError` (:func:`check_once`).
 
     Raises :class:`ConfigError` naming any unknown key, malformed item or bad value.
     """
+    if once:
+        check_once(list(overrides))
     cfg = copy.deepcopy(base) if base is not None else Config()
     pairs = []
     for item in overrides:

@@ -94,8 +94,11 @@ def varying(table: list[dict]) -> tuple[list[str], dict[str, list[str]]]:
     return common, {e["point"]: [o for o in e["overrides"] if o not in common] for e in table}
 
 
-def _cell(entry: dict | None) -> str:
-    return "–" if entry is None else f"{entry['mean']:.3f} ± {entry['std']:.3f}"
+def cell(entry: dict | None) -> str:
+    """``mean ± std`` over seeds; the mean alone for one seed (its std says nothing)."""
+    if entry is None:
+        return "–"
+    return f"{entry['mean']:.3f}" if len(entry.get("seeds", ())) == 1 else f"{entry['mean']:.3f} ± {entry['std']:.3f}"
 
 
 def _commands(result: dict) -> list[str]:
@@ -112,18 +115,18 @@ def markdown(result: dict) -> str:
     table, rank = result["points"], result["rank"]
     common, own = varying(table)
     seeds = max((len(e["seeds"]) for e in table), default=0)
-    lines = [f"# Sweep: {len(table)} points × {seeds} seeds, ranked by {rank['metric']} at epsilon "
-             f"{rank['epsilon']:g} ({'lowest' if rank['ascending'] else 'highest'} first)", "",
+    shown = "the mean ± std over seeds of the runs' means" if seeds > 1 else "the run's mean"
+    lines = [f"# Sweep: {len(table)} points × {seeds} seed{'s' if seeds != 1 else ''}, ranked by {rank['metric']} at "
+             f"epsilon {rank['epsilon']:g} ({'lowest' if rank['ascending'] else 'highest'} first)", "",
              *_commands(result), f"Every run: `{' '.join(common) or '(defaults)'}`. Each cell is "
-             f"the mean ± std over seeds of the runs' means over {result['episodes']} seeded evaluation episodes "
-             f"(seed {result['eval_seed']}).", ""]
+             f"{shown} over {result['episodes']} seeded evaluation episodes (seed {result['eval_seed']}).", ""]
     for eps in result["epsilons"]:
         metrics = list(dict.fromkeys(m for e in table for m in e["evaluations"].get(f"{eps:g}", {})))
         lines += [f"## epsilon = {eps:g}", "", "| rank | point | " + " | ".join(metrics) + " | seeds | frames | "
                   "train s |", "|---" * (len(metrics) + 5) + "|"]
         for e in table:
             ev = e["evaluations"].get(f"{eps:g}", {})
-            cells = [_cell(ev.get(m)) for m in metrics]
+            cells = [cell(ev.get(m)) for m in metrics]
             n = len(next(iter(ev.values()))["seeds"]) if ev else 0
             lines.append(f"| {e['rank'] or '–'} | `{' '.join(own[e['point']]) or e['point']}` | " + " | ".join(cells)
                          + f" | {n} | {e['frames'] or 0:.0f} | {e['train_seconds'] or 0:.0f} |")

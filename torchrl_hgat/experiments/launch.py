@@ -11,7 +11,8 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from ..config import Config, ConfigError, parse_overrides, to_dict
+from ..bookkeeping import Estimate, exit_code
+from ..config import Config, ConfigError, last_wins, parse_overrides, to_dict
 from ..train import time_limit_reached
 from .plan import Run, override_key
 
@@ -81,15 +82,50 @@ def run_state(run: Run, cfg: Config, out, keep=()) -> tuple[str, int]:
 CLI = ("-m", "torchrl_hgat")
 
 
+#: the subprocesses under way (:func:`run_python`), to which a stop is passed on; none starts while it is set
+_CHILDREN: set[subprocess.Popen] = set()
+_CHILDREN_LOCK = threading.Lock()
+_STOPPING = threading.Event()
+
+
+def stop_children(signum: int) -> None:
+    """Pass a stop (``signal.SIGINT`` or ``SIGTERM``) on to every subprocess under way and wait for them to end (a
+    training run writes its checkpoint first, so the same command later resumes it); none starts until the caller,
+    its threads done, calls ``_STOPPING.clear()``."""
+    with _CHILDREN_LOCK:
+        _STOPPING.set()
+        children = list(_CHILDREN)
+    for child in children:
+        if child.poll() is None:
+            child.send_signal(signum)
+    for child in children:
+        child.wait()
+
+
 def run_python(argv, log: Path) -> str | None:
     """``python ARGV`` (this interpreter; one thread; the ``torchrl_hgat`` this process runs first on its path, so a
-    script run from anywhere launches the same tree), output appended to ``log``; the failure or None."""
+    script run from anywhere launches the same tree), output appended to ``log``; the failure or None. It runs in
+    its own session: a Ctrl-C at the terminal reaches it once, passed on by this process (:func:`stop_children`)."""
     log.parent.mkdir(parents=True, exist_ok=True)
     root = str(Path(__file__).resolve().parents[2])
     env = {**os.environ, "OMP_NUM_THREADS": "1",
            "PYTHONPATH": os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)}
     with open(log, "a") as f:
-        code = subprocess.run([sys.executable, *argv], stdout=f, stderr=subprocess.STDOUT, env=env).returncode
+        with _CHILDREN_LOCK:
+            if _STOPPING.is_set():
+                return "stopped before it started"
+            child = subprocess.Popen([sys.executable, *argv], stdout=f, stderr=subprocess.STDOUT, env=env,
+                                     start_new_session=True)
+            _CHILDREN.add(child)
+        try:
+            code = child.wait()
+        except KeyboardInterrupt as err:  # this thread is the main one: pass the stop on
+            stop_children(exit_code(err) - 128)
+            _STOPPING.clear()
+            raise
+        finally:
+            with _CHILDREN_LOCK:
+                _CHILDREN.discard(child)
     return None if code == 0 else f"exit code {code}; see {log}"
 
 
@@ -107,8 +143,13 @@ def _train_here(overrides: list[str], resume: Path | None) -> str | None:
 def run_pool(jobs: list, workers: int, what: str) -> dict[str, str]:
     """Run ``jobs`` (``(name, label, call)``: ``call()`` returns its failure or None) ``workers`` at a time (0:
     one after the other in this thread, where Ctrl-C stops a training run gracefully), printing when each starts
-    and ends, how many of how many and the time elapsed; returns ``{name: failure}``."""
-    start, lock, done, failed = time.time(), threading.Lock(), [0], {}
+    and ends, how many of how many and the time elapsed, and once the first ``workers`` are done how long the
+    rest take at that rate (:class:`~torchrl_hgat.bookkeeping.Estimate`); returns ``{name: failure}``. A stop
+    (Ctrl-C or SIGTERM) is passed on to the subprocesses under way, which are waited for; none starts after it."""
+    start, lock, done, failed, stopping = time.time(), threading.Lock(), [0], {}, threading.Event()
+    estimate = Estimate(len(jobs), "job", f"{what} {len(jobs)} jobs", after=max(1, min(workers, len(jobs))),
+                        write=lambda line: print("  " + line, flush=True))
+    estimate.update(0)
 
     def one(job) -> None:
         name, label, call = job
@@ -116,12 +157,16 @@ def run_pool(jobs: list, workers: int, what: str) -> dict[str, str]:
         began = time.time()
         failure = call()
         with lock:
+            if stopping.is_set():
+                print(f"  stopped {what} {name} after {time.time() - began:.0f} s", flush=True)
+                return
             done[0] += 1
             if failure:
                 failed[name] = failure
             print(f"  [{done[0]}/{len(jobs)}] {'FAILED' if failure else 'finished'} {what} {name} in "
                   f"{time.time() - began:.0f} s ({time.time() - start:.0f} s elapsed)"
                   + (f": {failure}" if failure else ""), flush=True)
+            estimate.update(done[0])
 
     if workers == 0:
         for job in jobs:
@@ -130,19 +175,22 @@ def run_pool(jobs: list, workers: int, what: str) -> dict[str, str]:
     with ThreadPoolExecutor(workers) as pool:
         try:
             list(pool.map(one, jobs))
-        except KeyboardInterrupt:  # the subprocesses under way stop on the same Ctrl-C; none starts after it
+        except KeyboardInterrupt as err:
+            stopping.set()
+            stop_children(exit_code(err) - 128)
             pool.shutdown(cancel_futures=True)
+            _STOPPING.clear()
             raise
     return failed
 
 
 def launch_plan(run: Run, cfg: Config, out, keep=()) -> tuple[str, int, list[str]]:
     """How ``run`` trains now, the one decision of both launchers (here and on Ray): its state and frames
-    (:func:`run_state`) and its ``torchrl-hgat train`` overrides (:meth:`Run.train_overrides`; where it resumes,
-    ``training.resume=`` its checkpoint, its overrides of the ``keep`` fields left out). ``cfg``: its
-    :func:`launch_config`."""
+    (:func:`run_state`) and its ``torchrl-hgat train`` overrides (:meth:`Run.train_overrides`, each key once;
+    where it resumes, ``training.resume=`` its checkpoint, its overrides of the ``keep`` fields left out). ``cfg``:
+    its :func:`launch_config`."""
     state, frames = run_state(run, cfg, out, keep)
-    overrides = run.train_overrides(out)
+    overrides = last_wins(run.train_overrides(out))  # a recipe's items replaced by later ones: each key once
     if state == "resume":
         resume = (run.folder(out) / "checkpoint.pt").resolve()
         overrides = [o for o in overrides if override_key(o) not in keep] + [f"training.resume={resume}"]

@@ -6,7 +6,7 @@ import time
 from pathlib import Path
 
 from ..config import Config
-from .aggregate import aggregate, write_results
+from .aggregate import aggregate, cell, write_results
 from .evaluate import eval_path, evaluate_runs
 from .launch import train_runs
 from .plan import Run
@@ -47,7 +47,7 @@ def sweep(runs: list[Run], configs: dict[str, Config], out, episodes: int, epsil
     best = result["points"][0] if result["points"] and result["points"][0]["rank"] else None
     if best is not None:
         e = best["evaluations"][f"{epsilons[0]:g}"][rank]
-        print(f"best at epsilon {epsilons[0]:g}: {best['point']} ({rank} {e['mean']:.3f} ± {e['std']:.3f})")
+        print(f"best at epsilon {epsilons[0]:g}: {best['point']} ({rank} {cell(e)})")
     print(f"sweep done in {time.time() - start:.0f} s: " + ", ".join(str(p) for p in paths.values()), flush=True)
     return result
 
