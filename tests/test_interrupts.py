@@ -165,6 +165,25 @@ def test_a_stop_in_evaluate_or_tournament_says_how_to_run_it_again(monkeypatch, 
     assert capsys.readouterr().err.strip() == f"torchrl-hgat: interrupted: {expected}"
 
 
+@pytest.mark.parametrize("module, argv", [
+    ("torchrl_hgat.reproduce", ["reproduce", "--frames", "320", "--out", "rep", "--only", "hgat_vb"]),
+    ("torchrl_hgat.experiments", ["sweep", "--seeds", "1", "--set", *[o for o in TINY if "threads" not in o],
+                                  "--out", "rep"]),
+])
+def test_a_stop_in_reproduce_or_sweep_says_the_same_command_continues(tmp_path, monkeypatch, capsys, module, argv):
+    import importlib
+
+    def stopped(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(importlib.import_module(module), argv[0], stopped)
+    assert cli_main(argv) == 130
+    assert capsys.readouterr().err.strip() == (
+        "torchrl-hgat: interrupted: the finished runs and evaluations stay in rep, the interrupted runs resume from "
+        "their checkpoints; to continue: torchrl-hgat " + shlex.join(argv))
+
+
 def test_a_stop_in_the_final_evaluation_of_train_keeps_the_training_and_says_how_to_evaluate(tmp_path, monkeypatch,
                                                                                               capsys):
     import torchrl_hgat.train as training
