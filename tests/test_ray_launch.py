@@ -1,7 +1,8 @@
 """Sweeps on Ray (``--backend ray``): on a local Ray instance of 2 CPUs a 4-run sweep gives the summaries,
-histories and evaluations the local launcher gives, never more runs at once than CPUs; a run whose worker is killed goes back to the queue and
-finishes from its checkpoint while a run of a bad config fails alone; a node that does not see ``--out`` trains in
-a scratch folder and its files come back.
+histories and evaluations the local launcher gives, never more runs at once than CPUs; a run whose worker is killed
+goes back to the queue and finishes from its checkpoint while a run of a bad config fails alone; a node that does
+not see ``--out`` trains in a scratch folder and its files come back; runs that collect on Ray, or that no node
+could hold, are refused in one line.
 
 One Ray instance serves the module (its start-up is a good part of these tests' time); where it does not start
 within ``RAY_START_TIMEOUT_S`` the tests are skipped with the reason.
@@ -37,12 +38,12 @@ RAY_START_TIMEOUT_S = 240  # idle: ~15 s; a loaded 2-core machine: a few minutes
 
 @pytest.fixture(scope="module")
 def ray_instance():
-    """A local Ray instance of 2 CPUs for the module, shut down after it."""
+    """A local Ray instance of 2 CPUs (and no GPU) for the module, shut down after it."""
     if importlib.util.find_spec("ray") is None:
         pytest.skip('needs ray: pip install -e ".[ray]"')
     ray = train_module.import_ray()
     try:
-        ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
+        ray.init(address="local", num_cpus=2, num_gpus=0, include_dashboard=False, log_to_driver=False)
         ray.get(ray.remote(lambda: 1).remote(), timeout=RAY_START_TIMEOUT_S)
     except Exception as err:  # Ray's start-up fails in many ways (ports, /dev/shm, timeouts)
         if ray.is_initialized():
@@ -201,3 +202,14 @@ def test_runs_that_collect_on_ray_are_refused_in_one_line(tmp_path):
                                           r"collector workers of its own \(collector.backend=ray in base__seed-0\)"):
         train_on_ray([run], {run.name: cfg}, {}, tmp_path)
     assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)  # the Ray instance's start-up
+def test_runs_that_no_node_can_hold_are_refused_in_one_line(tmp_path, ray_instance):
+    run, _ = plan(tmp_path, 160)
+    cfg = parse_overrides([*run.train_overrides(tmp_path), "training.device=cuda"])  # the instance has no GPU
+    plans = {run.name: ("new", 0, run.train_overrides(tmp_path))}
+    with pytest.raises(ConfigError, match=r"^run base__seed-0 asks for 1 GPU; the Ray cluster has 0: start a node"):
+        train_on_ray([run], {run.name: cfg}, plans, tmp_path)
+    assert not list(tmp_path.glob(".ray-launch-*")) and not (tmp_path / "runs").exists()

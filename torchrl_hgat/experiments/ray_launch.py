@@ -110,6 +110,18 @@ def _relocate(here: Path, old: str, new: str) -> None:
         path.write_bytes(path.read_bytes().replace(old.encode(), new.encode()))
 
 
+def check_room(cluster: dict, configs: dict[str, Config]) -> None:
+    """Refuse runs that no node of ``cluster`` (``ray.cluster_resources()``) could hold, in one
+    :class:`ConfigError` line, rather than wait for such a node forever."""
+    for name, cfg in configs.items():
+        need = resources(cfg)
+        for key, label in (("num_cpus", "CPU"), ("num_gpus", "GPU")):
+            if need[key] > cluster.get(label, 0):
+                raise ConfigError(f"run {name} asks for {need[key]} {label}{'s' * (need[key] != 1)}; the Ray cluster "
+                                  f"has {cluster.get(label, 0):g}: start a node with them (ray start --num-cpus=N "
+                                  f"--num-gpus=G) or change the run")
+
+
 class _Runner:
     """One run's trainer, a Ray actor that holds the run's CPUs (and GPU) while it lives and makes no Ray call
     while the run trains (a task blocked in one would lend its CPUs to another run): :meth:`train` trains, and
@@ -271,6 +283,7 @@ def train_on_ray(runs: list[Run], launch: dict[str, Config], plans: dict, out, s
                 print(f"  stopped training {run.name} on {result['node']}", flush=True)
 
     try:
+        check_room(ray.cluster_resources(), {run.name: launch[run.name] for run in runs})
         for run in runs:
             for path in stale(run):
                 Path(path).unlink(missing_ok=True)
