@@ -111,8 +111,8 @@ def _relocate(here: Path, old: str, new: str) -> None:
 
 
 def check_room(cluster: dict, configs: dict[str, Config]) -> None:
-    """Refuse runs that no node of ``cluster`` (``ray.cluster_resources()``) could hold, in one
-    :class:`ConfigError` line, rather than wait for such a node forever."""
+    """Refuse runs that ask for more CPUs or GPUs than ``cluster`` (``ray.cluster_resources()``) has in all, in one
+    :class:`ConfigError` line, rather than wait for them forever."""
     for name, cfg in configs.items():
         need = resources(cfg)
         for key, label in (("num_cpus", "CPU"), ("num_gpus", "GPU")):
