@@ -153,13 +153,14 @@ def test_evaluate_cli_writes_the_promised_json(tmp_path):
 
 @pytest.mark.slow
 def test_interrupt_writes_a_checkpoint(tmp_path):
-    args = [sys.executable, "-m", "torchrl_hgat", "train", *TINY, f"training.out_dir={tmp_path}",
+    tiny = [o for o in TINY if not o.startswith("training.checkpoint_every=")]  # each key once
+    args = [sys.executable, "-m", "torchrl_hgat", "train", *tiny, f"training.out_dir={tmp_path}",
             "training.total_frames=10000000", "training.updates_per_batch=1", "training.checkpoint_every=0"]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             env={**os.environ, "OMP_NUM_THREADS": "1"})
     history = tmp_path / "history.jsonl"
     for _ in range(3000):  # wait for two batches: seconds idle, minutes on a loaded machine (at most 10)
-        if history.exists() and history.read_text().count("\n") >= 2:
+        if history.exists() and history.read_text().count("\n") >= 2 or proc.poll() is not None:
             break
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
