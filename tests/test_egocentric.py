@@ -271,7 +271,7 @@ def test_the_auto_frame_is_egocentric_where_the_networks_read_it(overrides, expe
 
 @pytest.mark.parametrize("algo, expected", [("hgat_vb", "egocentric"), ("dqn", "absolute")])
 def test_a_run_in_the_auto_frame_says_which_and_its_checkpoint_loads_in_it(tmp_path, capsys, algo, expected):
-    tiny = [o for o in TINY if not o.startswith("model.frame")]
+    tiny = [o for o in TINY if not o.startswith(("model.frame", "training.total_frames", "training.updates_per_batch"))]
     assert cli_main(["train", f"algo={algo}", *tiny, "training.total_frames=160", "training.updates_per_batch=1",
                      f"training.out_dir={tmp_path}"]) == 0
     assert f"model.frame=auto -> {expected}" in capsys.readouterr().err

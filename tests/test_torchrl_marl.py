@@ -210,7 +210,8 @@ def test_iql_targets_end_where_a_prey_dies_and_skip_the_dead():
 
 @pytest.mark.slow
 def test_the_cli_trains_mappo(tmp_path):
-    cmd = [sys.executable, "-m", "torchrl_hgat", "train", "algo=mappo", *TINY, *ENVS["uav_recon"],
+    tiny = [o for o in TINY if not o.startswith("training.total_frames=")]  # each key once
+    cmd = [sys.executable, "-m", "torchrl_hgat", "train", "algo=mappo", *tiny, *ENVS["uav_recon"],
            "training.total_frames=160", "training.threads=1", f"training.out_dir={tmp_path}"]
     run = subprocess.run(cmd, capture_output=True, text=True, timeout=900)  # a hang guard, generous for a loaded machine
     assert run.returncode == 0, run.stderr
