@@ -37,6 +37,10 @@ def test_the_estimate_honours_a_deadline_a_floor_and_slow_rates():
     jobs.update(2, now=200.0)
     assert lines == ["training: 10 s per frame measured: about 3 min more",  # 200 s: the time limit
                      "training 10 jobs: 100 s per job measured: about 13 min more"]
+    fast = Estimate(1_000_000, "frame", "training", write=lines.append)
+    fast.update(0, now=0.0)
+    fast.update(30_800, now=10.0)
+    assert lines[-1] == "training: 3,080 frames/s measured: about 5 min more"
     assert (duration(40), duration(1320), duration(12_240)) == ("40 s", "22 min", "3.4 h")
 
 

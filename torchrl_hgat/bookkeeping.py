@@ -203,7 +203,8 @@ class Estimate:
             return None
         again = "" if self.said is None else " (the rate changed)"
         self.said = rate
-        speed = f"{rate:.3g} {self.unit}s/s" if rate >= 1 else f"{1 / rate:.3g} s per {self.unit}"
+        shown = f"{rate:,.0f}" if rate >= 100 else f"{rate:.3g}"
+        speed = f"{shown} {self.unit}s/s" if rate >= 1 else f"{1 / rate:.3g} s per {self.unit}"
         line = f"{self.what}: {speed} measured{again}: about {duration(left)} more"
         self.write(line)
         return line
