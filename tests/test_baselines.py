@@ -70,8 +70,8 @@ def test_dqn_runs_only_at_the_size_it_was_trained_at(tmp_path, capsys):
     assert cli_main(["evaluate", "--checkpoint", summary["checkpoint"], "--episodes", "2", "env.n_uavs=4"]) == 2
     assert capsys.readouterr().err.strip().splitlines()[-1] == (
         "torchrl-hgat: error: dqn's 'uav' network has a fixed input size: it runs only at the sizes it was trained at "
-        "(n_uavs=3, n_pois=10) and cannot run at n_uavs=4; evaluate it at those, or train an algorithm whose network "
-        "takes any number of agents (e.g. algo=hgat_vb or algo=hgat_ac)")
+        "(n_uavs=3, n_pois=10) and cannot run at n_uavs=4; evaluate it at those, or train an HGAT network, which "
+        "takes any number of agents (docs/team_size.md)")
 
 
 def test_dgn_ignores_agents_outside_its_communication_range():

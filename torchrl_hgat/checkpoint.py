@@ -91,8 +91,8 @@ def load_networks(state: dict, env, groups=None, env_cfg=None) -> dict:
             here = ", ".join(f"{k}={wanted[k]}" for k in changed) or "this env's sizes"
             raise ValueError(f"{cfg.algo.name}'s {g!r} network has a fixed input size: it runs only at the sizes it "
                              f"was trained at ({', '.join(f'{k}={v}' for k, v in sizes.items())}) and cannot run at "
-                             f"{here}; evaluate it at those, or train an algorithm whose network takes any number of "
-                             f"agents (e.g. algo=hgat_vb or algo=hgat_ac)") from None
+                             f"{here}; evaluate it at those, or train an HGAT network, which takes any number of "
+                             f"agents (docs/team_size.md)") from None
     return nets
 
 
