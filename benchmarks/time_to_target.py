@@ -11,8 +11,10 @@ Settings are named override lists, ``--setting NAME=KEY=VALUE,KEY=VALUE`` (``NAM
 first is the reference. ``--set`` items go into every setting (a setting's own items win). Every run trains with
 one torch thread (``training.threads=1``) for ``--minutes`` training minutes (``training.time_limit_minutes``,
 with ``training.total_frames`` large), keeps ``checkpoint_<M>min.pt`` every ``--snapshot-minutes``
-(``training.snapshot_minutes``; with the final ``checkpoint.pt``, these are the run's snapshots), writes ``checkpoint.pt`` after every batch (``training.checkpoint_every=1``, so an
-interrupted run resumes near where it stopped) and skips the end-of-training evaluation. The runs are grouped:
+(``training.snapshot_minutes``: at most one per batch, so a batch longer than that skips one; with the final
+``checkpoint.pt``, these are the run's snapshots), writes ``checkpoint.pt`` after every batch
+(``training.checkpoint_every=1``, so an interrupted run resumes near where it stopped) and skips the
+end-of-training evaluation. The runs are grouped:
 
 - ``--mode pairs`` (default): one group per other setting, ``[reference, setting]``, the reference trained anew in
   each group, so every ratio is against a reference that shared the window (and the spread of the reference's
@@ -26,7 +28,8 @@ group's training, every snapshot is evaluated (``torchrl-hgat evaluate --checkpo
 ``--episodes`` seeded episodes (seed ``--eval-seed``) at each of ``--epsilons``. Then the results are rewritten
 from every group evaluated so far, and the next group trains. Rerunning the same command resumes; with
 ``--report`` it only rewrites the results from what ``--runs`` holds (nothing trains or evaluates: safe beside a
-study under way). The runs train with the ``torchrl_hgat`` this process imports (its folder is recorded).
+study under way). Run it from the repository root: the runs (``python -m torchrl_hgat`` subprocesses) then train
+with the same ``torchrl_hgat`` as this process, whose folder the JSON records.
 
 The analysis (:func:`seconds_to_target`, :func:`value_at`, :func:`ratio`) reads each run's curve: the evaluated
 ``--metric`` of each snapshot against the training seconds its checkpoint recorded (``counters.train_seconds``:
