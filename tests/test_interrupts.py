@@ -63,16 +63,28 @@ qs.main()
 '''
 
 
+def _sigint_as_at_a_terminal() -> None:
+    """In the child before it starts: Ctrl-C's default action, whatever this process inherited (a test run started
+    in the background has SIGINT ignored, and Python then installs no KeyboardInterrupt for it)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start(argv, tmp_path):
-    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV, cwd=tmp_path)
+    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV, cwd=tmp_path,
+                            preexec_fn=_sigint_as_at_a_terminal)
 
 
-def signal_at(proc, marker: str, signum) -> tuple[int, str, str]:
-    """Send ``signum`` once ``proc`` prints a line starting with ``marker``; its exit code, stdout and stderr."""
+def signal_at(proc, marker: str, signum, ready=None) -> tuple[int, str, str]:
+    """Send ``signum`` once ``proc`` prints a line starting with ``marker`` (and then, if given, once ``ready()`` is
+    true); its exit code, stdout and stderr."""
     seen = []
     for line in proc.stdout:
         seen.append(line)
         if line.startswith(marker):
+            for _ in range(6000):  # at most 10 minutes, in steps of 0.1 s
+                if ready is None or ready() or proc.poll() is not None:
+                    break
+                time.sleep(0.1)
             proc.send_signal(signum)
             break
     out, err = proc.communicate(timeout=900)
@@ -136,8 +148,12 @@ def test_a_sweep_stopped_passes_the_stop_on_and_prints_the_command_that_continue
     argv = [sys.executable, "-m", "torchrl_hgat", "sweep", "--seeds", "1", "--set", *sets,
             "training.total_frames=100000000", "training.checkpoint_every=0", "training.eval_episodes=0",
             "--episodes", "2", "--epsilons", "0", "--workers", "1", "--out", "sweep"]
-    code, printed, err = signal_at(start(argv, tmp_path), "  started training", signal.SIGINT)
+    # the run under way has logged a batch (its stop handler is in place) before the sweep is stopped
+    logged = lambda: any(p.stat().st_size for p in (tmp_path / "sweep" / "runs").glob("*/history.jsonl"))  # noqa: E731
+    code, printed, err = signal_at(start(argv, tmp_path), "  started training", signal.SIGINT, ready=logged)
     assert code == 130 and "Traceback" not in err, err[-2000:]
+    summaries = [json.loads(p.read_text()) for p in (tmp_path / "sweep" / "runs").glob("*/summary.json")]
+    assert len(summaries) == 1 and summaries[0]["interrupted"]  # the stop reached the run, which wrote its checkpoint
     assert err.strip().splitlines()[-1] == ("torchrl-hgat: interrupted: the finished runs and evaluations stay in "
                                             "sweep, the interrupted runs resume from their checkpoints; to continue: "
                                             "torchrl-hgat " + shlex.join(argv[3:]))
