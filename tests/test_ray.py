@@ -1,10 +1,9 @@
 """Collection on Ray workers (collector.backend=ray): a local Ray instance of 2 workers feeds HGAT-VB's training.
 
 One Ray instance of the 2 CPUs the tests need serves the module (started once: its start-up is most of these
-tests' time); where it does not start, or its first task does not run within ``RAY_START_TIMEOUT_S``, the
+tests' time); where it does not start, or its first task does not run within ``RAY_START_TIMEOUT_S`` (conftest.py), the
 tests are skipped with the reason. ``train`` uses an instance that is already running and leaves it running.
 """
-import importlib.util
 import os
 import signal
 import sys
@@ -26,24 +25,6 @@ TINY = ["env.num_envs=8", "env.n_uavs=3", "env.n_pois=10", "env.area_size=60", "
         "training.progress=false", "training.checkpoint_every=0", "training.eval_episodes=0", "training.logger=none",
         "algo.eps_hold_frames=0", "algo.eps_decay_frames=640", "algo.eps_end=0.1"]
 RAY = ["collector.backend=ray", "collector.num_workers=2"]
-RAY_START_TIMEOUT_S = 240  # idle: ~15 s; a 2-core machine at load 10: a few minutes
-
-
-@pytest.fixture(scope="module")
-def ray_instance():
-    """A local Ray instance of 2 CPUs for the module, shut down after it."""
-    if importlib.util.find_spec("ray") is None:
-        pytest.skip('needs ray: pip install -e ".[ray]"')
-    ray = train_module.import_ray()
-    try:
-        ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
-        ray.get(ray.remote(lambda: 1).remote(), timeout=RAY_START_TIMEOUT_S)
-    except Exception as err:  # Ray's start-up fails in many ways (ports, /dev/shm, timeouts)
-        if ray.is_initialized():
-            ray.shutdown()
-        pytest.skip(f"a local Ray instance did not start within {RAY_START_TIMEOUT_S} s: {type(err).__name__}: {err}")
-    yield ray
-    ray.shutdown()
 
 
 def tiny(tmp_path, *extra):

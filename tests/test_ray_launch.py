@@ -5,7 +5,7 @@ not see ``--out`` trains in a scratch folder and its files come back; runs that 
 could hold, are refused in one line.
 
 One Ray instance serves the module (its start-up is a good part of these tests' time); where it does not start
-within ``RAY_START_TIMEOUT_S`` the tests are skipped with the reason.
+within ``RAY_START_TIMEOUT_S`` (conftest.py) the tests are skipped with the reason.
 """
 import contextlib
 import importlib.util
@@ -33,24 +33,6 @@ TINY = ["env.n_uavs=4", "env.n_pois=12", "env.area_size=80", "env.episode_length
         "model.hidden=16", "model.dtype=fp32", "training.frames_per_batch=80", "training.batch_size=32",
         "training.warmup_frames=80", "training.updates_per_batch=2", "training.total_frames=160",
         "training.checkpoint_every=1", "training.eval_episodes=0", "training.logger=none"]
-RAY_START_TIMEOUT_S = 240  # idle: ~15 s; a loaded 2-core machine: a few minutes
-
-
-@pytest.fixture(scope="module")
-def ray_instance():
-    """A local Ray instance of 2 CPUs (and no GPU) for the module, shut down after it."""
-    if importlib.util.find_spec("ray") is None:
-        pytest.skip('needs ray: pip install -e ".[ray]"')
-    ray = train_module.import_ray()
-    try:
-        ray.init(address="local", num_cpus=2, num_gpus=0, include_dashboard=False, log_to_driver=False)
-        ray.get(ray.remote(lambda: 1).remote(), timeout=RAY_START_TIMEOUT_S)
-    except Exception as err:  # Ray's start-up fails in many ways (ports, /dev/shm, timeouts)
-        if ray.is_initialized():
-            ray.shutdown()
-        pytest.skip(f"a local Ray instance did not start within {RAY_START_TIMEOUT_S} s: {type(err).__name__}: {err}")
-    yield ray
-    ray.shutdown()
 
 
 def sweep_argv(out, *extra):
